@@ -1,0 +1,1 @@
+//! The `continuum` command-line tool: launch supervisor and offline subcommands.

@@ -1,0 +1,3 @@
+//! Controllers as plain structs: `new(config)` → `update(t, dt, &input, &mut output)`. No I/O.
+
+pub mod shoulder;

@@ -1,0 +1,3 @@
+//! The physics, pure: no I/O, no ROS.
+
+pub mod shoulder;

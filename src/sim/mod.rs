@@ -1,0 +1,3 @@
+//! Fake-hardware plants, same rules as `control/`: pure, deterministic given a seed.
+
+pub mod shoulder;
