@@ -1,6 +1,7 @@
 //! The ROS 2 side: node setup, `--ros-args`, parameters, QoS, message types, the fixed-rate loop runner,
 //! diagnostics. The only layer that talks to ROS.
 
+pub mod msgs;
 pub mod params;
 pub mod ros_args;
 pub mod rt;

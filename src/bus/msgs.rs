@@ -1,0 +1,188 @@
+//! Wire types: serde structs that mirror ROS 2 `.msg` definitions field for field, in the same order
+//! (ros2-client ships no message types). Standard types link to their upstream definition; our own types
+//! mirror `msg/msg/*.msg` of the `continuum_msgs` package. `tests/msg_drift.rs` fails when a struct and
+//! its `.msg` disagree (names, order, types, fixed array sizes).
+//!
+//! Wire types are kept apart from compute types: conversions live next to the nodes that use them.
+
+use serde::{Deserialize, Serialize};
+
+/// A ROS 2 message type: package and type name, as in `package/msg/Type`.
+pub trait RosMessage: Serialize + for<'de> Deserialize<'de> + Send + 'static {
+    /// Interface package, e.g. `sensor_msgs`.
+    const PACKAGE: &'static str;
+    /// Type name, e.g. `JointState`.
+    const NAME: &'static str;
+}
+
+macro_rules! ros_message {
+    ($t:ty, $pkg:literal, $name:literal) => {
+        impl RosMessage for $t {
+            const PACKAGE: &'static str = $pkg;
+            const NAME: &'static str = $name;
+        }
+    };
+}
+
+/// `builtin_interfaces/msg/Time`: seconds and nanoseconds since the epoch of the clock (system clock here).
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord)]
+pub struct Time {
+    /// Whole seconds.
+    pub sec: i32,
+    /// Nanoseconds, 0..1e9.
+    pub nanosec: u32,
+}
+
+impl Time {
+    /// The current system time (`CLOCK_REALTIME`), as ROS 2 nodes stamp headers by default.
+    pub fn now() -> Time {
+        let d = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap_or_default();
+        Time { sec: d.as_secs() as i32, nanosec: d.subsec_nanos() }
+    }
+    /// Seconds as a float.
+    pub fn as_secs_f64(&self) -> f64 {
+        self.sec as f64 + self.nanosec as f64 * 1e-9
+    }
+    /// From seconds (non-negative).
+    pub fn from_secs_f64(s: f64) -> Time {
+        let sec = s.floor();
+        Time { sec: sec as i32, nanosec: (((s - sec) * 1e9) as u32).min(999_999_999) }
+    }
+}
+
+/// `std_msgs/msg/Header`.
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct Header {
+    /// Time stamp (system clock).
+    pub stamp: Time,
+    /// Frame of the data.
+    pub frame_id: String,
+}
+
+impl Header {
+    /// A header stamped now.
+    pub fn now(frame_id: &str) -> Header {
+        Header { stamp: Time::now(), frame_id: frame_id.to_string() }
+    }
+}
+
+/// `sensor_msgs/msg/JointState`: actuator states and commands (named, stamped).
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct JointState {
+    /// Stamp and frame.
+    pub header: Header,
+    /// Actuator names.
+    pub name: Vec<String>,
+    /// Positions (m for prismatic legs, rad for joints).
+    pub position: Vec<f64>,
+    /// Velocities (m/s or rad/s).
+    pub velocity: Vec<f64>,
+    /// Efforts (N or N·m).
+    pub effort: Vec<f64>,
+}
+ros_message!(JointState, "sensor_msgs", "JointState");
+
+/// `diagnostic_msgs/msg/KeyValue`.
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct KeyValue {
+    /// Key.
+    pub key: String,
+    /// Value, as text.
+    pub value: String,
+}
+
+/// `diagnostic_msgs/msg/DiagnosticStatus`.
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct DiagnosticStatus {
+    /// OK = 0, WARN = 1, ERROR = 2, STALE = 3.
+    pub level: u8,
+    /// Name of the component (our node's fully qualified name).
+    pub name: String,
+    /// Human-readable summary.
+    pub message: String,
+    /// Hardware id.
+    pub hardware_id: String,
+    /// Figures.
+    pub values: Vec<KeyValue>,
+}
+
+/// Diagnostic levels of [`DiagnosticStatus::level`].
+pub mod diag_level {
+    /// All fine.
+    pub const OK: u8 = 0;
+    /// Degraded (e.g. overruns, safe mode).
+    pub const WARN: u8 = 1;
+    /// Failing.
+    pub const ERROR: u8 = 2;
+}
+
+/// `diagnostic_msgs/msg/DiagnosticArray`.
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct DiagnosticArray {
+    /// Stamp.
+    pub header: Header,
+    /// One status per component.
+    pub status: Vec<DiagnosticStatus>,
+}
+ros_message!(DiagnosticArray, "diagnostic_msgs", "DiagnosticArray");
+
+/// `continuum_msgs/msg/ShoulderSetpoint` (msg/msg/ShoulderSetpoint.msg): desired platform orientation of the
+/// hydraulic shoulder (paper 004) as Euler angles of R = Rx·Ry·Rz, with exact rates and accelerations.
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct ShoulderSetpoint {
+    /// Stamp.
+    pub header: Header,
+    /// Desired angles (ax, ay, az), rad.
+    pub angles: [f64; 3],
+    /// Desired rates, rad/s.
+    pub rates: [f64; 3],
+    /// Desired accelerations, rad/s².
+    pub accelerations: [f64; 3],
+}
+ros_message!(ShoulderSetpoint, "continuum_msgs", "ShoulderSetpoint");
+
+/// `continuum_msgs/msg/ShoulderControllerState` (msg/msg/ShoulderControllerState.msg).
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct ShoulderControllerState {
+    /// Stamp.
+    pub header: Header,
+    /// Desired angles, rad.
+    pub desired_angles: [f64; 3],
+    /// Desired rates, rad/s.
+    pub desired_rates: [f64; 3],
+    /// Angles from forward kinematics of the leg lengths, rad.
+    pub estimated_angles: [f64; 3],
+    /// Estimated rates, rad/s.
+    pub estimated_rates: [f64; 3],
+    /// Desired − estimated, rad.
+    pub tracking_error: [f64; 3],
+    /// FK leg-length residual norm, m.
+    pub fk_residual: f64,
+    /// FK residual above the fault threshold.
+    pub lvdt_fault: bool,
+    /// Commanded leg forces, N (compression positive).
+    pub commanded_forces: [f64; 4],
+    /// Measured leg forces, N.
+    pub measured_forces: [f64; 4],
+    /// One of the `MODE_*` constants in [`shoulder_mode`].
+    pub mode: u8,
+    /// Mode as text.
+    pub mode_name: String,
+    /// `internal` or `external`.
+    pub setpoint_source: String,
+}
+ros_message!(ShoulderControllerState, "continuum_msgs", "ShoulderControllerState");
+
+/// Constants of `ShoulderControllerState.mode`.
+pub mod shoulder_mode {
+    /// Disabled by the `enabled` parameter: safe command.
+    pub const DISABLED: u8 = 0;
+    /// Computed torque (paper 004 Eq 16-21).
+    pub const COMPUTED_TORQUE: u8 = 1;
+    /// PD with the same gains (comparison).
+    pub const PD: u8 = 2;
+    /// Stale or missing state input: safe command.
+    pub const SAFE: u8 = 3;
+}
