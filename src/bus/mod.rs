@@ -1,7 +1,11 @@
 //! The ROS 2 side: node setup, `--ros-args`, parameters, QoS, message types, the fixed-rate loop runner,
 //! diagnostics. The only layer that talks to ROS.
 
+pub mod diagnostics;
+pub mod logging;
 pub mod msgs;
+pub mod node;
 pub mod params;
 pub mod ros_args;
 pub mod rt;
+pub mod validate;

@@ -1,0 +1,104 @@
+//! `/diagnostics` (`diagnostic_msgs/DiagnosticArray`) once a second from every node: loop rate, period
+//! jitter and compute time percentiles, overruns, inputs dropped as invalid, watchdog trips, current mode,
+//! plus node-specific figures.
+
+use crate::bus::msgs::{diag_level, DiagnosticArray, DiagnosticStatus, Header, KeyValue};
+use crate::bus::node::RosNode;
+use crate::bus::rt::LoopStats;
+use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Counters every node keeps; written lock-free from the subscription tasks and the loop thread.
+#[derive(Default, Debug)]
+pub struct NodeCounters {
+    /// Input messages dropped as invalid (non-finite, wrong size, unknown names).
+    pub inputs_dropped: AtomicU64,
+    /// Transitions into the safe state because an input went stale.
+    pub watchdog_trips: AtomicU64,
+    /// Publishes that failed (e.g. send window full: never blocks the loop).
+    pub publish_failures: AtomicU64,
+    /// Messages published by the loop thread (all topics).
+    pub published: AtomicU64,
+    /// Current mode code (node-specific meaning, e.g. `ShoulderControllerState.MODE_*`).
+    pub mode: AtomicU8,
+}
+
+impl NodeCounters {
+    /// Count one dropped input.
+    pub fn drop_input(&self) {
+        self.inputs_dropped.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+/// Node-specific part of the status: level, one-line message, extra key/values.
+pub struct Extra {
+    /// `diag_level::*`.
+    pub level: u8,
+    /// Summary.
+    pub message: String,
+    /// Mode as text.
+    pub mode: String,
+    /// More figures.
+    pub values: Vec<(String, String)>,
+}
+
+fn kv(k: &str, v: impl ToString) -> KeyValue {
+    KeyValue { key: k.to_string(), value: v.to_string() }
+}
+
+/// Build the status of one node from its loop statistics, counters and extra figures.
+pub fn status(name: &str, stats: &LoopStats, counters: &NodeCounters, extra: Extra) -> DiagnosticStatus {
+    let s = stats.snapshot();
+    let mut values = vec![
+        kv("rate_hz", format!("{:.1}", s.rate_hz)),
+        kv("period_jitter_p50_us", format!("{:.1}", s.period_jitter_us.p50)),
+        kv("period_jitter_p99_us", format!("{:.1}", s.period_jitter_us.p99)),
+        kv("period_jitter_max_us", format!("{:.1}", s.period_jitter_us.max)),
+        kv("compute_p50_us", format!("{:.1}", s.compute_us.p50)),
+        kv("compute_p99_us", format!("{:.1}", s.compute_us.p99)),
+        kv("compute_max_us", format!("{:.1}", s.compute_us.max)),
+        kv("cycles", s.cycles),
+        kv("overruns", s.overruns),
+        kv("inputs_dropped", counters.inputs_dropped.load(Ordering::Relaxed)),
+        kv("watchdog_trips", counters.watchdog_trips.load(Ordering::Relaxed)),
+        kv("publish_failures", counters.publish_failures.load(Ordering::Relaxed)),
+        kv("published", counters.published.load(Ordering::Relaxed)),
+        kv("mode", &extra.mode),
+    ];
+    values.extend(extra.values.into_iter().map(|(k, v)| KeyValue { key: k, value: v }));
+    let level = if s.overruns > 0 && extra.level == diag_level::OK { diag_level::OK } else { extra.level };
+    DiagnosticStatus {
+        level,
+        name: name.to_string(),
+        message: extra.message,
+        hardware_id: name.trim_start_matches('/').to_string(),
+        values,
+    }
+}
+
+/// Publish the node's status on `/diagnostics` once a second, on the node's tokio runtime.
+pub fn spawn(
+    node: &mut RosNode,
+    stats: Arc<LoopStats>,
+    counters: Arc<NodeCounters>,
+    extra: impl Fn() -> Extra + Send + 'static,
+) -> anyhow::Result<()> {
+    let publisher = node.publisher::<DiagnosticArray>("/diagnostics")?;
+    let name = node.name().to_string();
+    let shutdown = node.shutdown.clone();
+    node.runtime.spawn(async move {
+        let mut tick = tokio::time::interval(Duration::from_secs(1));
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        tick.tick().await;
+        while !shutdown.load(Ordering::Relaxed) {
+            tick.tick().await;
+            let st = status(&name, &stats, &counters, extra());
+            let msg = DiagnosticArray { header: Header::now(""), status: vec![st] };
+            if publisher.async_publish(msg).await.is_err() {
+                counters.publish_failures.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    });
+    Ok(())
+}

@@ -1,0 +1,40 @@
+//! A minimal stderr logger for our nodes: `LEVEL message`, one line each (the `continuum launch`
+//! supervisor prefixes every line with the node name). The level comes from `--ros-args --log-level`
+//! or `RUST_LOG` (error, warn, info, debug, trace); default info.
+
+use log::{Level, LevelFilter, Log, Metadata, Record};
+use std::io::Write;
+
+struct StderrLogger;
+
+impl Log for StderrLogger {
+    fn enabled(&self, m: &Metadata) -> bool {
+        // RustDDS and ros2-client are chatty at info; keep them at warn unless asked for debug.
+        let ours = m.target().starts_with("continuum_control") || m.target().starts_with("shoulder_controller");
+        ours || m.level() <= Level::Warn || log::max_level() >= LevelFilter::Debug
+    }
+    fn log(&self, r: &Record) {
+        if self.enabled(r.metadata()) {
+            let mut e = std::io::stderr().lock();
+            let _ = writeln!(e, "{:<5} {}", r.level(), r.args());
+        }
+    }
+    fn flush(&self) {}
+}
+
+static LOGGER: StderrLogger = StderrLogger;
+
+/// Install the logger once (later calls only change the level).
+pub fn init(level: Option<&str>) {
+    let env = std::env::var("RUST_LOG").ok();
+    let lvl = level.or(env.as_deref()).unwrap_or("info").to_ascii_lowercase();
+    let filter = match lvl.as_str() {
+        "error" | "fatal" => LevelFilter::Error,
+        "warn" | "warning" => LevelFilter::Warn,
+        "debug" => LevelFilter::Debug,
+        "trace" => LevelFilter::Trace,
+        _ => LevelFilter::Info,
+    };
+    let _ = log::set_logger(&LOGGER);
+    log::set_max_level(filter);
+}

@@ -1,0 +1,262 @@
+//! Node setup on ros2-client with tokio: `--ros-args`, validated parameters served through the standard
+//! parameter services, QoS, publishers and subscriptions, the spinner, signals and clean shutdown.
+//!
+//! Every node of ours is the same three steps (DESIGN.md): subscriptions run on tokio and hand their latest
+//! validated value to the loop thread through [`Latest`]; the loop thread (see [`crate::bus::rt`]) reads,
+//! calls the controller's `update()`, writes the command. This module owns everything around that.
+
+use crate::bus::msgs::RosMessage;
+use crate::bus::params::{ParamError, ParamSpec, ParamTable, ParamValue};
+use crate::bus::ros_args::RosArgs;
+use crate::bus::rt::Latest;
+use anyhow::{anyhow, Context as _};
+use ros2_client::{
+    Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, QosProfile,
+    Subscription,
+};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// QoS of every topic of ours: reliable, volatile, keep-last 10. Publishers never block the loop thread
+/// when the send window is full (`WhenFull::Fail`): the sample is counted as a failed write instead.
+/// This profile is what `ros2 bag record` and rclpy's default `QoSProfile(depth=10)` match.
+pub fn qos() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(ros2_client::WhenFull::Fail)
+        .durability(ros2_client::Durability::Volatile)
+        .history(ros2_client::History::KeepLast { depth: 10 })
+}
+
+/// What a node is: its default name and its parameters.
+pub struct NodeSpec {
+    /// Default node name (overridden by `-r __node:=...`).
+    pub default_name: &'static str,
+    /// Declared parameters with types, defaults and allowed ranges.
+    pub params: Vec<ParamSpec>,
+    /// Cross-field check run on every start-up and every set (e.g. `force_min < force_max`).
+    pub check: Option<fn(&ParamTable) -> Result<(), ParamError>>,
+}
+
+/// Parameters shared between the parameter services (tokio side) and the loop thread.
+///
+/// Sets are validated against the specs and the cross-field check before anything changes; a successful set
+/// bumps [`SharedParams::generation`], which the loop thread polls (one atomic load per cycle) to re-read
+/// its gains with a non-blocking `try_lock`.
+pub struct SharedParams {
+    table: Mutex<ParamTable>,
+    generation: AtomicU64,
+}
+
+impl SharedParams {
+    /// Generation counter, incremented by every accepted set.
+    pub fn generation(&self) -> u64 {
+        self.generation.load(Ordering::Acquire)
+    }
+    /// Non-blocking access for the loop thread: `None` if a set is in progress right now (try again next cycle).
+    pub fn try_read<R>(&self, f: impl FnOnce(&ParamTable) -> R) -> Option<R> {
+        self.table.try_lock().ok().map(|t| f(&t))
+    }
+    /// Blocking access (start-up, tokio tasks).
+    pub fn read<R>(&self, f: impl FnOnce(&ParamTable) -> R) -> R {
+        f(&self.table.lock().unwrap_or_else(|e| e.into_inner()))
+    }
+    /// Validate a set on a copy of the table (nothing changes).
+    fn check(&self, name: &str, value: ParamValue) -> Result<(), String> {
+        let mut copy = self.read(|t| t.clone());
+        copy.try_set(name, value).map_err(|e| e.to_string())
+    }
+    /// Validate and apply a set.
+    pub fn set(&self, name: &str, value: ParamValue) -> Result<(), String> {
+        let mut t = self.table.lock().unwrap_or_else(|e| e.into_inner());
+        t.try_set(name, value).map_err(|e| e.to_string())?;
+        self.generation.fetch_add(1, Ordering::AcqRel);
+        Ok(())
+    }
+}
+
+/// A running ROS 2 node of ours.
+pub struct RosNode {
+    /// The ros2-client node (its spinner runs on [`RosNode::runtime`]).
+    pub node: Node,
+    /// Parsed `--ros-args`.
+    pub args: RosArgs,
+    /// Validated parameters.
+    pub params: Arc<SharedParams>,
+    /// Set by SIGINT/SIGTERM; the loop thread sends its safe command and stops.
+    pub shutdown: Arc<AtomicBool>,
+    /// Tokio runtime running the spinner, subscriptions and diagnostics.
+    pub runtime: tokio::runtime::Runtime,
+    name: String,
+}
+
+impl RosNode {
+    /// Parse `argv` (without argv[0]), load and validate parameters (a bad one is an error naming it, its value
+    /// and the allowed range), create the DDS participant on `ROS_DOMAIN_ID`, the node with parameter services,
+    /// start the spinner and the signal handlers.
+    pub fn start(spec: NodeSpec, argv: Vec<String>) -> anyhow::Result<RosNode> {
+        let args = crate::bus::ros_args::parse(argv).map_err(|e| anyhow!("{e}"))?;
+        crate::bus::logging::init(args.log_level.as_deref());
+        let name = args.node_name.clone().unwrap_or_else(|| spec.default_name.to_string());
+        let ns = args.namespace.clone().unwrap_or_else(|| "/".to_string());
+        let fqn = if ns == "/" { format!("/{name}") } else { format!("{ns}/{name}") };
+
+        let mut table = ParamTable::new(spec.params);
+        if let Some(check) = spec.check {
+            table = table.with_check(check);
+        }
+        table
+            .apply_startup(&args.params_files, &args.params, &fqn)
+            .map_err(|e| anyhow!("node {fqn}: {e}"))?;
+
+        let domain_id = match std::env::var("ROS_DOMAIN_ID") {
+            Ok(s) if !s.trim().is_empty() => s
+                .trim()
+                .parse::<u16>()
+                .ok()
+                .filter(|d| *d <= 232)
+                .ok_or_else(|| anyhow!("ROS_DOMAIN_ID = {s:?} is not an integer in [0, 232]"))?,
+            _ => 0,
+        };
+        let context = Context::with_options(ContextOptions::new().domain_id(domain_id))
+            .map_err(|e| anyhow!("cannot create the DDS participant on domain {domain_id}: {e:?}"))?;
+
+        let shared = Arc::new(SharedParams { table: Mutex::new(table), generation: AtomicU64::new(0) });
+        let mut options = NodeOptions::new().enable_rosout(true).start_parameter_services(true);
+        for (pname, value) in shared.read(|t| t.iter().map(|(n, v)| (n.to_string(), v.clone())).collect::<Vec<_>>())
+        {
+            options = options.declare_parameter(&pname, value.into());
+        }
+        let v = shared.clone();
+        let a = shared.clone();
+        options = options
+            .parameter_validator(Box::new(move |n, val| v.check(n, ParamValue::from(val.clone()))))
+            .parameter_set_action(Box::new(move |n, val| a.set(n, ParamValue::from(val.clone()))));
+
+        let node_name = NodeName::new(&ns, &name).map_err(|e| anyhow!("node name {ns}/{name}: {e:?}"))?;
+        let mut node = context.new_node(node_name, options).map_err(|e| anyhow!("cannot create node {fqn}: {e}"))?;
+
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .thread_name(format!("{name}-io"))
+            .enable_all()
+            .build()
+            .context("tokio runtime")?;
+        let spinner = node.spinner().map_err(|e| anyhow!("spinner: {e:?}"))?;
+        runtime.spawn(async move {
+            if let Err(e) = spinner.spin().await {
+                log::error!("spinner stopped: {e:?}");
+            }
+        });
+        let shutdown = Arc::new(AtomicBool::new(false));
+        {
+            let shutdown = shutdown.clone();
+            runtime.spawn(async move {
+                use tokio::signal::unix::{signal, SignalKind};
+                let (Ok(mut int), Ok(mut term)) = (signal(SignalKind::interrupt()), signal(SignalKind::terminate()))
+                else {
+                    log::error!("cannot install signal handlers");
+                    return;
+                };
+                tokio::select! { _ = int.recv() => {}, _ = term.recv() => {} }
+                log::info!("shutdown requested");
+                shutdown.store(true, Ordering::SeqCst);
+            });
+        }
+        log::info!("node {fqn} up on ROS_DOMAIN_ID {domain_id}");
+        Ok(RosNode { node, args, params: shared, shutdown, runtime, name: fqn })
+    }
+
+    /// Fully qualified node name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Resolve a topic name: remaps, then the node namespace for relative names.
+    pub fn topic_name(&self, topic: &str) -> String {
+        self.args.resolve_topic(topic)
+    }
+
+    fn topic<M: RosMessage>(&self, topic: &str) -> anyhow::Result<ros2_client::Topic> {
+        let full = self.topic_name(topic);
+        let name = Name::parse(&full).map_err(|e| anyhow!("topic name {full}: {e:?}"))?;
+        self.node
+            .create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), &qos())
+            .map_err(|e| anyhow!("topic {full}: {e:?}"))
+    }
+
+    /// A publisher with [`qos`].
+    pub fn publisher<M: RosMessage>(&mut self, topic: &str) -> anyhow::Result<Publisher<M>> {
+        let t = self.topic::<M>(topic)?;
+        self.node.create_publisher::<M>(&t, Some(qos())).map_err(|e| anyhow!("publisher {topic}: {e:?}"))
+    }
+
+    /// A subscription with [`qos`].
+    pub fn subscription<M: RosMessage>(&mut self, topic: &str) -> anyhow::Result<Subscription<M>> {
+        let t = self.topic::<M>(topic)?;
+        self.node.create_subscription::<M>(&t, Some(qos())).map_err(|e| anyhow!("subscription {topic}: {e:?}"))
+    }
+
+    /// Subscribe and run `handle` on every message, on tokio. `handle` validates the message and stores it
+    /// into a [`Latest`] slot for the loop thread (or counts it as dropped).
+    pub fn spawn_subscription<M, F>(&mut self, topic: &str, mut handle: F) -> anyhow::Result<()>
+    where
+        M: RosMessage,
+        F: FnMut(M, ros2_client::MessageInfo) + Send + 'static,
+    {
+        use futures::StreamExt;
+        let sub = self.subscription::<M>(topic)?;
+        let topic = self.topic_name(topic);
+        let shutdown = self.shutdown.clone();
+        self.runtime.spawn(async move {
+            let stream = sub.async_stream();
+            futures::pin_mut!(stream);
+            while let Some(item) = stream.next().await {
+                match item {
+                    Ok((msg, info)) => handle(msg, info),
+                    Err(e) => log::warn!("{topic}: read error {e:?}"),
+                }
+                if shutdown.load(Ordering::Relaxed) {
+                    break;
+                }
+            }
+        });
+        Ok(())
+    }
+}
+
+/// A throttled warning: at most one line per `every`, with the number of suppressed repeats.
+pub struct Throttle {
+    every: Duration,
+    last: Mutex<Option<Instant>>,
+    suppressed: AtomicU64,
+}
+
+impl Throttle {
+    /// Warn at most once per `every`.
+    pub fn new(every: Duration) -> Throttle {
+        Throttle { every, last: Mutex::new(None), suppressed: AtomicU64::new(0) }
+    }
+    /// Log `msg()` unless throttled (the closure only runs when a line is printed).
+    pub fn warn(&self, msg: impl FnOnce() -> String) {
+        let now = Instant::now();
+        let Ok(mut last) = self.last.try_lock() else {
+            self.suppressed.fetch_add(1, Ordering::Relaxed);
+            return;
+        };
+        if last.is_some_and(|l| now.duration_since(l) < self.every) {
+            self.suppressed.fetch_add(1, Ordering::Relaxed);
+            return;
+        }
+        *last = Some(now);
+        let n = self.suppressed.swap(0, Ordering::Relaxed);
+        if n > 0 {
+            log::warn!("{} ({n} similar suppressed)", msg());
+        } else {
+            log::warn!("{}", msg());
+        }
+    }
+}
+
+/// Keep `Latest` in the public API of this module for node code.
+pub type Slot<T> = Latest<T>;
