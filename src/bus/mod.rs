@@ -4,6 +4,7 @@
 pub mod diagnostics;
 pub mod logging;
 pub mod msgs;
+pub mod nodes;
 pub mod node;
 pub mod params;
 pub mod ros_args;

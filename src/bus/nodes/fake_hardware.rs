@@ -1,0 +1,156 @@
+//! Node `fake_hardware`: simulated actuators that close the loop over ROS 2 topics, like ros2_control's
+//! `mock_components`, but with real dynamics. Which plant it simulates comes from the `plant` parameter
+//! (this release: `shoulder`, the hydraulic shoulder of paper 004).
+//!
+//! Shoulder plant: subscribes `shoulder/actuator_commands` (JointState leg1..leg4, effort = commanded leg
+//! forces N), integrates the true dynamics (its own mass properties, `mass_scale` mismatch, hydraulic force
+//! lag, LVDT noise) for one period per loop cycle, publishes `shoulder/actuator_states` (lengths m, rates m/s,
+//! measured forces N). A command older than `command_timeout` is replaced by zero force (valves centred).
+//! Fault switches: `simulate_disconnect` stops publishing (the controller must go to its safe state);
+//! `lvdt_offset` adds a per-leg offset to the measured lengths (the controller must flag the FK residual).
+
+use crate::bus::diagnostics::{self, Extra, NodeCounters};
+use crate::bus::msgs::{diag_level, Header, JointState};
+use crate::bus::node::{NodeSpec, RosNode, Throttle};
+use crate::bus::nodes::shoulder_common::{model_from_params, model_params};
+use crate::bus::nodes::{shoulder_topics as topics, SHOULDER_LEGS};
+use crate::bus::params::{ParamSpec, ParamTable};
+use crate::bus::rt::{spawn_loop, Latest, LoopConfig};
+use crate::bus::validate::{self, Fields};
+use crate::math::{Vec3, Vec4};
+use crate::sim::shoulder::{ShoulderPlant, ShoulderPlantConfig};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Parameters of the node.
+pub fn param_specs() -> Vec<ParamSpec> {
+    let d = ShoulderPlantConfig::default();
+    let mut p = vec![
+        ParamSpec::string("plant", "shoulder", &["shoulder"], "which plant to simulate").read_only(),
+        ParamSpec::double("rate_hz", 1000.0, 1.0..=10000.0, "publish and integration-period rate, Hz").read_only(),
+        ParamSpec::double("mass_scale", 1.0, 0.1..=10.0, "true mass and inertia = plant.* × mass_scale (model mismatch)")
+            .read_only(),
+        ParamSpec::double("force_lag", d.force_lag, 0.0..=1.0, "first-order hydraulic force lag time constant, s")
+            .read_only(),
+        ParamSpec::double("damping", d.damping, 0.0..=1e4, "viscous damping on the platform angles, N·m·s/rad")
+            .read_only(),
+        ParamSpec::double("lvdt_noise", d.lvdt_noise, 0.0..=1e-2, "LVDT noise standard deviation, m").read_only(),
+        ParamSpec::double("substep", d.substep, 1e-6..=1e-2, "integration step inside each period, s").read_only(),
+        ParamSpec::int("seed", d.seed as i64, 0..=i64::MAX, "noise seed").read_only(),
+        ParamSpec::double_array("initial_angles", &[0.0; 3], Some(3), -0.5..=0.5, "initial platform angles, rad")
+            .read_only(),
+        ParamSpec::double("command_timeout", 0.05, 0.001..=10.0, "age of a command after which zero force is applied, s"),
+        ParamSpec::bool("simulate_disconnect", false, "stop publishing actuator states (fault injection)"),
+        ParamSpec::double_array("lvdt_offset", &[0.0; 4], Some(4), -0.1..=0.1, "per-leg LVDT offset, m (fault injection)"),
+    ];
+    p.extend(model_params("plant"));
+    p
+}
+
+fn plant_config(t: &ParamTable) -> anyhow::Result<ShoulderPlantConfig> {
+    let model = model_from_params(t, "plant")?;
+    let scale = t.get_f64("mass_scale");
+    let a = t.get_f64_array("initial_angles");
+    Ok(ShoulderPlantConfig {
+        model: crate::model::shoulder::ShoulderModel { inertia: model.inertia.scaled(scale), ..model },
+        force_lag: t.get_f64("force_lag"),
+        damping: t.get_f64("damping"),
+        lvdt_noise: t.get_f64("lvdt_noise"),
+        substep: t.get_f64("substep"),
+        seed: t.get_i64("seed") as u64,
+        initial_angles: Vec3::new(a[0], a[1], a[2]),
+        ..ShoulderPlantConfig::default()
+    })
+}
+
+/// Run the node until SIGINT/SIGTERM.
+pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
+    let spec = NodeSpec { default_name: "fake_hardware", params: param_specs(), check: None };
+    let mut node = RosNode::start(spec, argv)?;
+    let cfg = node.params.read(plant_config)?;
+    let mut plant = ShoulderPlant::new(cfg).map_err(|e| anyhow::anyhow!("plant: {e}"))?;
+    let rate_hz = node.params.read(|t| t.get_f64("rate_hz"));
+    let counters = Arc::new(NodeCounters::default());
+    let cmd_slot = Arc::new(Latest::<validate::JointArrays<4>>::new());
+    let state_pub = node.publisher::<JointState>(topics::ACTUATOR_STATES)?;
+    {
+        let (slot, counters) = (cmd_slot.clone(), counters.clone());
+        let warn = Throttle::new(Duration::from_secs(2));
+        node.spawn_subscription::<JointState, _>(topics::ACTUATOR_COMMANDS, move |m, _| {
+            match validate::joint_state(&m, &SHOULDER_LEGS, Fields::EFFORT) {
+                Ok(j) => slot.store(j),
+                Err(e) => {
+                    counters.drop_input();
+                    warn.warn(|| format!("dropped actuator command: {e}"));
+                }
+            }
+        })?;
+    }
+    let params = node.params.clone();
+    let loop_stop = Arc::new(AtomicBool::new(false));
+    let handle = spawn_loop(LoopConfig { name: "shoulder_hw".into(), rate_hz }, loop_stop.clone(), {
+        let counters = counters.clone();
+        let mut gen = u64::MAX;
+        let mut timeout = Duration::from_millis(50);
+        let mut disconnect = false;
+        let mut offset = Vec4::zeros();
+        let names: Vec<String> = SHOULDER_LEGS.iter().map(|s| s.to_string()).collect();
+        move |tick| {
+            let g = params.generation();
+            if g != gen {
+                if let Some((to, dc, off)) = params.try_read(|t| {
+                    (t.get_f64("command_timeout"), t.get_bool("simulate_disconnect"), t.get_f64_array("lvdt_offset"))
+                }) {
+                    timeout = Duration::from_secs_f64(to);
+                    disconnect = dc;
+                    offset = Vec4::new(off[0], off[1], off[2], off[3]);
+                    gen = g;
+                }
+            }
+            let cmd = cmd_slot.load();
+            let forces = match cmd {
+                Some(c) if tick.now.saturating_duration_since(c.at) <= timeout => Vec4::from(c.value.effort),
+                _ => Vec4::zeros(),
+            };
+            counters.mode.store(u8::from(disconnect), Ordering::Relaxed);
+            plant.step(tick.dt, &forces);
+            if disconnect {
+                return;
+            }
+            let m = plant.measure();
+            let lengths = m.lengths + offset;
+            let msg = JointState {
+                header: Header::now("shoulder_base"),
+                name: names.clone(),
+                position: lengths.as_slice().to_vec(),
+                velocity: m.rates.as_slice().to_vec(),
+                effort: m.forces.as_slice().to_vec(),
+            };
+            if state_pub.publish(msg).is_ok() {
+                counters.published.fetch_add(1, Ordering::Relaxed);
+            } else {
+                counters.publish_failures.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    })?;
+    {
+        let counters = counters.clone();
+        diagnostics::spawn(&mut node, handle.stats.clone(), counters.clone(), move || {
+            let disconnected = counters.mode.load(Ordering::Relaxed) == 1;
+            Extra {
+                level: if disconnected { diag_level::WARN } else { diag_level::OK },
+                message: if disconnected { "simulating a disconnect".into() } else { "running".into() },
+                mode: if disconnected { "disconnected".into() } else { "running".into() },
+                values: vec![("plant".into(), "shoulder".into())],
+            }
+        })?;
+    }
+    while !node.shutdown.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    loop_stop.store(true, Ordering::SeqCst);
+    handle.join();
+    drop(node);
+    Ok(())
+}

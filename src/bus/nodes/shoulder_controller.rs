@@ -1,0 +1,327 @@
+//! Node `shoulder_controller`: computed-torque control of the hydraulic shoulder (paper 004 Eq 16-21) at the
+//! control rate, read → update → write on the loop thread.
+//!
+//! - subscribes `shoulder/actuator_states` (JointState leg1..leg4: lengths m, rates m/s, forces N) and
+//!   `shoulder/setpoint` (ShoulderSetpoint from another node: once one arrives the controller follows it, and
+//!   holds its last value if it goes stale);
+//! - publishes `shoulder/actuator_commands` (JointState, effort = leg forces N), `shoulder/controller_state`,
+//!   and — while no outside setpoint has been received — its internal trajectory on `shoulder/setpoint`;
+//! - safety in one place: invalid inputs are dropped and counted; a state older than `state_timeout` switches
+//!   the command to the controller's safe command within two periods (watchdog trip), back when fresh state
+//!   returns; `enabled = false` sends the safe command; every command is saturated to the force limits.
+
+use crate::bus::diagnostics::{self, Extra, NodeCounters};
+use crate::bus::msgs::{diag_level, shoulder_mode, Header, JointState, ShoulderControllerState, ShoulderSetpoint};
+use crate::bus::node::{NodeSpec, RosNode, Throttle};
+use crate::bus::nodes::shoulder_common::{model_from_params, model_params};
+use crate::bus::nodes::{shoulder_topics as topics, SHOULDER_LEGS};
+use crate::bus::params::{ParamError, ParamSpec, ParamTable};
+use crate::bus::rt::{spawn_loop, Latest, LoopConfig};
+use crate::bus::validate::{self, Fields};
+use crate::control::shoulder::{
+    ShoulderController, ShoulderControllerConfig, ShoulderMeasurement, ShoulderMode, ShoulderOutput,
+    ShoulderSetpoint as Sp, ShoulderTrajectory,
+};
+use crate::math::Vec3;
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Parameters of the node (all served through the standard parameter services).
+pub fn param_specs() -> Vec<ParamSpec> {
+    let d = ShoulderControllerConfig::default();
+    let mut p = vec![
+        ParamSpec::double("rate_hz", 1000.0, 1.0..=10000.0, "control rate, Hz").read_only(),
+        ParamSpec::bool("enabled", true, "false = send the safe command"),
+        ParamSpec::string("mode", "computed_torque", &["computed_torque", "pd"], "control law"),
+        ParamSpec::double("kp", d.kp, 0.0..=1e7, "position gain kp of M0·Kp = kp·I (paper 004 Eq 42), N·m/rad"),
+        ParamSpec::double("kv", d.kv, 0.0..=1e6, "velocity gain kv of M0·Kv = kv·I (paper 004 Eq 42), N·m·s/rad"),
+        ParamSpec::double("preload", d.preload, 0.0..=1e5, "null-space leg preload, N (keeps every leg loaded)"),
+        ParamSpec::double("force_min", d.force_min, -1e6..=1e6, "leg force lower limit, N"),
+        ParamSpec::double("force_max", d.force_max, -1e6..=1e6, "leg force upper limit, N"),
+        ParamSpec::double("fk_fault_threshold", d.fk_fault_threshold, 0.0..=0.1, "FK residual flagging an LVDT fault, m"),
+        ParamSpec::double("state_timeout", 0.02, 0.001..=1.0, "age of actuator states that trips the watchdog, s"),
+        ParamSpec::double("setpoint_timeout", 0.1, 0.001..=10.0, "age of an outside setpoint after which it is held, s"),
+        ParamSpec::string("setpoint_source", "auto", &["auto", "internal"], "auto: follow an outside setpoint when one appears"),
+        ParamSpec::double("trajectory.amplitude", ShoulderTrajectory::default().amplitude, 0.0..=0.5, "internal trajectory amplitude, rad"),
+        ParamSpec::double("trajectory.frequency", ShoulderTrajectory::default().frequency, 0.0..=5.0, "internal trajectory base frequency, Hz"),
+    ];
+    p.extend(model_params("nominal"));
+    p
+}
+
+fn check(t: &ParamTable) -> Result<(), ParamError> {
+    let (lo, hi) = (t.get_f64("force_min"), t.get_f64("force_max"));
+    if lo >= hi {
+        return Err(ParamError::Check(format!("force_min ({lo}) must be below force_max ({hi})")));
+    }
+    Ok(())
+}
+
+fn config_from(t: &ParamTable) -> anyhow::Result<ShoulderControllerConfig> {
+    let mut c = ShoulderControllerConfig::default();
+    c.kp = t.get_f64("kp");
+    c.kv = t.get_f64("kv");
+    c.preload = t.get_f64("preload");
+    c.force_min = t.get_f64("force_min");
+    c.force_max = t.get_f64("force_max");
+    c.fk_fault_threshold = t.get_f64("fk_fault_threshold");
+    c.mode = if t.get_str("mode") == "pd" { ShoulderMode::Pd } else { ShoulderMode::ComputedTorque };
+    c.nominal = model_from_params(t, "nominal")?;
+    Ok(c)
+}
+
+/// Run the node until SIGINT/SIGTERM.
+pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
+    let spec = NodeSpec { default_name: "shoulder_controller", params: param_specs(), check: Some(check) };
+    let mut node = RosNode::start(spec, argv)?;
+    let cfg = node.params.read(config_from)?;
+    let mut controller = ShoulderController::new(cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let rate_hz = node.params.read(|t| t.get_f64("rate_hz"));
+
+    let counters = Arc::new(NodeCounters::default());
+    let state_slot = Arc::new(Latest::<validate::JointArrays<4>>::new());
+    let setpoint_slot = Arc::new(Latest::<Sp>::new());
+
+    let cmd_pub = node.publisher::<JointState>(topics::ACTUATOR_COMMANDS)?;
+    let state_pub = node.publisher::<ShoulderControllerState>(topics::CONTROLLER_STATE)?;
+    let sp_pub = node.publisher::<ShoulderSetpoint>(topics::SETPOINT)?;
+    let own_gid = ros2_client::Gid::from(sp_pub.guid());
+
+    {
+        let (slot, counters) = (state_slot.clone(), counters.clone());
+        let warn = Throttle::new(Duration::from_secs(2));
+        node.spawn_subscription::<JointState, _>(topics::ACTUATOR_STATES, move |m, _| {
+            match validate::joint_state(&m, &SHOULDER_LEGS, Fields::STATE) {
+                Ok(j) => slot.store(j),
+                Err(e) => {
+                    counters.drop_input();
+                    warn.warn(|| format!("dropped actuator state: {e}"));
+                }
+            }
+        })?;
+    }
+    {
+        let (slot, counters) = (setpoint_slot.clone(), counters.clone());
+        let warn = Throttle::new(Duration::from_secs(2));
+        node.spawn_subscription::<ShoulderSetpoint, _>(topics::SETPOINT, move |m, info| {
+            if info.publisher_gid() == own_gid {
+                return; // our own internal trajectory, echoed back
+            }
+            let ok = validate::finite("angles", &m.angles)
+                .and(validate::finite("rates", &m.rates))
+                .and(validate::finite("accelerations", &m.accelerations));
+            match ok {
+                Ok(()) => slot.store(Sp {
+                    angles: Vec3::from(m.angles),
+                    rates: Vec3::from(m.rates),
+                    accelerations: Vec3::from(m.accelerations),
+                }),
+                Err(e) => {
+                    counters.drop_input();
+                    warn.warn(|| format!("dropped setpoint: {e}"));
+                }
+            }
+        })?;
+    }
+
+    let params = node.params.clone();
+    let loop_counters = counters.clone();
+    let shutdown = node.shutdown.clone();
+    // The runner stops on `loop_stop`, which the body sets after it has sent the safe command in reply to
+    // the node's shutdown request: the last command a peer sees from us is the safe one.
+    let loop_stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let loop_stop_w = loop_stop.clone();
+    let status = Arc::new(std::sync::Mutex::new(String::from("starting")));
+    let status_w = status.clone();
+    let handle = spawn_loop(
+        LoopConfig { name: "shoulder_ctl".into(), rate_hz },
+        loop_stop,
+        {
+            let counters = loop_counters;
+            let mut gen = params.generation();
+            let mut enabled = params.read(|t| t.get_bool("enabled"));
+            let mut timeouts = params.read(|t| (t.get_f64("state_timeout"), t.get_f64("setpoint_timeout")));
+            let mut internal_only = params.read(|t| t.get_str("setpoint_source") == "internal");
+            let mut traj = params.read(|t| ShoulderTrajectory {
+                amplitude: t.get_f64("trajectory.amplitude"),
+                frequency: t.get_f64("trajectory.frequency"),
+                ..Default::default()
+            });
+            let mut traj_t = 0.0f64;
+            let mut out = ShoulderOutput::default();
+            let mut was_stale = true;
+            let mut external_seen = false;
+            let mut last_mode = u8::MAX;
+            let names: Vec<String> = SHOULDER_LEGS.iter().map(|s| s.to_string()).collect();
+            move |tick| {
+                // parameters changed? (one atomic load per cycle; the re-read never blocks)
+                let g = params.generation();
+                if g != gen {
+                    if let Some(Ok((cfg, en, to, io, tr))) = params.try_read(|t| {
+                        config_from(t).map(|c| {
+                            (
+                                c,
+                                t.get_bool("enabled"),
+                                (t.get_f64("state_timeout"), t.get_f64("setpoint_timeout")),
+                                t.get_str("setpoint_source") == "internal",
+                                (t.get_f64("trajectory.amplitude"), t.get_f64("trajectory.frequency")),
+                            )
+                        })
+                    }) {
+                        controller.reconfigure(&cfg);
+                        enabled = en;
+                        timeouts = to;
+                        internal_only = io;
+                        traj.amplitude = tr.0;
+                        traj.frequency = tr.1;
+                        gen = g;
+                    }
+                }
+                let now = tick.now;
+                // read
+                let state = state_slot.load();
+                let stale = match &state {
+                    Some(s) => now.saturating_duration_since(s.at) > Duration::from_secs_f64(timeouts.0),
+                    None => true,
+                };
+                if stale && !was_stale {
+                    counters.watchdog_trips.fetch_add(1, Ordering::Relaxed);
+                }
+                was_stale = stale;
+                let ext = if internal_only { None } else { setpoint_slot.load() };
+                external_seen |= ext.is_some();
+                let sp = match ext {
+                    Some(e) if now.saturating_duration_since(e.at) <= Duration::from_secs_f64(timeouts.1) => e.value,
+                    Some(e) => Sp { angles: e.value.angles, rates: Vec3::zeros(), accelerations: Vec3::zeros() },
+                    None => traj.sample(traj_t),
+                };
+                // update
+                let stopping = shutdown.load(Ordering::Relaxed);
+                let mode = if !enabled || stopping {
+                    controller.safe_command(&mut out);
+                    shoulder_mode::DISABLED
+                } else if stale {
+                    controller.safe_command(&mut out);
+                    shoulder_mode::SAFE
+                } else {
+                    let s = state.as_ref().map(|s| s.value).unwrap_or_default();
+                    let meas = ShoulderMeasurement {
+                        lengths: s.position.into(),
+                        rates: s.velocity.into(),
+                        forces: s.effort.into(),
+                    };
+                    match controller.update(&sp, &meas, &mut out) {
+                        Ok(()) => {
+                            if ext.is_none() {
+                                traj_t += tick.dt;
+                            }
+                            if controller.mode() == ShoulderMode::Pd {
+                                shoulder_mode::PD
+                            } else {
+                                shoulder_mode::COMPUTED_TORQUE
+                            }
+                        }
+                        Err(_) => {
+                            controller.safe_command(&mut out);
+                            shoulder_mode::SAFE
+                        }
+                    }
+                };
+                counters.mode.store(mode, Ordering::Relaxed);
+                if mode != last_mode {
+                    if let Ok(mut s) = status_w.try_lock() {
+                        *s = mode_name(mode).to_string();
+                    }
+                    last_mode = mode;
+                }
+                // write
+                let header = Header::now("shoulder_base");
+                let cmd = JointState {
+                    header: header.clone(),
+                    name: names.clone(),
+                    position: vec![],
+                    velocity: vec![],
+                    effort: out.forces.as_slice().to_vec(),
+                };
+                let mut sent = 0;
+                if cmd_pub.publish(cmd).is_ok() {
+                    sent += 1;
+                } else {
+                    counters.publish_failures.fetch_add(1, Ordering::Relaxed);
+                }
+                let measured = state.map(|s| s.value.effort).unwrap_or([0.0; 4]);
+                let cs = ShoulderControllerState {
+                    header: header.clone(),
+                    desired_angles: sp.angles.into(),
+                    desired_rates: sp.rates.into(),
+                    estimated_angles: out.angles.into(),
+                    estimated_rates: out.rates.into(),
+                    tracking_error: out.error.into(),
+                    fk_residual: out.fk_residual,
+                    lvdt_fault: out.lvdt_fault,
+                    commanded_forces: out.forces.into(),
+                    measured_forces: measured,
+                    mode,
+                    mode_name: mode_name(mode).to_string(),
+                    setpoint_source: if ext.is_some() { "external" } else { "internal" }.to_string(),
+                };
+                if state_pub.publish(cs).is_ok() {
+                    sent += 1;
+                } else {
+                    counters.publish_failures.fetch_add(1, Ordering::Relaxed);
+                }
+                if !external_seen {
+                    let m = ShoulderSetpoint {
+                        header,
+                        angles: sp.angles.into(),
+                        rates: sp.rates.into(),
+                        accelerations: sp.accelerations.into(),
+                    };
+                    if sp_pub.publish(m).is_ok() {
+                        sent += 1;
+                    }
+                }
+                counters.published.fetch_add(sent, Ordering::Relaxed);
+                if stopping {
+                    loop_stop_w.store(true, Ordering::SeqCst);
+                }
+            }
+        },
+    )?;
+
+    {
+        let counters = counters.clone();
+        diagnostics::spawn(&mut node, handle.stats.clone(), counters.clone(), move || {
+            let mode = counters.mode.load(Ordering::Relaxed);
+            let level = match mode {
+                shoulder_mode::SAFE => diag_level::WARN,
+                _ => diag_level::OK,
+            };
+            Extra {
+                level,
+                message: status.lock().map(|s| s.clone()).unwrap_or_default(),
+                mode: mode_name(mode).to_string(),
+                values: vec![],
+            }
+        })?;
+    }
+
+    while !node.shutdown.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    handle.join();
+    log::info!("safe command sent, leaving the DDS domain");
+    drop(node);
+    Ok(())
+}
+
+/// Text of a `ShoulderControllerState.mode`.
+pub fn mode_name(mode: u8) -> &'static str {
+    match mode {
+        shoulder_mode::DISABLED => "disabled",
+        shoulder_mode::COMPUTED_TORQUE => "computed_torque",
+        shoulder_mode::PD => "pd",
+        _ => "safe",
+    }
+}
