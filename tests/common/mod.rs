@@ -1,0 +1,132 @@
+//! Helpers for multi-process tests over real DDS on loopback: start our node binaries on a private
+//! `ROS_DOMAIN_ID`, subscribe from the test process with ros2-client, kill everything on drop.
+#![allow(dead_code)]
+
+use continuum_control::bus::msgs::RosMessage;
+use continuum_control::bus::node::qos;
+use ros2_client::{Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU16, Ordering};
+use std::time::{Duration, Instant};
+
+static NEXT: AtomicU16 = AtomicU16::new(0);
+
+/// A domain id private to this test: spread by process id, then by test.
+pub fn private_domain() -> u16 {
+    let base = (std::process::id() % 40) as u16 * 2;
+    140 + (base + NEXT.fetch_add(1, Ordering::SeqCst)) % 90
+}
+
+/// Child processes killed (SIGINT, then SIGKILL) when dropped.
+pub struct Procs {
+    pub children: Vec<(String, Child)>,
+    pub domain: u16,
+}
+
+impl Procs {
+    pub fn new(domain: u16) -> Procs {
+        Procs { children: vec![], domain }
+    }
+    /// Start `bin` (a cargo binary of this package) with `args`.
+    pub fn spawn(&mut self, name: &str, bin: &str, args: &[&str]) {
+        let child = Command::new(bin)
+            .args(args)
+            .env("ROS_DOMAIN_ID", self.domain.to_string())
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {bin}: {e}"));
+        self.children.push((name.to_string(), child));
+    }
+    /// SIGINT one child and wait for it (up to 5 s); returns its exit status code.
+    pub fn interrupt(&mut self, name: &str) -> Option<i32> {
+        let i = self.children.iter().position(|(n, _)| n == name)?;
+        let (_, mut c) = self.children.remove(i);
+        unsafe { libc::kill(c.id() as i32, libc::SIGINT) };
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(5) {
+            if let Ok(Some(st)) = c.try_wait() {
+                return st.code();
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = c.kill();
+        let _ = c.wait();
+        None
+    }
+    /// Panic if a child has exited.
+    pub fn assert_alive(&mut self) {
+        for (n, c) in self.children.iter_mut() {
+            if let Ok(Some(st)) = c.try_wait() {
+                panic!("node {n} exited: {st}");
+            }
+        }
+    }
+}
+
+impl Drop for Procs {
+    fn drop(&mut self) {
+        for (_, c) in self.children.iter_mut() {
+            unsafe { libc::kill(c.id() as i32, libc::SIGINT) };
+        }
+        let t0 = Instant::now();
+        for (_, c) in self.children.iter_mut() {
+            while t0.elapsed() < Duration::from_secs(3) {
+                if let Ok(Some(_)) = c.try_wait() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// A ros2-client node of the test process on `domain`.
+pub fn test_node(domain: u16, name: &str) -> Node {
+    let ctx = Context::with_options(ContextOptions::new().domain_id(domain)).expect("DDS participant");
+    ctx.new_node(NodeName::new("/", name).unwrap(), NodeOptions::new().enable_rosout(false)).expect("node")
+}
+
+/// Subscribe with our QoS.
+pub fn subscribe<M: RosMessage>(node: &mut Node, topic: &str) -> ros2_client::Subscription<M> {
+    let t = node
+        .create_topic(&Name::parse(topic).unwrap(), MessageTypeName::new(M::PACKAGE, M::NAME), &qos())
+        .unwrap();
+    node.create_subscription::<M>(&t, Some(qos())).unwrap()
+}
+
+/// Publish with our QoS.
+pub fn publisher<M: RosMessage>(node: &mut Node, topic: &str) -> ros2_client::Publisher<M> {
+    let t = node
+        .create_topic(&Name::parse(topic).unwrap(), MessageTypeName::new(M::PACKAGE, M::NAME), &qos())
+        .unwrap();
+    node.create_publisher::<M>(&t, Some(qos())).unwrap()
+}
+
+/// Take messages until `f` returns true or `timeout` passes; returns whether `f` succeeded.
+pub fn take_until<M: RosMessage>(
+    sub: &ros2_client::Subscription<M>,
+    timeout: Duration,
+    mut f: impl FnMut(M) -> bool,
+) -> bool {
+    let t0 = Instant::now();
+    while t0.elapsed() < timeout {
+        match sub.take() {
+            Ok(Some((m, _))) => {
+                if f(m) {
+                    return true;
+                }
+            }
+            _ => std::thread::sleep(Duration::from_micros(300)),
+        }
+    }
+    false
+}
+
+/// Path of the repo's config dir.
+pub fn config(file: &str) -> String {
+    format!("{}/config/{file}", env!("CARGO_MANIFEST_DIR"))
+}

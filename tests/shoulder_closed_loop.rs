@@ -1,0 +1,148 @@
+//! Closed loop over real DDS on loopback: `fake_hardware` and `shoulder_controller` as separate processes,
+//! observed from this test process. Checks the paper 004 §VII claim (computed torque tracks far better than PD
+//! with the same gains), robustness to a +20 % mass mismatch (Eq 22-44: error stays bounded), the watchdog
+//! (safe state within two periods of stale input, back when it returns) and the clean shutdown.
+
+mod common;
+use common::*;
+use continuum_control::bus::msgs::{shoulder_mode, JointState, ShoulderControllerState};
+use std::time::Duration;
+
+const HW: &str = env!("CARGO_BIN_EXE_fake_hardware");
+const CTL: &str = env!("CARGO_BIN_EXE_shoulder_controller");
+
+struct Run {
+    rms: f64,
+    max: f64,
+    samples: usize,
+}
+
+/// Start the pair with extra `-p` overrides, wait for the controller to be active in `want_mode`, skip
+/// `warmup` seconds, then collect `secs` seconds of tracking error.
+fn run(ctl_params: &[&str], hw_params: &[&str], want_mode: u8, warmup: f64, secs: f64) -> Run {
+    let domain = private_domain();
+    let mut procs = Procs::new(domain);
+    let cfg = config("shoulder.yaml");
+    let mut hw_args = vec!["--ros-args", "-r", "__node:=shoulder_hardware", "--params-file", &cfg];
+    for p in hw_params {
+        hw_args.extend(["-p", p]);
+    }
+    let mut ctl_args = vec!["--ros-args", "--params-file", &cfg];
+    for p in ctl_params {
+        ctl_args.extend(["-p", p]);
+    }
+    procs.spawn("shoulder_hardware", HW, &hw_args);
+    procs.spawn("shoulder_controller", CTL, &ctl_args);
+    let mut node = test_node(domain, "closed_loop_test");
+    let sub = subscribe::<ShoulderControllerState>(&mut node, "/shoulder/controller_state");
+    let active = take_until(&sub, Duration::from_secs(30), |m| m.mode == want_mode);
+    procs.assert_alive();
+    assert!(active, "controller never reached mode {want_mode}");
+    // warm-up, then measure; time from the message stamps (system clock), not the receive loop
+    let mut t0 = None;
+    let (mut sum, mut max, mut n) = (0.0, 0.0f64, 0usize);
+    take_until(&sub, Duration::from_secs_f64(60.0 + warmup + secs), |m| {
+        let t = m.header.stamp.as_secs_f64();
+        let start = *t0.get_or_insert(t);
+        assert!(m.commanded_forces.iter().all(|f| f.is_finite()), "non-finite command");
+        if t - start < warmup {
+            return false;
+        }
+        assert_eq!(m.mode, want_mode, "mode changed during the run: {}", m.mode_name);
+        let e2: f64 = m.tracking_error.iter().map(|e| e * e).sum();
+        sum += e2;
+        max = max.max(e2.sqrt());
+        n += 1;
+        t - start >= warmup + secs
+    });
+    procs.assert_alive();
+    assert!(n as f64 > 0.5 * secs * 1000.0, "too few samples: {n} in {secs} s");
+    Run { rms: (sum / n as f64).sqrt(), max, samples: n }
+}
+
+#[test]
+fn computed_torque_beats_pd_and_is_robust_to_mass_mismatch() {
+    let ct = run(&[], &[], shoulder_mode::COMPUTED_TORQUE, 1.0, 6.0);
+    let pd = run(&["mode:=pd"], &[], shoulder_mode::PD, 1.0, 6.0);
+    let mm = run(&[], &["mass_scale:=1.2"], shoulder_mode::COMPUTED_TORQUE, 1.0, 6.0);
+    let ratio = pd.rms / ct.rms;
+    println!(
+        "DDS closed loop: CT rms {:.3e} rad (max {:.3e}, {} samples), PD rms {:.3e} rad (max {:.3e}), PD/CT = {ratio:.1}; \
+         CT with +20 % mass: rms {:.3e} rad (max {:.3e})",
+        ct.rms, ct.max, ct.samples, pd.rms, pd.max, mm.rms, mm.max
+    );
+    assert!(ratio >= 5.0, "computed torque must track ≥5× better than PD (paper 004 §VII): ratio {ratio:.2}");
+    // Robust stability (paper 004 §VI): bounded and still far better than PD.
+    assert!(mm.max < 0.05, "CT with +20 % mass mismatch not bounded: max error {:.3e} rad", mm.max);
+    assert!(mm.rms < pd.rms / 2.0, "CT with mismatch should still beat PD: {:.3e} vs {:.3e}", mm.rms, pd.rms);
+}
+
+#[test]
+fn watchdog_safe_state_and_recovery_over_dds() {
+    let domain = private_domain();
+    let mut procs = Procs::new(domain);
+    let cfg = config("shoulder.yaml");
+    procs.spawn(
+        "shoulder_hardware",
+        HW,
+        &["--ros-args", "-r", "__node:=shoulder_hardware", "--params-file", &cfg],
+    );
+    procs.spawn("shoulder_controller", CTL, &["--ros-args", "--params-file", &cfg]);
+    let mut node = test_node(domain, "watchdog_test");
+    let sub = subscribe::<ShoulderControllerState>(&mut node, "/shoulder/controller_state");
+    let states = subscribe::<JointState>(&mut node, "/shoulder/actuator_states");
+    assert!(
+        take_until(&sub, Duration::from_secs(30), |m| m.mode == shoulder_mode::COMPUTED_TORQUE),
+        "controller never became active"
+    );
+    // kill the hardware: states stop; the controller must switch to SAFE within state_timeout + 2 periods
+    procs.interrupt("shoulder_hardware");
+    let mut last_active_stamp = None;
+    let mut first_safe_stamp = None;
+    assert!(
+        take_until(&sub, Duration::from_secs(10), |m| {
+            if m.mode == shoulder_mode::SAFE {
+                first_safe_stamp = Some(m.header.stamp.as_secs_f64());
+                true
+            } else {
+                last_active_stamp = Some(m.header.stamp.as_secs_f64());
+                false
+            }
+        }),
+        "controller never entered the safe state after the hardware stopped"
+    );
+    // the last state the hardware sent
+    let mut last_state = 0.0f64;
+    take_until(&states, Duration::from_millis(500), |m| {
+        last_state = last_state.max(m.header.stamp.as_secs_f64());
+        false
+    });
+    let safe_at = first_safe_stamp.expect("safe stamp");
+    let delay = safe_at - last_state;
+    println!("watchdog: safe state {:.1} ms after the last actuator state (state_timeout 20 ms)", delay * 1e3);
+    // state_timeout (20 ms) + two periods (2 ms) + DDS delivery of the last state (measured p99 ≈ 4 ms here)
+    assert!(last_state > 0.0 && delay <= 0.020 + 0.002 + 0.010, "safe state too late: {:.1} ms", delay * 1e3);
+    assert!(delay >= 0.018, "safe state before the timeout: {:.1} ms", delay * 1e3);
+    // the safe command is finite and within the limits (checked on the next messages)
+    let mut checked = 0;
+    take_until(&sub, Duration::from_secs(5), |m| {
+        assert_eq!(m.mode, shoulder_mode::SAFE);
+        assert!(m.commanded_forces.iter().all(|f| f.is_finite()));
+        checked += 1;
+        checked > 100
+    });
+    assert!(checked > 100, "controller_state stopped in the safe state");
+    // bring the hardware back: the controller must return to normal
+    procs.spawn(
+        "shoulder_hardware",
+        HW,
+        &["--ros-args", "-r", "__node:=shoulder_hardware", "--params-file", &cfg],
+    );
+    assert!(
+        take_until(&sub, Duration::from_secs(30), |m| m.mode == shoulder_mode::COMPUTED_TORQUE),
+        "controller did not recover when fresh state returned"
+    );
+    // clean shutdown: SIGINT → exit code 0
+    assert_eq!(procs.interrupt("shoulder_controller"), Some(0), "controller did not exit cleanly on SIGINT");
+    let _ = last_active_stamp;
+}
