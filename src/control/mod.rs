@@ -1,3 +1,4 @@
 //! Controllers as plain structs: `new(config)` → `update(t, dt, &input, &mut output)`. No I/O.
 
+pub mod guard;
 pub mod shoulder;

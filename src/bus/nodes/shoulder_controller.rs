@@ -18,6 +18,7 @@ use crate::bus::nodes::{shoulder_topics as topics, SHOULDER_LEGS};
 use crate::bus::params::{ParamError, ParamSpec, ParamTable};
 use crate::bus::rt::{spawn_loop, Latest, LoopConfig};
 use crate::bus::validate::{self, Fields};
+use crate::control::guard::{Guard, GuardMode};
 use crate::control::shoulder::{
     ShoulderController, ShoulderControllerConfig, ShoulderMeasurement, ShoulderMode, ShoulderOutput,
     ShoulderSetpoint as Sp, ShoulderTrajectory,
@@ -150,7 +151,9 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             });
             let mut traj_t = 0.0f64;
             let mut out = ShoulderOutput::default();
-            let mut was_stale = true;
+            let mut guard = Guard::new(Duration::from_secs_f64(timeouts.0));
+            let mut safe = ShoulderOutput::default();
+            let mut limits = params.read(|t| (t.get_f64("force_min"), t.get_f64("force_max")));
             let mut external_seen = false;
             let mut last_mode = u8::MAX;
             let names: Vec<String> = SHOULDER_LEGS.iter().map(|s| s.to_string()).collect();
@@ -169,6 +172,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                             )
                         })
                     }) {
+                        limits = (cfg.force_min, cfg.force_max);
                         controller.reconfigure(&cfg);
                         enabled = en;
                         timeouts = to;
@@ -181,14 +185,10 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                 let now = tick.now;
                 // read
                 let state = state_slot.load();
-                let stale = match &state {
-                    Some(s) => now.saturating_duration_since(s.at) > Duration::from_secs_f64(timeouts.0),
-                    None => true,
-                };
-                if stale && !was_stale {
-                    counters.watchdog_trips.fetch_add(1, Ordering::Relaxed);
-                }
-                was_stale = stale;
+                let stopping = shutdown.load(Ordering::Relaxed);
+                guard.set_timeout(Duration::from_secs_f64(timeouts.0));
+                let gm = guard.check(now, state.as_ref().map(|s| s.at), enabled && !stopping);
+                counters.watchdog_trips.store(guard.trips(), Ordering::Relaxed);
                 let ext = if internal_only { None } else { setpoint_slot.load() };
                 external_seen |= ext.is_some();
                 let sp = match ext {
@@ -197,11 +197,10 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                     None => traj.sample(traj_t),
                 };
                 // update
-                let stopping = shutdown.load(Ordering::Relaxed);
-                let mode = if !enabled || stopping {
+                let mode = if gm == GuardMode::Disabled {
                     controller.safe_command(&mut out);
                     shoulder_mode::DISABLED
-                } else if stale {
+                } else if gm == GuardMode::Stale {
                     controller.safe_command(&mut out);
                     shoulder_mode::SAFE
                 } else {
@@ -228,6 +227,9 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                         }
                     }
                 };
+                // last check before the write: non-finite → safe command; saturate to the limits
+                controller.safe_command(&mut safe);
+                guard.finalize(&mut out.forces, &safe.forces, limits.0, limits.1);
                 counters.mode.store(mode, Ordering::Relaxed);
                 if mode != last_mode {
                     if let Ok(mut s) = status_w.try_lock() {
