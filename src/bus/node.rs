@@ -101,9 +101,9 @@ impl RosNode {
         let ns = args.namespace.clone().unwrap_or_else(|| "/".to_string());
         let fqn = if ns == "/" { format!("/{name}") } else { format!("{ns}/{name}") };
 
-        let mut table = ParamTable::new(spec.params);
+        let mut table = ParamTable::new(spec.params).map_err(|e| anyhow!("node {fqn}: {e}"))?;
         if let Some(check) = spec.check {
-            table = table.with_check(check);
+            table = table.with_check(check).map_err(|e| anyhow!("node {fqn}: {e}"))?;
         }
         table
             .apply_startup(&args.params_files, &args.params, &fqn)
@@ -123,15 +123,16 @@ impl RosNode {
 
         let shared = Arc::new(SharedParams { table: Mutex::new(table), generation: AtomicU64::new(0) });
         let mut options = NodeOptions::new().enable_rosout(true).start_parameter_services(true);
-        for (pname, value) in shared.read(|t| t.iter().map(|(n, v)| (n.to_string(), v.clone())).collect::<Vec<_>>())
+        for (pname, value) in
+            shared.read(|t| t.iter().map(|(s, v)| (s.name.clone(), v.clone())).collect::<Vec<_>>())
         {
             options = options.declare_parameter(&pname, value.into());
         }
         let v = shared.clone();
         let a = shared.clone();
         options = options
-            .parameter_validator(Box::new(move |n, val| v.check(n, ParamValue::from(val.clone()))))
-            .parameter_set_action(Box::new(move |n, val| a.set(n, ParamValue::from(val.clone()))));
+            .parameter_validator(Box::new(move |n, val| v.check(n, to_param(n, val)?)))
+            .parameter_set_action(Box::new(move |n, val| a.set(n, to_param(n, val)?)));
 
         let node_name = NodeName::new(&ns, &name).map_err(|e| anyhow!("node name {ns}/{name}: {e:?}"))?;
         let mut node = context.new_node(node_name, options).map_err(|e| anyhow!("cannot create node {fqn}: {e}"))?;
@@ -173,12 +174,12 @@ impl RosNode {
     }
 
     /// Resolve a topic name: remaps, then the node namespace for relative names.
-    pub fn topic_name(&self, topic: &str) -> String {
-        self.args.resolve_topic(topic)
+    pub fn topic_name(&self, topic: &str) -> anyhow::Result<String> {
+        self.args.resolve_topic(topic).map_err(|e| anyhow!("topic {topic}: {e}"))
     }
 
     fn topic<M: RosMessage>(&self, topic: &str) -> anyhow::Result<ros2_client::Topic> {
-        let full = self.topic_name(topic);
+        let full = self.topic_name(topic)?;
         let name = Name::parse(&full).map_err(|e| anyhow!("topic name {full}: {e:?}"))?;
         self.node
             .create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), &qos())
@@ -206,7 +207,7 @@ impl RosNode {
     {
         use futures::StreamExt;
         let sub = self.subscription::<M>(topic)?;
-        let topic = self.topic_name(topic);
+        let topic = self.topic_name(topic)?;
         let shutdown = self.shutdown.clone();
         self.runtime.spawn(async move {
             let stream = sub.async_stream();
@@ -223,6 +224,10 @@ impl RosNode {
         });
         Ok(())
     }
+}
+
+fn to_param(name: &str, v: &ros2_client::ParameterValue) -> Result<ParamValue, String> {
+    ParamValue::try_from(v.clone()).map_err(|_| format!("parameter `{name}` cannot be unset (NOT_SET)"))
 }
 
 /// A throttled warning: at most one line per `every`, with the number of suppressed repeats.

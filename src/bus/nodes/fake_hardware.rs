@@ -38,11 +38,11 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::double("lvdt_noise", d.lvdt_noise, 0.0..=1e-2, "LVDT noise standard deviation, m").read_only(),
         ParamSpec::double("substep", d.substep, 1e-6..=1e-2, "integration step inside each period, s").read_only(),
         ParamSpec::int("seed", d.seed as i64, 0..=i64::MAX, "noise seed").read_only(),
-        ParamSpec::double_array("initial_angles", &[0.0; 3], Some(3), -0.5..=0.5, "initial platform angles, rad")
+        ParamSpec::double_array("initial_angles", vec![0.0; 3], Some(3), -0.5..=0.5, "initial platform angles, rad")
             .read_only(),
         ParamSpec::double("command_timeout", 0.05, 0.001..=10.0, "age of a command after which zero force is applied, s"),
         ParamSpec::bool("simulate_disconnect", false, "stop publishing actuator states (fault injection)"),
-        ParamSpec::double_array("lvdt_offset", &[0.0; 4], Some(4), -0.1..=0.1, "per-leg LVDT offset, m (fault injection)"),
+        ParamSpec::double_array("lvdt_offset", vec![0.0; 4], Some(4), -0.1..=0.1, "per-leg LVDT offset, m (fault injection)"),
     ];
     p.extend(model_params("plant"));
     p
@@ -50,15 +50,15 @@ pub fn param_specs() -> Vec<ParamSpec> {
 
 fn plant_config(t: &ParamTable) -> anyhow::Result<ShoulderPlantConfig> {
     let model = model_from_params(t, "plant")?;
-    let scale = t.get_f64("mass_scale");
-    let a = t.get_f64_array("initial_angles");
+    let scale = t.get_f64("mass_scale")?;
+    let a = t.get_f64_array("initial_angles")?;
     Ok(ShoulderPlantConfig {
         model: crate::model::shoulder::ShoulderModel { inertia: model.inertia.scaled(scale), ..model },
-        force_lag: t.get_f64("force_lag"),
-        damping: t.get_f64("damping"),
-        lvdt_noise: t.get_f64("lvdt_noise"),
-        substep: t.get_f64("substep"),
-        seed: t.get_i64("seed") as u64,
+        force_lag: t.get_f64("force_lag")?,
+        damping: t.get_f64("damping")?,
+        lvdt_noise: t.get_f64("lvdt_noise")?,
+        substep: t.get_f64("substep")?,
+        seed: t.get_i64("seed")? as u64,
         initial_angles: Vec3::new(a[0], a[1], a[2]),
         ..ShoulderPlantConfig::default()
     })
@@ -70,7 +70,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     let mut node = RosNode::start(spec, argv)?;
     let cfg = node.params.read(plant_config)?;
     let mut plant = ShoulderPlant::new(cfg).map_err(|e| anyhow::anyhow!("plant: {e}"))?;
-    let rate_hz = node.params.read(|t| t.get_f64("rate_hz"));
+    let rate_hz = node.params.read(|t| t.get_f64("rate_hz"))?;
     let counters = Arc::new(NodeCounters::default());
     let cmd_slot = Arc::new(Latest::<validate::JointArrays<4>>::new());
     let state_pub = node.publisher::<JointState>(topics::ACTUATOR_STATES)?;
@@ -99,12 +99,14 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         move |tick| {
             let g = params.generation();
             if g != gen {
-                if let Some((to, dc, off)) = params.try_read(|t| {
-                    (t.get_f64("command_timeout"), t.get_bool("simulate_disconnect"), t.get_f64_array("lvdt_offset"))
-                }) {
+                let read = |t: &ParamTable| -> Result<(f64, bool, Vec4), crate::bus::params::ParamError> {
+                    let o = t.get_f64_array("lvdt_offset")?;
+                    Ok((t.get_f64("command_timeout")?, t.get_bool("simulate_disconnect")?, Vec4::new(o[0], o[1], o[2], o[3])))
+                };
+                if let Some(Ok((to, dc, off))) = params.try_read(read) {
                     timeout = Duration::from_secs_f64(to);
                     disconnect = dc;
-                    offset = Vec4::new(off[0], off[1], off[2], off[3]);
+                    offset = off;
                     gen = g;
                 }
             }

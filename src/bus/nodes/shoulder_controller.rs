@@ -3,12 +3,17 @@
 //!
 //! - subscribes `shoulder/actuator_states` (JointState leg1..leg4: lengths m, rates m/s, forces N) and
 //!   `shoulder/setpoint` (ShoulderSetpoint from another node: once one arrives the controller follows it, and
-//!   holds its last value if it goes stale);
+//!   holds its last angles if it goes stale for `setpoint_timeout`);
 //! - publishes `shoulder/actuator_commands` (JointState, effort = leg forces N), `shoulder/controller_state`,
 //!   and — while no outside setpoint has been received — its internal trajectory on `shoulder/setpoint`;
-//! - safety in one place: invalid inputs are dropped and counted; a state older than `state_timeout` switches
-//!   the command to the controller's safe command within two periods (watchdog trip), back when fresh state
-//!   returns; `enabled = false` sends the safe command; every command is saturated to the force limits.
+//! - safety through [`Guard`]: invalid inputs are dropped and counted; a state older than `state_timeout`
+//!   switches the command to the controller's safe command on the first cycle after the timeout (watchdog trip),
+//!   back when fresh state returns; `enabled = false` sends the safe command; every command is checked for
+//!   finiteness and saturated to the force limits right before it is written; on SIGINT/SIGTERM the last command
+//!   written is the safe one.
+//!
+//! The internal trajectory's clock only advances while the controller is active, so a run that starts in the
+//! safe state (hardware not up yet) still starts the trajectory from rest.
 
 use crate::bus::diagnostics::{self, Extra, NodeCounters};
 use crate::bus::msgs::{diag_level, shoulder_mode, Header, JointState, ShoulderControllerState, ShoulderSetpoint};
@@ -21,10 +26,10 @@ use crate::bus::validate::{self, Fields};
 use crate::control::guard::{Guard, GuardMode};
 use crate::control::shoulder::{
     ShoulderController, ShoulderControllerConfig, ShoulderMeasurement, ShoulderMode, ShoulderOutput,
-    ShoulderSetpoint as Sp, ShoulderTrajectory,
+    ShoulderSetpoint as Sp,
 };
-use crate::math::Vec3;
-use std::sync::atomic::Ordering;
+use crate::math::{Vec3, Vec4};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -35,50 +40,81 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::double("rate_hz", 1000.0, 1.0..=10000.0, "control rate, Hz").read_only(),
         ParamSpec::bool("enabled", true, "false = send the safe command"),
         ParamSpec::string("mode", "computed_torque", &["computed_torque", "pd"], "control law"),
-        ParamSpec::double("kp", d.kp, 0.0..=1e7, "position gain kp of M0·Kp = kp·I (paper 004 Eq 42), N·m/rad"),
-        ParamSpec::double("kv", d.kv, 0.0..=1e6, "velocity gain kv of M0·Kv = kv·I (paper 004 Eq 42), N·m·s/rad"),
-        ParamSpec::double("preload", d.preload, 0.0..=1e5, "null-space leg preload, N (keeps every leg loaded)"),
-        ParamSpec::double("force_min", d.force_min, -1e6..=1e6, "leg force lower limit, N"),
+        ParamSpec::double("kp", d.kp, 0.0..=1e6, "position gain kp of M0·Kp = kp·I (paper 004 Eq 42), N·m/rad"),
+        ParamSpec::double("kv", d.kv, 0.0..=1e5, "velocity gain kv of M0·Kv = kv·I (paper 004 Eq 42), N·m·s/rad"),
+        ParamSpec::double("preload", d.preload[0], 0.0..=1e5, "null-space preload per leg, N (keeps the legs loaded)"),
+        ParamSpec::double("force_min", d.force_min, -1e6..=1e6, "leg force lower limit, N (negative = pull)"),
         ParamSpec::double("force_max", d.force_max, -1e6..=1e6, "leg force upper limit, N"),
         ParamSpec::double("fk_fault_threshold", d.fk_fault_threshold, 0.0..=0.1, "FK residual flagging an LVDT fault, m"),
         ParamSpec::double("state_timeout", 0.02, 0.001..=1.0, "age of actuator states that trips the watchdog, s"),
         ParamSpec::double("setpoint_timeout", 0.1, 0.001..=10.0, "age of an outside setpoint after which it is held, s"),
-        ParamSpec::string("setpoint_source", "auto", &["auto", "internal"], "auto: follow an outside setpoint when one appears"),
-        ParamSpec::double("trajectory.amplitude", ShoulderTrajectory::default().amplitude, 0.0..=0.5, "internal trajectory amplitude, rad"),
-        ParamSpec::double("trajectory.frequency", ShoulderTrajectory::default().frequency, 0.0..=5.0, "internal trajectory base frequency, Hz"),
+        ParamSpec::string(
+            "setpoint_source",
+            "auto",
+            &["auto", "internal"],
+            "auto: follow an outside setpoint when one appears; internal: ignore outside setpoints",
+        ),
+        ParamSpec::double(
+            "trajectory.time_scale",
+            1.0,
+            0.0..=2.0,
+            "speed of the internal trajectory (1 = default multi-sine; accelerations scale with its square)",
+        ),
     ];
     p.extend(model_params("nominal"));
     p
 }
 
 fn check(t: &ParamTable) -> Result<(), ParamError> {
-    let (lo, hi) = (t.get_f64("force_min"), t.get_f64("force_max"));
+    let (lo, hi) = (t.get_f64("force_min")?, t.get_f64("force_max")?);
     if lo >= hi {
-        return Err(ParamError::Check(format!("force_min ({lo}) must be below force_max ({hi})")));
+        return Err(ParamError::Check {
+            reason: format!("force_min ({lo} N) must be below force_max ({hi} N)"),
+        });
     }
     Ok(())
 }
 
-fn config_from(t: &ParamTable) -> anyhow::Result<ShoulderControllerConfig> {
-    let mut c = ShoulderControllerConfig::default();
-    c.kp = t.get_f64("kp");
-    c.kv = t.get_f64("kv");
-    c.preload = t.get_f64("preload");
-    c.force_min = t.get_f64("force_min");
-    c.force_max = t.get_f64("force_max");
-    c.fk_fault_threshold = t.get_f64("fk_fault_threshold");
-    c.mode = if t.get_str("mode") == "pd" { ShoulderMode::Pd } else { ShoulderMode::ComputedTorque };
+/// Everything the loop reads from the parameters, re-read when a set is accepted.
+#[derive(Clone, Copy)]
+struct LoopParams {
+    cfg: ShoulderControllerConfig,
+    enabled: bool,
+    state_timeout: Duration,
+    setpoint_timeout: Duration,
+    internal_only: bool,
+    time_scale: f64,
+}
+
+fn loop_params(t: &ParamTable) -> anyhow::Result<LoopParams> {
+    let mut c = ShoulderControllerConfig {
+        kp: t.get_f64("kp")?,
+        kv: t.get_f64("kv")?,
+        preload: Vec4::repeat(t.get_f64("preload")?),
+        force_min: t.get_f64("force_min")?,
+        force_max: t.get_f64("force_max")?,
+        fk_fault_threshold: t.get_f64("fk_fault_threshold")?,
+        mode: if t.get_str("mode")? == "pd" { ShoulderMode::Pd } else { ShoulderMode::ComputedTorque },
+        ..ShoulderControllerConfig::default()
+    };
     c.nominal = model_from_params(t, "nominal")?;
-    Ok(c)
+    Ok(LoopParams {
+        cfg: c,
+        enabled: t.get_bool("enabled")?,
+        state_timeout: Duration::from_secs_f64(t.get_f64("state_timeout")?),
+        setpoint_timeout: Duration::from_secs_f64(t.get_f64("setpoint_timeout")?),
+        internal_only: t.get_str("setpoint_source")? == "internal",
+        time_scale: t.get_f64("trajectory.time_scale")?,
+    })
 }
 
 /// Run the node until SIGINT/SIGTERM.
 pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     let spec = NodeSpec { default_name: "shoulder_controller", params: param_specs(), check: Some(check) };
     let mut node = RosNode::start(spec, argv)?;
-    let cfg = node.params.read(config_from)?;
-    let mut controller = ShoulderController::new(cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let rate_hz = node.params.read(|t| t.get_f64("rate_hz"));
+    let mut lp = node.params.read(loop_params)?;
+    let mut controller = ShoulderController::new(lp.cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let rate_hz = node.params.read(|t| t.get_f64("rate_hz"))?;
 
     let counters = Arc::new(NodeCounters::default());
     let state_slot = Arc::new(Latest::<validate::JointArrays<4>>::new());
@@ -127,182 +163,153 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     }
 
     let params = node.params.clone();
-    let loop_counters = counters.clone();
     let shutdown = node.shutdown.clone();
-    // The runner stops on `loop_stop`, which the body sets after it has sent the safe command in reply to
+    // The runner stops on `loop_stop`, which the body sets after it has written the safe command in reply to
     // the node's shutdown request: the last command a peer sees from us is the safe one.
-    let loop_stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let loop_stop = Arc::new(AtomicBool::new(false));
     let loop_stop_w = loop_stop.clone();
-    let status = Arc::new(std::sync::Mutex::new(String::from("starting")));
-    let status_w = status.clone();
-    let handle = spawn_loop(
-        LoopConfig { name: "shoulder_ctl".into(), rate_hz },
-        loop_stop,
-        {
-            let counters = loop_counters;
-            let mut gen = params.generation();
-            let mut enabled = params.read(|t| t.get_bool("enabled"));
-            let mut timeouts = params.read(|t| (t.get_f64("state_timeout"), t.get_f64("setpoint_timeout")));
-            let mut internal_only = params.read(|t| t.get_str("setpoint_source") == "internal");
-            let mut traj = params.read(|t| ShoulderTrajectory {
-                amplitude: t.get_f64("trajectory.amplitude"),
-                frequency: t.get_f64("trajectory.frequency"),
-                ..Default::default()
-            });
-            let mut traj_t = 0.0f64;
-            let mut out = ShoulderOutput::default();
-            let mut guard = Guard::new(Duration::from_secs_f64(timeouts.0));
-            let mut safe = ShoulderOutput::default();
-            let mut limits = params.read(|t| (t.get_f64("force_min"), t.get_f64("force_max")));
-            let mut external_seen = false;
-            let mut last_mode = u8::MAX;
-            let names: Vec<String> = SHOULDER_LEGS.iter().map(|s| s.to_string()).collect();
-            move |tick| {
-                // parameters changed? (one atomic load per cycle; the re-read never blocks)
-                let g = params.generation();
-                if g != gen {
-                    if let Some(Ok((cfg, en, to, io, tr))) = params.try_read(|t| {
-                        config_from(t).map(|c| {
-                            (
-                                c,
-                                t.get_bool("enabled"),
-                                (t.get_f64("state_timeout"), t.get_f64("setpoint_timeout")),
-                                t.get_str("setpoint_source") == "internal",
-                                (t.get_f64("trajectory.amplitude"), t.get_f64("trajectory.frequency")),
-                            )
-                        })
-                    }) {
-                        limits = (cfg.force_min, cfg.force_max);
-                        controller.reconfigure(&cfg);
-                        enabled = en;
-                        timeouts = to;
-                        internal_only = io;
-                        traj.amplitude = tr.0;
-                        traj.frequency = tr.1;
-                        gen = g;
-                    }
+    let loop_counters = counters.clone();
+    let mut gen = params.generation();
+    let mut guard = Guard::new(lp.state_timeout);
+    let mut out = ShoulderOutput::default();
+    let mut safe = ShoulderOutput::default();
+    let mut traj_t = 0.0f64;
+    let mut external_seen = false;
+    let names: Vec<String> = SHOULDER_LEGS.iter().map(|s| s.to_string()).collect();
+    let body = move |tick: &crate::bus::rt::Tick| {
+        let counters = &loop_counters;
+        // parameters changed? one atomic load per cycle; the re-read never blocks the loop
+        let g = params.generation();
+        if g != gen {
+            if let Some(Ok(p)) = params.try_read(loop_params) {
+                // keep the state estimate (FK warm start) across a reconfiguration
+                if let Ok(mut c) = ShoulderController::new(p.cfg) {
+                    c.reset(controller.estimate());
+                    controller = c;
                 }
-                let now = tick.now;
-                // read
-                let state = state_slot.load();
-                let stopping = shutdown.load(Ordering::Relaxed);
-                guard.set_timeout(Duration::from_secs_f64(timeouts.0));
-                let gm = guard.check(now, state.as_ref().map(|s| s.at), enabled && !stopping);
-                counters.watchdog_trips.store(guard.trips(), Ordering::Relaxed);
-                let ext = if internal_only { None } else { setpoint_slot.load() };
-                external_seen |= ext.is_some();
-                let sp = match ext {
-                    Some(e) if now.saturating_duration_since(e.at) <= Duration::from_secs_f64(timeouts.1) => e.value,
-                    Some(e) => Sp { angles: e.value.angles, rates: Vec3::zeros(), accelerations: Vec3::zeros() },
-                    None => traj.sample(traj_t),
+                guard.set_timeout(p.state_timeout);
+                lp = p;
+                gen = g;
+            }
+        }
+        let now = tick.now;
+        let stopping = shutdown.load(Ordering::Relaxed);
+        // read
+        let state = state_slot.load();
+        let gm = guard.check(now, state.as_ref().map(|s| s.at), lp.enabled && !stopping);
+        let ext = if lp.internal_only { None } else { setpoint_slot.load() };
+        external_seen |= ext.is_some();
+        let sp = match ext {
+            Some(e) if now.saturating_duration_since(e.at) <= lp.setpoint_timeout => e.value,
+            Some(e) => Sp { angles: e.value.angles, rates: Vec3::zeros(), accelerations: Vec3::zeros() },
+            None => {
+                let s = controller.config().trajectory.setpoint(traj_t * lp.time_scale);
+                let k = lp.time_scale;
+                Sp { angles: s.angles, rates: s.rates * k, accelerations: s.accelerations * (k * k) }
+            }
+        };
+        // update
+        let mode = match (gm, state) {
+            (GuardMode::Active, Some(s)) => {
+                let meas = ShoulderMeasurement {
+                    lengths: s.value.position.into(),
+                    rates: s.value.velocity.into(),
+                    forces: s.value.effort.into(),
                 };
-                // update
-                let mode = if gm == GuardMode::Disabled {
-                    controller.safe_command(&mut out);
-                    shoulder_mode::DISABLED
-                } else if gm == GuardMode::Stale {
-                    controller.safe_command(&mut out);
-                    shoulder_mode::SAFE
-                } else {
-                    let s = state.as_ref().map(|s| s.value).unwrap_or_default();
-                    let meas = ShoulderMeasurement {
-                        lengths: s.position.into(),
-                        rates: s.velocity.into(),
-                        forces: s.effort.into(),
-                    };
-                    match controller.update(&sp, &meas, &mut out) {
-                        Ok(()) => {
-                            if ext.is_none() {
-                                traj_t += tick.dt;
-                            }
-                            if controller.mode() == ShoulderMode::Pd {
-                                shoulder_mode::PD
-                            } else {
-                                shoulder_mode::COMPUTED_TORQUE
-                            }
+                match controller.update(&sp, &meas, &mut out) {
+                    Ok(()) => {
+                        if ext.is_none() {
+                            traj_t += tick.dt;
                         }
-                        Err(_) => {
-                            controller.safe_command(&mut out);
-                            shoulder_mode::SAFE
+                        if lp.cfg.mode == ShoulderMode::Pd {
+                            shoulder_mode::PD
+                        } else {
+                            shoulder_mode::COMPUTED_TORQUE
                         }
                     }
-                };
-                // last check before the write: non-finite → safe command; saturate to the limits
-                controller.safe_command(&mut safe);
-                guard.finalize(&mut out.forces, &safe.forces, limits.0, limits.1);
-                counters.mode.store(mode, Ordering::Relaxed);
-                if mode != last_mode {
-                    if let Ok(mut s) = status_w.try_lock() {
-                        *s = mode_name(mode).to_string();
-                    }
-                    last_mode = mode;
-                }
-                // write
-                let header = Header::now("shoulder_base");
-                let cmd = JointState {
-                    header: header.clone(),
-                    name: names.clone(),
-                    position: vec![],
-                    velocity: vec![],
-                    effort: out.forces.as_slice().to_vec(),
-                };
-                let mut sent = 0;
-                if cmd_pub.publish(cmd).is_ok() {
-                    sent += 1;
-                } else {
-                    counters.publish_failures.fetch_add(1, Ordering::Relaxed);
-                }
-                let measured = state.map(|s| s.value.effort).unwrap_or([0.0; 4]);
-                let cs = ShoulderControllerState {
-                    header: header.clone(),
-                    desired_angles: sp.angles.into(),
-                    desired_rates: sp.rates.into(),
-                    estimated_angles: out.angles.into(),
-                    estimated_rates: out.rates.into(),
-                    tracking_error: out.error.into(),
-                    fk_residual: out.fk_residual,
-                    lvdt_fault: out.lvdt_fault,
-                    commanded_forces: out.forces.into(),
-                    measured_forces: measured,
-                    mode,
-                    mode_name: mode_name(mode).to_string(),
-                    setpoint_source: if ext.is_some() { "external" } else { "internal" }.to_string(),
-                };
-                if state_pub.publish(cs).is_ok() {
-                    sent += 1;
-                } else {
-                    counters.publish_failures.fetch_add(1, Ordering::Relaxed);
-                }
-                if !external_seen {
-                    let m = ShoulderSetpoint {
-                        header,
-                        angles: sp.angles.into(),
-                        rates: sp.rates.into(),
-                        accelerations: sp.accelerations.into(),
-                    };
-                    if sp_pub.publish(m).is_ok() {
-                        sent += 1;
-                    }
-                }
-                counters.published.fetch_add(sent, Ordering::Relaxed);
-                if stopping {
-                    loop_stop_w.store(true, Ordering::SeqCst);
+                    Err(_) => shoulder_mode::SAFE, // `out` already holds the safe command
                 }
             }
-        },
-    )?;
+            (GuardMode::Disabled, _) => {
+                controller.safe_command(&mut out);
+                shoulder_mode::DISABLED
+            }
+            _ => {
+                controller.safe_command(&mut out);
+                shoulder_mode::SAFE
+            }
+        };
+        // the last check before the write: non-finite → safe command; saturate to the limits
+        controller.safe_command(&mut safe);
+        guard.finalize(&mut out.forces, &safe.forces, lp.cfg.force_min, lp.cfg.force_max);
+        counters.mode.store(mode, Ordering::Relaxed);
+        counters.watchdog_trips.store(guard.trips(), Ordering::Relaxed);
+        // write
+        let header = Header::now("shoulder_base");
+        let cmd = JointState {
+            header: header.clone(),
+            name: names.clone(),
+            position: vec![],
+            velocity: vec![],
+            effort: out.forces.as_slice().to_vec(),
+        };
+        let mut sent = 0;
+        match cmd_pub.publish(cmd) {
+            Ok(()) => sent += 1,
+            Err(_) => {
+                counters.publish_failures.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+        let cs = ShoulderControllerState {
+            header: header.clone(),
+            desired_angles: sp.angles.into(),
+            desired_rates: sp.rates.into(),
+            estimated_angles: out.angles.into(),
+            estimated_rates: out.rates.into(),
+            tracking_error: out.error.into(),
+            fk_residual: out.fk_residual,
+            lvdt_fault: out.lvdt_fault,
+            commanded_forces: out.forces.into(),
+            measured_forces: state.map(|s| s.value.effort).unwrap_or([0.0; 4]),
+            mode,
+            mode_name: mode_name(mode).to_string(),
+            setpoint_source: if ext.is_some() { "external" } else { "internal" }.to_string(),
+        };
+        match state_pub.publish(cs) {
+            Ok(()) => sent += 1,
+            Err(_) => {
+                counters.publish_failures.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+        if !external_seen {
+            let m = ShoulderSetpoint {
+                header,
+                angles: sp.angles.into(),
+                rates: sp.rates.into(),
+                accelerations: sp.accelerations.into(),
+            };
+            if sp_pub.publish(m).is_ok() {
+                sent += 1;
+            }
+        }
+        counters.published.fetch_add(sent, Ordering::Relaxed);
+        if stopping {
+            loop_stop_w.store(true, Ordering::SeqCst);
+        }
+    };
+    let handle = spawn_loop(LoopConfig { name: "shoulder_ctl".into(), rate_hz }, loop_stop, body)?;
 
     {
         let counters = counters.clone();
         diagnostics::spawn(&mut node, handle.stats.clone(), counters.clone(), move || {
             let mode = counters.mode.load(Ordering::Relaxed);
-            let level = match mode {
-                shoulder_mode::SAFE => diag_level::WARN,
-                _ => diag_level::OK,
-            };
             Extra {
-                level,
-                message: status.lock().map(|s| s.clone()).unwrap_or_default(),
+                level: if mode == shoulder_mode::SAFE { diag_level::WARN } else { diag_level::OK },
+                message: match mode {
+                    shoulder_mode::SAFE => "safe command: actuator states stale or invalid".into(),
+                    shoulder_mode::DISABLED => "disabled: safe command".into(),
+                    _ => "tracking".into(),
+                },
                 mode: mode_name(mode).to_string(),
                 values: vec![],
             }
