@@ -1,1 +1,122 @@
 //! The `continuum` command-line tool: launch supervisor and offline subcommands.
+pub mod launch;
+pub mod shoulder;
+
+use std::ffi::OsString;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+
+/// Exit code for a bad command-line argument (same as clap's usage errors).
+pub const EXIT_USAGE: u8 = 2;
+/// Exit code for a failure at run time (a node failed, a launch file is invalid, ...).
+pub const EXIT_FAILURE: u8 = 1;
+
+/// `continuum`: start and supervise a continuum-robot system, or query its models offline.
+#[derive(Debug, Parser)]
+#[command(name = "continuum", version, about, long_about = None)]
+pub struct Cli {
+    /// Print results as JSON instead of human-readable text.
+    #[arg(long, global = true)]
+    pub json: bool,
+
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands of `continuum`.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Start a system's nodes as child processes and supervise them (restart, log, shut down).
+    Launch(LaunchArgs),
+    /// Offline shoulder model: inverse/forward kinematics, Jacobian, leg forces.
+    #[command(subcommand)]
+    Shoulder(shoulder::ShoulderCommand),
+}
+
+/// Arguments of `continuum launch`.
+#[derive(Debug, Clone, Args)]
+pub struct LaunchArgs {
+    /// A system name (resolved to `<config>/launch/<SYSTEM>.yaml`) or a path to a launch `.yaml` file.
+    ///
+    /// Config dirs searched for a system name, in order: `--config-dir`, else `$CONTINUUM_CONFIG_DIR`,
+    /// `./config`, and `<dir of the continuum executable>/../../config` (the repository's `config/` for
+    /// `target/{debug,release}/continuum`).
+    #[arg(value_name = "SYSTEM|FILE")]
+    pub system: String,
+
+    /// Also append each node's output to `DIR/<node>.log` (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub log_dir: Option<PathBuf>,
+
+    /// Print the resolved command lines (executables, `{config}` substituted) and exit.
+    #[arg(long)]
+    pub dry_run: bool,
+
+    /// Use DIR as the config dir (`{config}`, and the only place a system name is looked up).
+    #[arg(long, value_name = "DIR")]
+    pub config_dir: Option<PathBuf>,
+}
+
+/// A bad command-line argument found after parsing (e.g. a value of the wrong length).
+///
+/// Returned (inside `anyhow::Error`) by a subcommand's `run`; [`main_with_args`] prints it and exits with
+/// [`EXIT_USAGE`] (2), like clap's own usage errors.
+#[derive(Debug, thiserror::Error)]
+#[error("invalid value for {arg}: {message}")]
+pub struct UsageError {
+    /// The argument, as the user typed it, e.g. `--angles` or `<SYSTEM|FILE>`.
+    pub arg: String,
+    /// What is wrong and what is allowed.
+    pub message: String,
+}
+
+impl UsageError {
+    /// A usage error for argument `arg`.
+    pub fn new(arg: impl Into<String>, message: impl Into<String>) -> Self {
+        Self {
+            arg: arg.into(),
+            message: message.into(),
+        }
+    }
+}
+
+/// Parse `args` (including the program name) and run the command; the whole `continuum` binary.
+///
+/// Exit codes: 0 success (including a signal-initiated shutdown of `launch`), 1 run-time failure,
+/// 2 bad argument.
+pub fn main_with_args<I, T>(args: I) -> ExitCode
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let cli = match Cli::try_parse_from(args) {
+        Ok(cli) => cli,
+        Err(e) => {
+            let code = e.exit_code();
+            let _ = e.print();
+            return ExitCode::from(u8::try_from(code).unwrap_or(EXIT_FAILURE));
+        }
+    };
+    match run(&cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("continuum: error: {e:#}");
+            if e.downcast_ref::<UsageError>().is_some() {
+                ExitCode::from(EXIT_USAGE)
+            } else {
+                ExitCode::from(EXIT_FAILURE)
+            }
+        }
+    }
+}
+
+/// Run a parsed command line; returns the process exit code.
+pub fn run(cli: &Cli) -> anyhow::Result<ExitCode> {
+    match &cli.command {
+        Command::Launch(args) => launch::run(args, cli.json),
+        Command::Shoulder(cmd) => shoulder::run(cmd, cli.json).map(|()| ExitCode::SUCCESS),
+    }
+}

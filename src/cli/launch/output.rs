@@ -1,0 +1,184 @@
+//! Line-prefixed output of the children: reader tasks per pipe, one writer thread for the terminal and logs.
+//!
+//! Each child's stdout and stderr are read line by line by a tokio task and sent (bounded channel: a child
+//! that floods its output is slowed down, never buffered without limit) to a single writer thread that owns
+//! `continuum`'s stdout, stderr and the `--log-dir` files. A line is written with one `write_all`, so lines of
+//! different nodes never interleave. A writer that blocks (a full terminal pipe) blocks only this thread, never
+//! the supervisor's signal handling.
+
+use std::fs::File;
+use std::io::Write;
+use std::path::Path;
+use std::thread::JoinHandle;
+
+use tokio::io::{AsyncBufReadExt, AsyncRead, BufReader};
+use tokio::sync::mpsc;
+
+/// Prefix of the supervisor's own messages.
+pub const SUPERVISOR_PREFIX: &str = "[continuum] ";
+
+/// Longest line passed through in one piece, bytes; longer lines are split.
+const MAX_LINE: usize = 64 * 1024;
+
+/// Which of a child's pipes a line came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stream {
+    /// The child's stdout (written to `continuum`'s stdout).
+    Stdout,
+    /// The child's stderr (written to `continuum`'s stderr).
+    Stderr,
+}
+
+enum Msg {
+    Line { node: usize, stream: Stream, bytes: Vec<u8> },
+    Notice { node: Option<usize>, text: String },
+    Quit,
+}
+
+/// Handle to send lines and notices to the writer thread.
+#[derive(Clone)]
+pub struct OutputTx {
+    tx: mpsc::Sender<Msg>,
+}
+
+impl OutputTx {
+    /// A supervisor message (to stderr with the `[continuum] ` prefix, and to the node's log if `node`).
+    ///
+    /// Never blocks: if the channel is full the message is queued by a task.
+    pub fn notice(&self, node: Option<usize>, text: String) {
+        match self.tx.try_send(Msg::Notice { node, text }) {
+            Ok(()) | Err(mpsc::error::TrySendError::Closed(_)) => {}
+            Err(mpsc::error::TrySendError::Full(m)) => {
+                let tx = self.tx.clone();
+                tokio::spawn(async move {
+                    let _ = tx.send(m).await;
+                });
+            }
+        }
+    }
+
+    /// Read `pipe` to its end, sending each line (without its `\n`, or `\r\n`) as node `node`'s `stream`.
+    /// A last line without a newline is sent too.
+    pub async fn pump<R: AsyncRead + Unpin>(self, node: usize, stream: Stream, pipe: R) {
+        let mut reader = BufReader::new(pipe);
+        let mut line = Vec::new();
+        loop {
+            let buf = match reader.fill_buf().await {
+                Ok(b) => b,
+                Err(_) => break,
+            };
+            if buf.is_empty() {
+                break;
+            }
+            let (used, complete) = match buf.iter().position(|&b| b == b'\n') {
+                Some(i) => {
+                    line.extend_from_slice(&buf[..i]);
+                    (i + 1, true)
+                }
+                None => {
+                    line.extend_from_slice(buf);
+                    (buf.len(), line.len() >= MAX_LINE)
+                }
+            };
+            reader.consume(used);
+            if complete {
+                if line.last() == Some(&b'\r') {
+                    line.pop();
+                }
+                let bytes = std::mem::take(&mut line);
+                if self.tx.send(Msg::Line { node, stream, bytes }).await.is_err() {
+                    return;
+                }
+            }
+        }
+        if !line.is_empty() {
+            let _ = self.tx.send(Msg::Line { node, stream, bytes: line }).await;
+        }
+    }
+}
+
+/// The writer thread.
+pub struct Output {
+    tx: OutputTx,
+    thread: JoinHandle<()>,
+}
+
+impl Output {
+    /// Start the writer thread for nodes `names`; with `log_dir`, open (append) `log_dir/<name>.log` each.
+    pub fn start(names: Vec<String>, log_dir: Option<&Path>) -> std::io::Result<Self> {
+        let mut logs = Vec::with_capacity(names.len());
+        if let Some(dir) = log_dir {
+            std::fs::create_dir_all(dir)?;
+            let stamp = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(0);
+            for name in &names {
+                let path = dir.join(format!("{name}.log"));
+                let mut f = std::fs::OpenOptions::new()
+                    .create(true)
+                    .append(true)
+                    .open(&path)
+                    .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
+                writeln!(f, "{SUPERVISOR_PREFIX}launch started (unix time {stamp} s)")?;
+                logs.push(Some(f));
+            }
+        } else {
+            logs.resize_with(names.len(), || None);
+        }
+        let (tx, rx) = mpsc::channel(1024);
+        let thread = std::thread::Builder::new()
+            .name("continuum-output".into())
+            .spawn(move || writer(rx, names, logs))?;
+        Ok(Self {
+            tx: OutputTx { tx },
+            thread,
+        })
+    }
+
+    /// A sender handle.
+    pub fn tx(&self) -> OutputTx {
+        self.tx.clone()
+    }
+
+    /// Write everything queued so far, then stop the thread (pipes still open are abandoned).
+    pub async fn finish(self) {
+        let _ = self.tx.tx.send(Msg::Quit).await;
+        let _ = tokio::task::spawn_blocking(move || self.thread.join()).await;
+    }
+}
+
+fn writer(mut rx: mpsc::Receiver<Msg>, names: Vec<String>, mut logs: Vec<Option<File>>) {
+    let mut buf = Vec::with_capacity(256);
+    while let Some(msg) = rx.blocking_recv() {
+        buf.clear();
+        // Write errors (a closed terminal pipe, a full disk) are ignored: a child must never block on them.
+        match msg {
+            Msg::Quit => break,
+            Msg::Line { node, stream, bytes } => {
+                buf.push(b'[');
+                buf.extend_from_slice(names[node].as_bytes());
+                buf.extend_from_slice(b"] ");
+                buf.extend_from_slice(&bytes);
+                buf.push(b'\n');
+                let _ = match stream {
+                    Stream::Stdout => std::io::stdout().lock().write_all(&buf),
+                    Stream::Stderr => std::io::stderr().lock().write_all(&buf),
+                };
+                if let Some(f) = logs[node].as_mut() {
+                    let _ = f.write_all(&buf[names[node].len() + 3..]);
+                }
+            }
+            Msg::Notice { node, text } => {
+                buf.extend_from_slice(SUPERVISOR_PREFIX.as_bytes());
+                buf.extend_from_slice(text.as_bytes());
+                buf.push(b'\n');
+                let _ = std::io::stderr().lock().write_all(&buf);
+                if let Some(f) = node.and_then(|n| logs[n].as_mut()) {
+                    let _ = f.write_all(&buf);
+                }
+            }
+        }
+    }
+    let _ = std::io::stdout().lock().flush();
+}
