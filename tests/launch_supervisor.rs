@@ -77,14 +77,19 @@ struct Launch {
     status: Option<ExitStatus>,
 }
 
-fn capture(mut r: impl Read + Send + 'static, into: Arc<Mutex<String>>) -> std::thread::JoinHandle<()> {
+fn capture(
+    mut r: impl Read + Send + 'static,
+    into: Arc<Mutex<String>>,
+) -> std::thread::JoinHandle<()> {
     std::thread::spawn(move || {
         let mut buf = [0u8; 4096];
         while let Ok(n) = r.read(&mut buf) {
             if n == 0 {
                 break;
             }
-            into.lock().unwrap().push_str(&String::from_utf8_lossy(&buf[..n]));
+            into.lock()
+                .unwrap()
+                .push_str(&String::from_utf8_lossy(&buf[..n]));
         }
     })
 }
@@ -194,14 +199,20 @@ fn dead(pid: &str) -> bool {
     let pid: libc::pid_t = pid.trim().parse().expect("pid file");
     match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
         Err(_) => true,
-        Ok(stat) => stat.rsplit(')').next().is_some_and(|s| s.trim_start().starts_with('Z')),
+        Ok(stat) => stat
+            .rsplit(')')
+            .next()
+            .is_some_and(|s| s.trim_start().starts_with('Z')),
     }
 }
 
 fn assert_all_dead(pids: &[PathBuf]) {
     for p in pids {
         let pid = read(p);
-        poll_until(&format!("process {} ({}) to be gone", pid.trim(), p.display()), || dead(&pid));
+        poll_until(
+            &format!("process {} ({}) to be gone", pid.trim(), p.display()),
+            || dead(&pid),
+        );
     }
 }
 
@@ -236,9 +247,19 @@ fn prefixes_stdout_and_stderr_lines() {
     for l in ["[talker] err1", "[talker] partial", "[other] two words"] {
         assert!(err_lines.contains(&l), "stderr lacks {l:?}:\n{err}");
     }
-    assert!(!out.contains("err1") && !err.contains("out1"), "streams mixed up:\n{out}\n--\n{err}");
-    let talker_out: Vec<&&str> = out_lines.iter().filter(|l| l.starts_with("[talker]")).collect();
-    assert_eq!(talker_out, [&"[talker] out1", &"[talker] out2"], "order kept within a stream");
+    assert!(
+        !out.contains("err1") && !err.contains("out1"),
+        "streams mixed up:\n{out}\n--\n{err}"
+    );
+    let talker_out: Vec<&&str> = out_lines
+        .iter()
+        .filter(|l| l.starts_with("[talker]"))
+        .collect();
+    assert_eq!(
+        talker_out,
+        [&"[talker] out1", &"[talker] out2"],
+        "order kept within a stream"
+    );
 }
 
 #[test]
@@ -256,9 +277,18 @@ fn log_dir_gets_each_nodes_output() {
     assert!(status.success(), "{status:?}\n{err}");
     let alpha = read(&logs.join("alpha.log"));
     let beta = read(&logs.join("beta.log"));
-    assert!(alpha.lines().any(|l| l == "a-out") && alpha.lines().any(|l| l == "a-err"), "{alpha}");
-    assert!(beta.lines().any(|l| l == "b-out") && !beta.contains("a-out"), "{beta}");
-    assert!(alpha.contains("[continuum] node 'alpha' exited with status 0"), "{alpha}");
+    assert!(
+        alpha.lines().any(|l| l == "a-out") && alpha.lines().any(|l| l == "a-err"),
+        "{alpha}"
+    );
+    assert!(
+        beta.lines().any(|l| l == "b-out") && !beta.contains("a-out"),
+        "{beta}"
+    );
+    assert!(
+        alpha.contains("[continuum] node 'alpha' exited with status 0"),
+        "{alpha}"
+    );
 }
 
 #[test]
@@ -274,23 +304,40 @@ fn crashing_node_is_restarted_with_backoff() {
         json!({"restart": "on-failure", "max_restarts": 2, "startup_grace": 0.5,
                "backoff": {"initial": 0.4, "max": 10.0, "reset_after": 30.0}, "required": true}),
     );
-    let launch = dir.write_launch("backoff.yaml", &json!({"nodes": [trapping_node("steady", &dir), crashy]}));
+    let launch = dir.write_launch(
+        "backoff.yaml",
+        &json!({"nodes": [trapping_node("steady", &dir), crashy]}),
+    );
     let (status, out, err) = Launch::file(&launch, &[]).wait();
 
     let starts = lines(&dir.file("starts"));
     let crashes = lines(&dir.file("crashes"));
     assert_eq!(starts.len(), 3, "1 start + 2 restarts:\n{err}");
     assert_eq!(crashes.len(), 3, "{err}");
-    assert_eq!(out.lines().filter(|l| *l == "[crashy] running").count(), 3, "{out}");
+    assert_eq!(
+        out.lines().filter(|l| *l == "[crashy] running").count(),
+        3,
+        "{out}"
+    );
     // Back-off: each restart waits at least initial * 2^k after the crash.
     let t = |s: &String| s.parse::<f64>().unwrap();
     for (k, want) in [0.4, 0.8].iter().enumerate() {
         let gap = t(&starts[k + 1]) - t(&crashes[k]);
-        assert!(gap >= want - 0.02, "restart {} came {gap:.3} s after the crash, want >= {want}", k + 1);
+        assert!(
+            gap >= want - 0.02,
+            "restart {} came {gap:.3} s after the crash, want >= {want}",
+            k + 1
+        );
     }
     assert!(err.contains("node 'crashy' exited with status 3"), "{err}");
-    assert!(err.contains("restarting in 0.40 s (restart 1 of at most 2)"), "{err}");
-    assert!(err.contains("restarting in 0.80 s (restart 2 of at most 2)"), "{err}");
+    assert!(
+        err.contains("restarting in 0.40 s (restart 1 of at most 2)"),
+        "{err}"
+    );
+    assert!(
+        err.contains("restarting in 0.80 s (restart 2 of at most 2)"),
+        "{err}"
+    );
     assert!(err.contains("giving up after 2 restarts"), "{err}");
     // A required node that gave up stops the launch with a failure, and the others are stopped.
     assert_eq!(status.code(), Some(1), "{err}");
@@ -312,7 +359,10 @@ fn node_failing_at_startup_stops_the_others() {
         ),
         json!({"restart": "always", "startup_grace": 15.0}),
     );
-    let launch = dir.write_launch("startup.yaml", &json!({"nodes": [trapping_node("steady", &dir), broken]}));
+    let launch = dir.write_launch(
+        "startup.yaml",
+        &json!({"nodes": [trapping_node("steady", &dir), broken]}),
+    );
     let (status, _, err) = Launch::file(&launch, &[]).wait();
     assert_eq!(status.code(), Some(1), "{err}");
     assert!(err.contains("[broken] cannot open device"), "{err}");
@@ -321,8 +371,16 @@ fn node_failing_at_startup_stops_the_others() {
         last.contains("node 'broken' failed at start-up") && last.contains("exited with status 7"),
         "final message should name the node and its status: {last:?}\n{err}"
     );
-    assert_eq!(lines(&dir.file("broken.starts")).len(), 1, "no restart loop:\n{err}");
-    assert_eq!(lines(&dir.file("steady.int")), ["int"], "the others get SIGINT:\n{err}");
+    assert_eq!(
+        lines(&dir.file("broken.starts")).len(),
+        1,
+        "no restart loop:\n{err}"
+    );
+    assert_eq!(
+        lines(&dir.file("steady.int")),
+        ["int"],
+        "the others get SIGINT:\n{err}"
+    );
     assert_all_dead(&[dir.file("steady.pid")]);
 }
 
@@ -338,8 +396,14 @@ fn missing_executable_fails_before_starting_anything() {
     );
     let (status, _, err) = Launch::file(&launch, &[]).wait();
     assert_eq!(status.code(), Some(1), "{err}");
-    assert!(err.contains("node 'ghost'") && err.contains("no_such_executable_for_continuum_test"), "{err}");
-    assert!(!dir.file("first.ran").exists(), "nothing should have been started");
+    assert!(
+        err.contains("node 'ghost'") && err.contains("no_such_executable_for_continuum_test"),
+        "{err}"
+    );
+    assert!(
+        !dir.file("first.ran").exists(),
+        "nothing should have been started"
+    );
 }
 
 #[test]
@@ -349,16 +413,30 @@ fn sigint_reaches_every_child_exactly_once() {
     let nodes: Vec<_> = names.iter().map(|n| trapping_node(n, &dir)).collect();
     let launch = dir.write_launch("sigint.yaml", &json!({"nodes": nodes}));
     let mut l = Launch::file(&launch, &[]);
-    poll_until("all nodes ready", || names.iter().all(|n| dir.file(&format!("{n}.ready")).exists()));
+    poll_until("all nodes ready", || {
+        names
+            .iter()
+            .all(|n| dir.file(&format!("{n}.ready")).exists())
+    });
     l.ctrl_c();
     let (status, _, err) = l.wait();
     assert_eq!(status.code(), Some(0), "{err}");
     for n in names {
-        assert_eq!(lines(&dir.file(&format!("{n}.int"))), ["int"], "node {n}:\n{err}");
+        assert_eq!(
+            lines(&dir.file(&format!("{n}.int"))),
+            ["int"],
+            "node {n}:\n{err}"
+        );
     }
     assert!(err.contains("received SIGINT"), "{err}");
-    assert!(!err.contains("SIGTERM") && !err.contains("SIGKILL"), "no escalation needed:\n{err}");
-    let pids: Vec<PathBuf> = names.iter().map(|n| dir.file(&format!("{n}.pid"))).collect();
+    assert!(
+        !err.contains("SIGTERM") && !err.contains("SIGKILL"),
+        "no escalation needed:\n{err}"
+    );
+    let pids: Vec<PathBuf> = names
+        .iter()
+        .map(|n| dir.file(&format!("{n}.pid")))
+        .collect();
     assert_all_dead(&pids);
 }
 
@@ -388,17 +466,37 @@ fn child_ignoring_sigint_is_killed_after_the_grace_period() {
     let t0 = Instant::now();
     l.ctrl_c();
     // The polite node stops at once; the deaf ones must still be there until the grace period is over.
-    poll_until("polite node stopped", || l.stderr_now().contains("node 'polite' exited"));
+    poll_until("polite node stopped", || {
+        l.stderr_now().contains("node 'polite' exited")
+    });
     if t0.elapsed() < Duration::from_millis(900) {
-        assert!(!dead(&read(&dir.file("deaf_int.pid"))), "killed before the grace period");
+        assert!(
+            !dead(&read(&dir.file("deaf_int.pid"))),
+            "killed before the grace period"
+        );
     }
     let (status, _, err) = l.wait();
-    assert!(t0.elapsed() >= Duration::from_secs(2), "SIGKILL only after 1 s + 1 s");
+    assert!(
+        t0.elapsed() >= Duration::from_secs(2),
+        "SIGKILL only after 1 s + 1 s"
+    );
     assert_eq!(status.code(), Some(0), "{err}");
-    assert!(err.contains("still running after SIGINT: sent SIGTERM to deaf_int, deaf_all"), "{err}");
-    assert!(err.contains("still running after SIGTERM: sent SIGKILL to deaf_all"), "{err}");
-    assert!(err.contains("node 'deaf_int' was killed by signal 15 (SIGTERM)"), "{err}");
-    assert!(err.contains("node 'deaf_all' was killed by signal 9 (SIGKILL)"), "{err}");
+    assert!(
+        err.contains("still running after SIGINT: sent SIGTERM to deaf_int, deaf_all"),
+        "{err}"
+    );
+    assert!(
+        err.contains("still running after SIGTERM: sent SIGKILL to deaf_all"),
+        "{err}"
+    );
+    assert!(
+        err.contains("node 'deaf_int' was killed by signal 15 (SIGTERM)"),
+        "{err}"
+    );
+    assert!(
+        err.contains("node 'deaf_all' was killed by signal 9 (SIGKILL)"),
+        "{err}"
+    );
     assert_eq!(lines(&dir.file("polite.int")), ["int"]);
     assert_all_dead(&[dir.file("deaf_int.pid"), dir.file("deaf_all.pid")]);
 }
@@ -416,7 +514,11 @@ fn dry_run_resolves_config_and_executables() {
         ]}),
     );
     let cfg = dir.s();
-    let mut l = Launch::start(&["--json", "launch", "sys", "--dry-run"], None, &[("CONTINUUM_CONFIG_DIR", &cfg)]);
+    let mut l = Launch::start(
+        &["--json", "launch", "sys", "--dry-run"],
+        None,
+        &[("CONTINUUM_CONFIG_DIR", &cfg)],
+    );
     let (status, out, err) = l.wait();
     assert!(status.success(), "{err}");
     let plan: serde_json::Value = serde_json::from_str(&out).expect("JSON plan");
@@ -425,10 +527,20 @@ fn dry_run_resolves_config_and_executables() {
     let me = &plan["nodes"][0];
     // A bare name is found next to the continuum binary first.
     let program = PathBuf::from(me["program"].as_str().unwrap());
-    assert_eq!(program.canonicalize().unwrap(), Path::new(BIN).canonicalize().unwrap());
+    assert_eq!(
+        program.canonicalize().unwrap(),
+        Path::new(BIN).canonicalize().unwrap()
+    );
     assert_eq!(
         me["args"],
-        json!(["--ros-args", "-r", "__node:=me", "--params-file", format!("{cfg}/params.yaml"), "${name}"])
+        json!([
+            "--ros-args",
+            "-r",
+            "__node:=me",
+            "--params-file",
+            format!("{cfg}/params.yaml"),
+            "${name}"
+        ])
     );
     assert_eq!(me["env"], json!({"RUST_LOG": "info", "LEVEL": "3"}));
     assert_eq!(me["restart"], "on-failure");
@@ -443,11 +555,16 @@ fn dry_run_resolves_config_and_executables() {
     assert!(status.success(), "{err}");
     assert!(out.contains(&format!("# config dir:  {cfg}")), "{out}");
     assert!(
-        out.lines().any(|l| l.starts_with("[me] LEVEL=3 RUST_LOG=info /")
-            && l.ends_with(&format!("--params-file {cfg}/params.yaml '${{name}}'"))),
+        out.lines()
+            .any(|l| l.starts_with("[me] LEVEL=3 RUST_LOG=info /")
+                && l.ends_with(&format!("--params-file {cfg}/params.yaml '${{name}}'"))),
         "{out}"
     );
-    assert!(out.lines().any(|l| l.starts_with(&format!("[shell] cd {cfg}/work && /"))), "{out}");
+    assert!(
+        out.lines()
+            .any(|l| l.starts_with(&format!("[shell] cd {cfg}/work && /"))),
+        "{out}"
+    );
 }
 
 #[test]
@@ -455,28 +572,53 @@ fn dry_run_of_the_shoulder_system() {
     // The repository's own launch file, found as `./config/launch/shoulder.yaml`. Its executables are built by
     // other targets, so only the resolution of names and `{config}` is checked here, not the exit code.
     let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut l = Launch::start(&["launch", "shoulder", "--dry-run", "--json"], Some(repo), &[]);
+    let mut l = Launch::start(
+        &["launch", "shoulder", "--dry-run", "--json"],
+        Some(repo),
+        &[],
+    );
     let (_, out, err) = l.wait();
-    let plan: serde_json::Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}\n{out}\n{err}"));
+    let plan: serde_json::Value =
+        serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}\n{out}\n{err}"));
     let config = repo.join("config");
     assert_eq!(plan["config_dir"], config.to_str().unwrap());
-    let names: Vec<&str> = plan["nodes"].as_array().unwrap().iter().map(|n| n["name"].as_str().unwrap()).collect();
+    let names: Vec<&str> = plan["nodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n["name"].as_str().unwrap())
+        .collect();
     assert_eq!(names, ["shoulder_hardware", "shoulder_controller"]);
     let params = config.join("shoulder.yaml");
-    for (node, exe) in [(&plan["nodes"][0], "fake_hardware"), (&plan["nodes"][1], "shoulder_controller")] {
+    for (node, exe) in [
+        (&plan["nodes"][0], "fake_hardware"),
+        (&plan["nodes"][1], "shoulder_controller"),
+    ] {
         assert_eq!(node["executable"], exe);
-        let args: Vec<&str> = node["args"].as_array().unwrap().iter().map(|a| a.as_str().unwrap()).collect();
+        let args: Vec<&str> = node["args"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| a.as_str().unwrap())
+            .collect();
         assert!(args.contains(&params.to_str().unwrap()), "{args:?}");
-        assert!(args.contains(&format!("__node:={}", node["name"].as_str().unwrap()).as_str()), "{args:?}");
+        assert!(
+            args.contains(&format!("__node:={}", node["name"].as_str().unwrap()).as_str()),
+            "{args:?}"
+        );
     }
 }
 
 #[test]
 fn bad_arguments_exit_2() {
     let dir = TempDir::new("badargs");
-    let (status, _, err) = Launch::start(&["launch", "no_such_system"], Some(dir.path()), &[]).wait();
+    let (status, _, err) =
+        Launch::start(&["launch", "no_such_system"], Some(dir.path()), &[]).wait();
     assert_eq!(status.code(), Some(2), "{err}");
-    assert!(err.contains("<SYSTEM|FILE>") && err.contains("no_such_system"), "{err}");
+    assert!(
+        err.contains("<SYSTEM|FILE>") && err.contains("no_such_system"),
+        "{err}"
+    );
     let (status, _, err) = Launch::start(&["launch", "x", "--no-such-flag"], None, &[]).wait();
     assert_eq!(status.code(), Some(2), "{err}");
     assert!(err.contains("--no-such-flag"), "{err}");

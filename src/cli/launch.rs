@@ -142,7 +142,8 @@ pub fn run(args: &LaunchArgs, json: bool) -> anyhow::Result<ExitCode> {
         .context("cannot create the tokio runtime")?;
     let outcome = runtime.block_on(async {
         let names = plan.nodes.iter().map(|n| n.name.clone()).collect();
-        let out = output::Output::start(names, args.log_dir.as_deref()).context("cannot open the log files")?;
+        let out = output::Output::start(names, args.log_dir.as_deref())
+            .context("cannot open the log files")?;
         let outcome = supervise::supervise(&plan, out.tx()).await;
         out.finish().await;
         outcome
@@ -179,7 +180,10 @@ pub fn print_plan(plan: &Plan, json: bool) -> anyhow::Result<()> {
     for n in &plan.nodes {
         let mut line = String::new();
         if let Some(cwd) = &n.cwd {
-            line.push_str(&format!("cd {} && ", file::shell_quote(&cwd.to_string_lossy())));
+            line.push_str(&format!(
+                "cd {} && ",
+                file::shell_quote(&cwd.to_string_lossy())
+            ));
         }
         for (k, v) in &n.env {
             line.push_str(&format!("{k}={} ", file::shell_quote(v)));

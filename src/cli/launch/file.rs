@@ -270,7 +270,11 @@ pub fn config_search_dirs(
 ///
 /// For a path, the config dir is `config_dir` if given, else the file's directory, or that directory's parent
 /// if the directory is called `launch` (so `config/launch/x.yaml` has config dir `config/`).
-pub fn locate(arg: &str, search: &[PathBuf], config_dir: Option<&Path>) -> Result<Located, LaunchError> {
+pub fn locate(
+    arg: &str,
+    search: &[PathBuf],
+    config_dir: Option<&Path>,
+) -> Result<Located, LaunchError> {
     if is_path(arg) {
         let file = absolute(Path::new(arg));
         let config_dir = match config_dir {
@@ -345,44 +349,81 @@ fn validate(file: &LaunchFile, path: &Path) -> Result<(), LaunchError> {
         if v.is_finite() && v > 0.0 {
             Ok(())
         } else {
-            Err(invalid(field, v.to_string(), "must be a finite number of seconds > 0"))
+            Err(invalid(
+                field,
+                v.to_string(),
+                "must be a finite number of seconds > 0",
+            ))
         }
     };
     let non_negative = |field: String, v: f64| {
         if v.is_finite() && v >= 0.0 {
             Ok(())
         } else {
-            Err(invalid(field, v.to_string(), "must be a finite number of seconds >= 0"))
+            Err(invalid(
+                field,
+                v.to_string(),
+                "must be a finite number of seconds >= 0",
+            ))
         }
     };
     positive("sigterm_timeout".into(), file.sigterm_timeout)?;
     positive("sigkill_timeout".into(), file.sigkill_timeout)?;
     if file.nodes.is_empty() {
-        return Err(invalid("nodes".into(), "[]".into(), "must list at least one node"));
+        return Err(invalid(
+            "nodes".into(),
+            "[]".into(),
+            "must list at least one node",
+        ));
     }
     for (i, n) in file.nodes.iter().enumerate() {
         let f = |name: &str| format!("nodes[{i}].{name}");
-        if n.name.is_empty() || !n.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
-            return Err(invalid(f("name"), format!("{:?}", n.name), "must be non-empty [A-Za-z0-9_]"));
+        if n.name.is_empty()
+            || !n
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_')
+        {
+            return Err(invalid(
+                f("name"),
+                format!("{:?}", n.name),
+                "must be non-empty [A-Za-z0-9_]",
+            ));
         }
         if file.nodes[..i].iter().any(|m| m.name == n.name) {
-            return Err(invalid(f("name"), n.name.clone(), "must be unique in the file"));
+            return Err(invalid(
+                f("name"),
+                n.name.clone(),
+                "must be unique in the file",
+            ));
         }
         if n.executable.is_empty() {
             return Err(invalid(f("executable"), "\"\"".into(), "must be non-empty"));
         }
         for (k, v) in &n.env {
             if scalar_string(v).is_none() {
-                return Err(invalid(f(&format!("env.{k}")), format!("{v:?}"), "must be a string, number or bool"));
+                return Err(invalid(
+                    f(&format!("env.{k}")),
+                    format!("{v:?}"),
+                    "must be a string, number or bool",
+                ));
             }
             if k.is_empty() || k.contains('=') || k.contains('\0') {
-                return Err(invalid(f("env"), format!("{k:?}"), "variable names must be non-empty without '='"));
+                return Err(invalid(
+                    f("env"),
+                    format!("{k:?}"),
+                    "variable names must be non-empty without '='",
+                ));
             }
         }
         positive(f("backoff.initial"), n.backoff.initial)?;
         positive(f("backoff.max"), n.backoff.max)?;
         if n.backoff.max < n.backoff.initial {
-            return Err(invalid(f("backoff.max"), n.backoff.max.to_string(), "must be >= backoff.initial"));
+            return Err(invalid(
+                f("backoff.max"),
+                n.backoff.max.to_string(),
+                "must be >= backoff.initial",
+            ));
         }
         non_negative(f("backoff.reset_after"), n.backoff.reset_after)?;
         non_negative(f("startup_grace"), n.startup_grace)?;
@@ -464,12 +505,18 @@ fn searched_description(exe: &str, config_dir: &Path, exe_dir: Option<&Path>) ->
 /// Substitute placeholders and resolve executables: the [`Plan`] for a located, parsed launch file.
 pub fn plan(located: &Located, file: &LaunchFile, exe_dir: Option<&Path>) -> Plan {
     let config = located.config_dir.to_string_lossy().into_owned();
-    let exe_dir_s = exe_dir.map(|d| d.to_string_lossy().into_owned()).unwrap_or_default();
+    let exe_dir_s = exe_dir
+        .map(|d| d.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let nodes = file
         .nodes
         .iter()
         .map(|n| {
-            let vars = [("config", config.as_str()), ("name", n.name.as_str()), ("exe_dir", exe_dir_s.as_str())];
+            let vars = [
+                ("config", config.as_str()),
+                ("name", n.name.as_str()),
+                ("exe_dir", exe_dir_s.as_str()),
+            ];
             let sub = |s: &str| substitute(s, &vars);
             let executable = sub(&n.executable);
             NodePlan {
@@ -482,7 +529,10 @@ pub fn plan(located: &Located, file: &LaunchFile, exe_dir: Option<&Path>) -> Pla
                     .iter()
                     .map(|(k, v)| (k.clone(), sub(&scalar_string(v).unwrap_or_default())))
                     .collect(),
-                cwd: n.cwd.as_deref().map(|c| absolute(&located.config_dir.join(sub(c)))),
+                cwd: n
+                    .cwd
+                    .as_deref()
+                    .map(|c| absolute(&located.config_dir.join(sub(c)))),
                 restart: n.restart,
                 max_restarts: n.max_restarts,
                 backoff: n.backoff,
@@ -547,9 +597,12 @@ mod tests {
         let text = "nodes:\n  - name: a\n    executable: sh\n    backoff: {initial: -1}\n";
         let e = parse(text, Path::new("f.yaml")).unwrap_err().to_string();
         assert!(e.contains("nodes[0].backoff.initial = -1"), "{e}");
-        let e = parse("nodes:\n  - {name: a, executable: sh, restrat: never}\n", Path::new("f.yaml"))
-            .unwrap_err()
-            .to_string();
+        let e = parse(
+            "nodes:\n  - {name: a, executable: sh, restrat: never}\n",
+            Path::new("f.yaml"),
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("restrat"), "{e}");
     }
 }

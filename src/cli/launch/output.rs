@@ -30,8 +30,15 @@ pub enum Stream {
 }
 
 enum Msg {
-    Line { node: usize, stream: Stream, bytes: Vec<u8> },
-    Notice { node: Option<usize>, text: String },
+    Line {
+        node: usize,
+        stream: Stream,
+        bytes: Vec<u8>,
+    },
+    Notice {
+        node: Option<usize>,
+        text: String,
+    },
     Quit,
 }
 
@@ -62,11 +69,8 @@ impl OutputTx {
     pub async fn pump<R: AsyncRead + Unpin>(self, node: usize, stream: Stream, pipe: R) {
         let mut reader = BufReader::new(pipe);
         let mut line = Vec::new();
-        loop {
-            let buf = match reader.fill_buf().await {
-                Ok(b) => b,
-                Err(_) => break,
-            };
+        // A read error ends the stream like EOF.
+        while let Ok(buf) = reader.fill_buf().await {
             if buf.is_empty() {
                 break;
             }
@@ -86,13 +90,29 @@ impl OutputTx {
                     line.pop();
                 }
                 let bytes = std::mem::take(&mut line);
-                if self.tx.send(Msg::Line { node, stream, bytes }).await.is_err() {
+                if self
+                    .tx
+                    .send(Msg::Line {
+                        node,
+                        stream,
+                        bytes,
+                    })
+                    .await
+                    .is_err()
+                {
                     return;
                 }
             }
         }
         if !line.is_empty() {
-            let _ = self.tx.send(Msg::Line { node, stream, bytes: line }).await;
+            let _ = self
+                .tx
+                .send(Msg::Line {
+                    node,
+                    stream,
+                    bytes: line,
+                })
+                .await;
         }
     }
 }
@@ -119,7 +139,9 @@ impl Output {
                     .create(true)
                     .append(true)
                     .open(&path)
-                    .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
+                    .map_err(|e| {
+                        std::io::Error::new(e.kind(), format!("{}: {e}", path.display()))
+                    })?;
                 writeln!(f, "{SUPERVISOR_PREFIX}launch started (unix time {stamp} s)")?;
                 logs.push(Some(f));
             }
@@ -155,7 +177,11 @@ fn writer(mut rx: mpsc::Receiver<Msg>, names: Vec<String>, mut logs: Vec<Option<
         // Write errors (a closed terminal pipe, a full disk) are ignored: a child must never block on them.
         match msg {
             Msg::Quit => break,
-            Msg::Line { node, stream, bytes } => {
+            Msg::Line {
+                node,
+                stream,
+                bytes,
+            } => {
                 buf.push(b'[');
                 buf.extend_from_slice(names[node].as_bytes());
                 buf.extend_from_slice(b"] ");

@@ -208,13 +208,20 @@ pub async fn supervise(plan: &Plan, out: OutputTx) -> anyhow::Result<Outcome> {
             let exit = ExitInfo::SpawnError(e.to_string());
             s.out.notice(Some(i), format!("node '{name}' {exit}"));
             s.nodes[i].last_exit = Some(exit.clone());
-            s.begin_shutdown(Outcome::StartupFailure { node: name, exit, ran: 0.0 });
+            s.begin_shutdown(Outcome::StartupFailure {
+                node: name,
+                exit,
+                ran: 0.0,
+            });
             break;
         }
     }
 
     let outcome = loop {
-        let running = s.nodes.iter().any(|n| matches!(n.phase, Phase::Running { .. }));
+        let running = s
+            .nodes
+            .iter()
+            .any(|n| matches!(n.phase, Phase::Running { .. }));
         if !running {
             if let Some(sd) = &s.shutdown {
                 break sd.reason.clone();
@@ -271,7 +278,10 @@ impl Supervisor {
         self.nodes[i].starts += 1;
         let plan = &self.nodes[i].plan;
         let program = plan.program.clone().ok_or_else(|| {
-            std::io::Error::new(std::io::ErrorKind::NotFound, format!("executable '{}' not found", plan.executable))
+            std::io::Error::new(
+                std::io::ErrorKind::NotFound,
+                format!("executable '{}' not found", plan.executable),
+            )
         })?;
         let mut cmd = tokio::process::Command::new(&program);
         cmd.args(&plan.args)
@@ -294,7 +304,14 @@ impl Supervisor {
             unsafe {
                 cmd.pre_exec(move || {
                     // If `continuum` dies (even by SIGKILL), the node gets SIGTERM instead of living on unseen.
-                    if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0) != 0 {
+                    if libc::prctl(
+                        libc::PR_SET_PDEATHSIG,
+                        libc::SIGTERM as libc::c_ulong,
+                        0,
+                        0,
+                        0,
+                    ) != 0
+                    {
                         return Err(std::io::Error::last_os_error());
                     }
                     if libc::getppid() != parent {
@@ -304,14 +321,18 @@ impl Supervisor {
                 });
             }
         }
-        let mut child = cmd.spawn().map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", program.display())))?;
+        let mut child = cmd
+            .spawn()
+            .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", program.display())))?;
         let pid = child.id().map(|p| p as i32).unwrap_or(0);
         let started = Instant::now();
         if let Some(o) = child.stdout.take() {
-            self.pumps.spawn(self.out.clone().pump(i, Stream::Stdout, o));
+            self.pumps
+                .spawn(self.out.clone().pump(i, Stream::Stdout, o));
         }
         if let Some(e) = child.stderr.take() {
-            self.pumps.spawn(self.out.clone().pump(i, Stream::Stderr, e));
+            self.pumps
+                .spawn(self.out.clone().pump(i, Stream::Stderr, e));
         }
         let tx = self.exit_tx.clone();
         tokio::spawn(async move {
@@ -336,14 +357,19 @@ impl Supervisor {
             Phase::Waiting { until } => Some(until),
             _ => None,
         });
-        restarts.chain(self.shutdown.as_ref().and_then(|s| s.next_at)).min()
+        restarts
+            .chain(self.shutdown.as_ref().and_then(|s| s.next_at))
+            .min()
     }
 
     fn running(&self) -> impl Iterator<Item = (usize, i32)> + '_ {
-        self.nodes.iter().enumerate().filter_map(|(i, n)| match n.phase {
-            Phase::Running { pid, .. } => Some((i, pid)),
-            _ => None,
-        })
+        self.nodes
+            .iter()
+            .enumerate()
+            .filter_map(|(i, n)| match n.phase {
+                Phase::Running { pid, .. } => Some((i, pid)),
+                _ => None,
+            })
     }
 
     /// Send `sig` to the process group of every running node; returns their names.
@@ -370,8 +396,10 @@ impl Supervisor {
         }
         let names = self.signal_all(libc::SIGINT);
         if !names.is_empty() {
-            self.out
-                .notice(None, format!("shutting down: sent SIGINT to {}", names.join(", ")));
+            self.out.notice(
+                None,
+                format!("shutting down: sent SIGINT to {}", names.join(", ")),
+            );
         }
         self.shutdown = Some(Shutdown {
             stage: Stage::Int,
@@ -385,17 +413,26 @@ impl Supervisor {
             return;
         };
         let (sig, next_stage, next_at) = match stage {
-            Stage::Int => (libc::SIGTERM, Stage::Term, Some(Instant::now() + self.sigkill_timeout)),
+            Stage::Int => (
+                libc::SIGTERM,
+                Stage::Term,
+                Some(Instant::now() + self.sigkill_timeout),
+            ),
             Stage::Term | Stage::Kill => (libc::SIGKILL, Stage::Kill, None),
         };
         let names = self.signal_all(sig);
         if !names.is_empty() {
             self.out.notice(
                 None,
-                format!("still running after {}: sent {} to {}", signal_name(match stage {
-                    Stage::Int => libc::SIGINT,
-                    Stage::Term | Stage::Kill => libc::SIGTERM,
-                }), signal_name(sig), names.join(", ")),
+                format!(
+                    "still running after {}: sent {} to {}",
+                    signal_name(match stage {
+                        Stage::Int => libc::SIGINT,
+                        Stage::Term | Stage::Kill => libc::SIGTERM,
+                    }),
+                    signal_name(sig),
+                    names.join(", ")
+                ),
             );
         }
         if let Some(s) = self.shutdown.as_mut() {
@@ -409,7 +446,8 @@ impl Supervisor {
             self.out.notice(None, format!("received {name}"));
             self.begin_shutdown(Outcome::Signal(name));
         } else {
-            self.out.notice(None, format!("received {name} again: escalating"));
+            self.out
+                .notice(None, format!("received {name} again: escalating"));
             self.escalate();
         }
     }
@@ -430,7 +468,10 @@ impl Supervisor {
                             exit: ExitInfo::SpawnError(e.to_string()),
                             at: now,
                         });
-                        self.nodes[i].phase = Phase::Running { pid: 0, started: now };
+                        self.nodes[i].phase = Phase::Running {
+                            pid: 0,
+                            started: now,
+                        };
                     }
                 }
             }
@@ -451,13 +492,16 @@ impl Supervisor {
         let ran_s = format!("{:.2} s", ran.as_secs_f64());
 
         if self.shutdown.is_some() {
-            self.out.notice(Some(i), format!("node '{name}' {exit} (stopped)"));
+            self.out
+                .notice(Some(i), format!("node '{name}' {exit} (stopped)"));
             return;
         }
         if n.starts == 1 && !exit.success() && ran < n.plan.startup_grace() {
             self.out.notice(
                 Some(i),
-                format!("node '{name}' failed at start-up: {exit} after {ran_s}; stopping the others"),
+                format!(
+                    "node '{name}' failed at start-up: {exit} after {ran_s}; stopping the others"
+                ),
             );
             self.begin_shutdown(Outcome::StartupFailure {
                 node: name,
@@ -478,7 +522,9 @@ impl Supervisor {
         if wanted && n.restarts < n.plan.max_restarts {
             let delay = n.backoff.next_delay();
             n.restarts += 1;
-            n.phase = Phase::Waiting { until: Instant::now() + delay };
+            n.phase = Phase::Waiting {
+                until: Instant::now() + delay,
+            };
             let msg = format!(
                 "node '{name}' {exit} after {ran_s}; restarting in {:.2} s (restart {} of at most {})",
                 delay.as_secs_f64(),
@@ -494,9 +540,13 @@ impl Supervisor {
             format!("not restarted (restart: {})", n.plan.restart.as_str())
         };
         let required = n.plan.required;
-        self.out.notice(Some(i), format!("node '{name}' {exit} after {ran_s}; {why}"));
+        self.out.notice(
+            Some(i),
+            format!("node '{name}' {exit} after {ran_s}; {why}"),
+        );
         if required {
-            self.out.notice(None, format!("required node '{name}' stopped"));
+            self.out
+                .notice(None, format!("required node '{name}' stopped"));
             self.begin_shutdown(Outcome::RequiredStopped { node: name, exit });
         }
     }
@@ -518,7 +568,10 @@ mod tests {
     #[test]
     fn exit_info_text() {
         assert_eq!(ExitInfo::Code(3).to_string(), "exited with status 3");
-        assert_eq!(ExitInfo::Signal(9).to_string(), "was killed by signal 9 (SIGKILL)");
+        assert_eq!(
+            ExitInfo::Signal(9).to_string(),
+            "was killed by signal 9 (SIGKILL)"
+        );
         assert!(ExitInfo::Code(0).success());
         assert!(!ExitInfo::Signal(2).success());
     }
