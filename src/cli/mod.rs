@@ -38,6 +38,13 @@ pub enum Command {
 
 /// Arguments of `continuum launch`.
 #[derive(Debug, Clone, Args)]
+#[command(after_help = "Examples:\n  \
+    continuum launch shoulder                       # config/launch/shoulder.yaml\n  \
+    continuum launch shoulder --dry-run             # print the resolved command lines\n  \
+    continuum launch my/system.yaml --log-dir logs  # also write logs/<node>.log\n\n\
+    Ctrl-C (SIGINT), SIGTERM or SIGHUP: one SIGINT to every node, SIGTERM after sigterm_timeout, SIGKILL after \
+    sigkill_timeout; a second signal skips ahead. Exit: 0 clean, 1 a node failed, 2 bad argument.\n\
+    Launch file format: see config/launch/shoulder.yaml or `cargo doc` (continuum_control::cli::launch).")]
 pub struct LaunchArgs {
     /// A system name (resolved to `<config>/launch/<SYSTEM>.yaml`) or a path to a launch `.yaml` file.
     ///
