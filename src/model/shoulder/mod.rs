@@ -82,7 +82,8 @@ pub enum ShoulderModelError {
     },
 }
 
-pub(crate) fn check_range(
+/// `Ok` if `value` is finite and in `[min, max]`, else [`ShoulderModelError::OutOfRange`] naming `field`.
+pub fn check_range(
     field: &'static str,
     value: f64,
     min: f64,
