@@ -74,7 +74,10 @@ fn computed_torque_bounded_under_mass_mismatch_and_damping() {
     let pd = run(ShoulderMode::Pd, plant, 10.0);
     eprintln!(
         "mass x1.2: CT rms {:.3e} rad (max {:.3e}), PD rms {:.3e} rad, ratio {:.1}",
-        ct.rms, ct.max, pd.rms, pd.rms / ct.rms
+        ct.rms,
+        ct.max,
+        pd.rms,
+        pd.rms / ct.rms
     );
     // Uniformly ultimately bounded (Theorem, Eq 43): the error stays small relative to the motion
     // amplitude (0.4 rad) and below PD's.
@@ -86,7 +89,10 @@ fn computed_torque_bounded_under_mass_mismatch_and_damping() {
         ..Default::default()
     };
     let ct = run(ShoulderMode::ComputedTorque, plant, 10.0);
-    eprintln!("mass x1.2 + 20 N·s/m leg damping: CT rms {:.3e} rad (max {:.3e})", ct.rms, ct.max);
+    eprintln!(
+        "mass x1.2 + 20 N·s/m leg damping: CT rms {:.3e} rad (max {:.3e})",
+        ct.rms, ct.max
+    );
     assert!(ct.max < 0.05);
 }
 
@@ -103,7 +109,8 @@ fn lvdt_offset_raises_fault_in_closed_loop() {
     let mut faults = 0;
     for k in 0..500 {
         let meas = p.measure();
-        ctl.update_from_trajectory(k as f64 * 1e-3, &meas, &mut out).unwrap();
+        ctl.update_from_trajectory(k as f64 * 1e-3, &meas, &mut out)
+            .unwrap();
         faults += out.lvdt_fault as usize;
         p.step(1e-3, &out.forces);
     }
@@ -112,7 +119,15 @@ fn lvdt_offset_raises_fault_in_closed_loop() {
 
 #[test]
 fn closed_loop_is_deterministic() {
-    let a = run(ShoulderMode::ComputedTorque, ShoulderPlantConfig::default(), 2.0);
-    let b = run(ShoulderMode::ComputedTorque, ShoulderPlantConfig::default(), 2.0);
+    let a = run(
+        ShoulderMode::ComputedTorque,
+        ShoulderPlantConfig::default(),
+        2.0,
+    );
+    let b = run(
+        ShoulderMode::ComputedTorque,
+        ShoulderPlantConfig::default(),
+        2.0,
+    );
     assert_eq!(a.rms.to_bits(), b.rms.to_bits());
 }

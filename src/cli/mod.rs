@@ -1,1 +1,2 @@
 //! The `continuum` command-line tool: launch supervisor and offline subcommands.
+pub mod shoulder;

@@ -111,7 +111,12 @@ impl ShoulderTrajectory {
                 check("trajectory.phase", term.phase, -1e3, 1e3)?;
                 peak += term.amplitude.abs();
             }
-            check("trajectory peak |offset| + Σ|amplitude|", peak, 0.0, ANGLE_LIMIT)?;
+            check(
+                "trajectory peak |offset| + Σ|amplitude|",
+                peak,
+                0.0,
+                ANGLE_LIMIT,
+            )?;
         }
         Ok(())
     }
@@ -266,7 +271,12 @@ impl ShoulderControllerConfig {
         check("fk_fault_threshold", self.fk_fault_threshold, 0.0, 1.0)?;
         check("fk.step_tolerance", self.fk.step_tolerance, 1e-16, 1e-3)?;
         check("fk.margin", self.fk.margin, 0.0, ANGLE_LIMIT)?;
-        check("fk.max_iterations", self.fk.max_iterations as f64, 1.0, 1000.0)?;
+        check(
+            "fk.max_iterations",
+            self.fk.max_iterations as f64,
+            1.0,
+            1000.0,
+        )?;
         self.nominal.validate()?;
         self.trajectory.validate()
     }
@@ -507,7 +517,10 @@ mod tests {
             assert!(sp.angles.amax() <= ANGLE_LIMIT);
         }
         let s0 = tr.setpoint(0.0);
-        assert_eq!(s0.angles.norm() + s0.rates.norm() + s0.accelerations.norm(), 0.0);
+        assert_eq!(
+            s0.angles.norm() + s0.rates.norm() + s0.accelerations.norm(),
+            0.0
+        );
     }
 
     #[test]
@@ -548,7 +561,8 @@ mod tests {
         };
         c.reset(th);
         let mut out = ShoulderOutput::default();
-        c.update(&sp, &meas_at(&m, &th, &Vec3::zeros()), &mut out).unwrap();
+        c.update(&sp, &meas_at(&m, &th, &Vec3::zeros()), &mut out)
+            .unwrap();
         let expected = Vec3::new(0.01, 0.02, -0.03) * cfg.kp + Vec3::new(0.1, 0.0, -0.1) * cfg.kv;
         assert!((out.torque - expected).norm() < 1e-9);
     }
@@ -562,10 +576,13 @@ mod tests {
         let mut meas = meas_at(&m, &th, &Vec3::zeros());
         meas.lengths[2] += 3e-3;
         let mut out = ShoulderOutput::default();
-        c.update(&ShoulderSetpoint::default(), &meas, &mut out).unwrap();
+        c.update(&ShoulderSetpoint::default(), &meas, &mut out)
+            .unwrap();
         assert!(out.lvdt_fault, "residual {}", out.fk_residual);
         meas.lengths[1] = f64::NAN;
-        let err = c.update(&ShoulderSetpoint::default(), &meas, &mut out).unwrap_err();
+        let err = c
+            .update(&ShoulderSetpoint::default(), &meas, &mut out)
+            .unwrap_err();
         assert_eq!(
             err,
             ShoulderControlError::NonFiniteInput {
@@ -594,7 +611,10 @@ mod tests {
         let j = crate::model::shoulder::jacobian(&m, &th);
         let g = gravity_torque(&m, &th);
         assert!((j.transpose() * out.forces - g).norm() < 1e-9);
-        assert!(out.forces.iter().all(|f| f.is_finite() && *f >= cfg.force_min && *f <= cfg.force_max));
+        assert!(out
+            .forces
+            .iter()
+            .all(|f| f.is_finite() && *f >= cfg.force_min && *f <= cfg.force_max));
         // Tight limits: still finite and inside.
         let tight = ShoulderControllerConfig {
             force_min: 0.0,
@@ -621,6 +641,9 @@ mod tests {
             kp: f64::NAN,
             ..Default::default()
         };
-        assert!(ShoulderController::new(cfg).unwrap_err().to_string().contains("kp"));
+        assert!(ShoulderController::new(cfg)
+            .unwrap_err()
+            .to_string()
+            .contains("kp"));
     }
 }

@@ -111,7 +111,10 @@ pub struct SplitMix64 {
 impl SplitMix64 {
     /// Seeded generator.
     pub fn new(seed: u64) -> Self {
-        Self { state: seed, spare: None }
+        Self {
+            state: seed,
+            spare: None,
+        }
     }
     /// Next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
@@ -213,7 +216,8 @@ impl ShoulderPlant {
 
     /// Total mechanical energy `T + U` of the true model [J] (paper Eq 10-11).
     pub fn energy(&self) -> f64 {
-        kinetic_energy(&self.model, &self.s.q, &self.s.qd) + potential_energy(&self.model, &self.s.q)
+        kinetic_energy(&self.model, &self.s.q, &self.s.qd)
+            + potential_energy(&self.model, &self.s.q)
     }
 
     fn deriv(&self, s: &State) -> State {
@@ -221,11 +225,10 @@ impl ShoulderPlant {
         let d = dynamics_terms(&self.model, &s.q, &s.qd);
         let ld = j * s.qd;
         let tau = j.transpose() * (s.f - ld * self.cfg.leg_damping);
-        let qdd = d
-            .m
-            .cholesky()
-            .map(|ch| ch.solve(&(tau - d.n)))
-            .unwrap_or_else(Vec3::zeros);
+        let qdd =
+            d.m.cholesky()
+                .map(|ch| ch.solve(&(tau - d.n)))
+                .unwrap_or_else(Vec3::zeros);
         let fd = if self.cfg.force_time_constant > 0.0 {
             (self.cmd - s.f) / self.cfg.force_time_constant
         } else {
@@ -282,7 +285,11 @@ impl ShoulderPlant {
         if self.cfg.force_time_constant <= 0.0 {
             n.f = self.cmd;
         }
-        let finite = n.q.iter().chain(n.qd.iter()).chain(n.f.iter()).all(|x| x.is_finite());
+        let finite =
+            n.q.iter()
+                .chain(n.qd.iter())
+                .chain(n.f.iter())
+                .all(|x| x.is_finite());
         if finite {
             self.s = n;
         } else {
@@ -354,15 +361,26 @@ mod tests {
         cfg.model.inertia.gravity = Vec3::zeros();
         cfg.force_time_constant = 0.0;
         let mut p = ShoulderPlant::new(cfg).unwrap();
-        p.set_state(Vec3::new(0.1, -0.2, 0.05), Vec3::new(0.05, -0.04, 0.08), Vec4::zeros());
+        p.set_state(
+            Vec3::new(0.1, -0.2, 0.05),
+            Vec3::new(0.05, -0.04, 0.08),
+            Vec4::zeros(),
+        );
         let e0 = p.energy();
         let mut max_drift: f64 = 0.0;
         for _ in 0..5000 {
             p.step(1e-3, &Vec4::zeros());
             max_drift = max_drift.max((p.energy() - e0).abs());
         }
-        assert!(p.angles().amax() < ANGLE_LIMIT, "left the workspace: {:?}", p.angles());
-        eprintln!("zero-g energy drift over 5 s: {:e} J of {e0:e} J", max_drift);
+        assert!(
+            p.angles().amax() < ANGLE_LIMIT,
+            "left the workspace: {:?}",
+            p.angles()
+        );
+        eprintln!(
+            "zero-g energy drift over 5 s: {:e} J of {e0:e} J",
+            max_drift
+        );
         assert!(max_drift < 1e-10 * e0.max(1e-12) + 1e-15);
     }
 
@@ -374,7 +392,11 @@ mod tests {
         cfg.model.inertia.gravity = Vec3::new(0.0, 0.0, 9.81);
         cfg.force_time_constant = 0.0;
         let mut p = ShoulderPlant::new(cfg).unwrap();
-        p.set_state(Vec3::new(0.3, -0.25, 0.1), Vec3::new(0.0, 0.5, 0.0), Vec4::zeros());
+        p.set_state(
+            Vec3::new(0.3, -0.25, 0.1),
+            Vec3::new(0.0, 0.5, 0.0),
+            Vec4::zeros(),
+        );
         let e0 = p.energy();
         let mut max_drift: f64 = 0.0;
         let mut max_angle: f64 = 0.0;
@@ -383,7 +405,9 @@ mod tests {
             max_drift = max_drift.max((p.energy() - e0).abs());
             max_angle = max_angle.max(p.angles().amax());
         }
-        eprintln!("pendulum energy drift over 5 s: {max_drift:e} J (E0 = {e0} J), max |θ| {max_angle}");
+        eprintln!(
+            "pendulum energy drift over 5 s: {max_drift:e} J (E0 = {e0} J), max |θ| {max_angle}"
+        );
         assert!(max_angle < cfg.hard_stop, "hit the stop, test invalid");
         assert!(max_drift < 1e-9 * e0.abs().max(1.0));
     }
@@ -422,8 +446,14 @@ mod tests {
             pw = pn;
             max_err = max_err.max((p.energy() - e0 - work).abs());
         }
-        eprintln!("energy balance error {max_err:e} J, work {work} J, |θ| {:?}", p.angles());
-        assert!(p.angles().amax() < cfg.hard_stop - 0.05, "near the stop, test invalid");
+        eprintln!(
+            "energy balance error {max_err:e} J, work {work} J, |θ| {:?}",
+            p.angles()
+        );
+        assert!(
+            p.angles().amax() < cfg.hard_stop - 0.05,
+            "near the stop, test invalid"
+        );
         assert!(work.abs() > 0.01, "test does no work");
         assert!(max_err < 1e-6 * work.abs().max(1.0));
     }
@@ -450,7 +480,11 @@ mod tests {
             p.step(1e-3, &Vec4::new(3000.0, -3000.0, 3000.0, -3000.0));
         }
         p.step(f64::NAN, &Vec4::zeros());
-        assert!(p.angles().iter().chain(p.rates().iter()).all(|x| x.is_finite()));
+        assert!(p
+            .angles()
+            .iter()
+            .chain(p.rates().iter())
+            .all(|x| x.is_finite()));
         assert!(p.angles().amax() <= cfg.hard_stop);
         let m = p.measure();
         assert!(m.lengths.iter().all(|x| x.is_finite()));
@@ -470,6 +504,9 @@ mod tests {
         }
         let mean = s / n as f64;
         let var = s2 / n as f64 - mean * mean;
-        assert!(mean.abs() < 0.01 && (var - 1.0).abs() < 0.02, "mean {mean} var {var}");
+        assert!(
+            mean.abs() < 0.01 && (var - 1.0).abs() < 0.02,
+            "mean {mean} var {var}"
+        );
     }
 }

@@ -148,19 +148,24 @@ mod tests {
 
     /// An asymmetric, full inertia tensor so that off-diagonal terms are exercised.
     fn test_model() -> ShoulderModel {
-        let mut m = ShoulderModel::default();
-        m.inertia = ShoulderInertia {
-            mass: 4.0,
-            inertia: Mat3::new(0.03, 0.004, -0.002, 0.004, 0.02, 0.003, -0.002, 0.003, 0.05),
-            gravity: Vec3::new(0.5, -0.3, -9.81),
-        };
-        m
+        ShoulderModel {
+            geometry: Default::default(),
+            inertia: ShoulderInertia {
+                mass: 4.0,
+                inertia: Mat3::new(0.03, 0.004, -0.002, 0.004, 0.02, 0.003, -0.002, 0.003, 0.05),
+                gravity: Vec3::new(0.5, -0.3, -9.81),
+            },
+        }
     }
 
     fn rate_of(k: usize) -> Vec3 {
         // Deterministic rate samples [rad/s].
         let t = k as f64;
-        Vec3::new((1.3 * t).sin() * 2.0, (0.7 * t + 1.0).cos() * 1.5, (2.1 * t).sin() - 0.3)
+        Vec3::new(
+            (1.3 * t).sin() * 2.0,
+            (0.7 * t + 1.0).cos() * 1.5,
+            (2.1 * t).sin() - 0.3,
+        )
     }
 
     #[test]
@@ -184,7 +189,8 @@ mod tests {
             for i in 0..3 {
                 let mut d = Vec3::zeros();
                 d[i] = h;
-                let fd = (mass_matrix(&model, &(th + d)) - mass_matrix(&model, &(th - d))) / (2.0 * h);
+                let fd =
+                    (mass_matrix(&model, &(th + d)) - mass_matrix(&model, &(th - d))) / (2.0 * h);
                 assert!((fd - dm[i]).norm() < 1e-9);
             }
         }
@@ -218,7 +224,8 @@ mod tests {
             for j in 0..3 {
                 let mut d = Vec3::zeros();
                 d[j] = h;
-                let fd = (potential_energy(&model, &(th + d)) - potential_energy(&model, &(th - d)))
+                let fd = (potential_energy(&model, &(th + d))
+                    - potential_energy(&model, &(th - d)))
                     / (2.0 * h);
                 assert!((fd - g[j]).abs() < 1e-8, "G[{j}] {} vs {fd}", g[j]);
             }
@@ -277,9 +284,27 @@ mod tests {
     fn euler_lagrange_of_independent_lagrangian_matches_inverse_dynamics() {
         let model = test_model();
         // A smooth trajectory θ(t); Euler–Lagrange d/dt(∂L/∂θ̇) − ∂L/∂θ evaluated by finite differences.
-        let q = |t: f64| Vec3::new(0.4 * (1.1 * t).sin(), 0.35 * (0.8 * t + 0.4).cos(), 0.45 * (1.7 * t).sin());
-        let qd = |t: f64| Vec3::new(0.44 * (1.1 * t).cos(), -0.28 * (0.8 * t + 0.4).sin(), 0.765 * (1.7 * t).cos());
-        let qdd = |t: f64| Vec3::new(-0.484 * (1.1 * t).sin(), -0.224 * (0.8 * t + 0.4).cos(), -1.3005 * (1.7 * t).sin());
+        let q = |t: f64| {
+            Vec3::new(
+                0.4 * (1.1 * t).sin(),
+                0.35 * (0.8 * t + 0.4).cos(),
+                0.45 * (1.7 * t).sin(),
+            )
+        };
+        let qd = |t: f64| {
+            Vec3::new(
+                0.44 * (1.1 * t).cos(),
+                -0.28 * (0.8 * t + 0.4).sin(),
+                0.765 * (1.7 * t).cos(),
+            )
+        };
+        let qdd = |t: f64| {
+            Vec3::new(
+                -0.484 * (1.1 * t).sin(),
+                -0.224 * (0.8 * t + 0.4).cos(),
+                -1.3005 * (1.7 * t).sin(),
+            )
+        };
         let dl_dqd = |t: f64| momentum_independent(&model, &q(t), &qd(t));
         for k in 0..20 {
             let t = 0.37 * k as f64;
@@ -297,7 +322,10 @@ mod tests {
             let tau_el = ddt - dl_dq;
             let tau = inverse_dynamics(&model, &q(t), &qd(t), &qdd(t));
             let err = (tau_el - tau).norm();
-            assert!(err < 1e-6 * (1.0 + tau.norm()), "t = {t}: EL {tau_el:?} vs model {tau:?}");
+            assert!(
+                err < 1e-6 * (1.0 + tau.norm()),
+                "t = {t}: EL {tau_el:?} vs model {tau:?}"
+            );
         }
     }
 

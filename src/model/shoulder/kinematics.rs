@@ -2,9 +2,9 @@
 //! Jacobian ∂l/∂θ and forward kinematics from the four LVDT lengths.
 
 use super::{ShoulderModel, ShoulderModelError, ANGLE_LIMIT};
-use crate::math::{Mat3, Mat4x3, Vec3, Vec4};
 #[cfg(test)]
 use crate::math::Mat4;
+use crate::math::{Mat3, Mat4x3, Vec3, Vec4};
 
 /// Platform rotation `R = Rx(θx)·Ry(θy)·Rz(θz)` (paper Eq 2), θ in rad, maps {B} to {A}.
 pub fn rotation(angles: &Vec3) -> Mat3 {
@@ -100,7 +100,8 @@ pub fn normal_inverse(j: &Mat4x3) -> Result<Mat3, ShoulderModelError> {
     if !(det.is_finite() && scale > 0.0 && det > 1e-12 * scale) {
         return Err(ShoulderModelError::Singular { det });
     }
-    jtj.try_inverse().ok_or(ShoulderModelError::Singular { det })
+    jtj.try_inverse()
+        .ok_or(ShoulderModelError::Singular { det })
 }
 
 /// Options of the Gauss–Newton forward kinematics.
@@ -234,7 +235,9 @@ mod tests {
     fn grid(n: usize) -> impl Iterator<Item = Vec3> {
         let lim = ANGLE_LIMIT;
         let v = move |k: usize| -lim + 2.0 * lim * k as f64 / (n - 1) as f64;
-        (0..n).flat_map(move |i| (0..n).flat_map(move |j| (0..n).map(move |k| Vec3::new(v(i), v(j), v(k)))))
+        (0..n).flat_map(move |i| {
+            (0..n).flat_map(move |j| (0..n).map(move |k| Vec3::new(v(i), v(j), v(k))))
+        })
     }
 
     #[test]
@@ -314,7 +317,10 @@ mod tests {
                 worst = (r, th);
             }
         }
-        eprintln!("worst σmin/σmax of J_ω over ±π/6 grid: {:.4} at {:?}", worst.0, worst.1);
+        eprintln!(
+            "worst σmin/σmax of J_ω over ±π/6 grid: {:.4} at {:?}",
+            worst.0, worst.1
+        );
         assert!(worst.0 >= 0.4, "worst ratio {worst:?}");
     }
 
@@ -332,14 +338,20 @@ mod tests {
             let re = sve.min() / sve.max();
             let sin_y = th.y.sin().abs();
             let expected_re = ((1.0 - sin_y) / (1.0 + sin_y)).sqrt();
-            assert!((re - expected_re).abs() < 1e-9, "ratio(E) {re} vs {expected_re}");
+            assert!(
+                (re - expected_re).abs() < 1e-9,
+                "ratio(E) {re} vs {expected_re}"
+            );
             let jw = j * e.try_inverse().unwrap();
             assert!(ratio(&j) >= ratio(&jw) * re - 1e-12);
             if ratio(&j) < worst.0 {
                 worst = (ratio(&j), th);
             }
         }
-        eprintln!("worst σmin/σmax of ∂l/∂θ over ±π/6 grid: {:.4} at {:?}", worst.0, worst.1);
+        eprintln!(
+            "worst σmin/σmax of ∂l/∂θ over ±π/6 grid: {:.4} at {:?}",
+            worst.0, worst.1
+        );
         assert!(worst.0 >= 0.4 / 3f64.sqrt());
     }
 
@@ -378,7 +390,8 @@ mod tests {
             // Linear prediction: the residual is the part of the offset outside range(J),
             // |(I − J J⁺) δ| — computed from the projector, independently of the Gauss–Newton solve.
             let j = jacobian(&m, &th);
-            let p = Mat4::identity() - j * (j.transpose() * j).try_inverse().unwrap() * j.transpose();
+            let p =
+                Mat4::identity() - j * (j.transpose() * j).try_inverse().unwrap() * j.transpose();
             for leg in 0..4 {
                 let mut delta = Vec4::zeros();
                 delta[leg] = small;
@@ -386,7 +399,8 @@ mod tests {
                 let predicted = (p * delta).norm();
                 assert!(
                     (s.residual - predicted).abs() < 0.02 * predicted,
-                    "leg {leg} at {th:?}: residual {} vs predicted {predicted}", s.residual
+                    "leg {leg} at {th:?}: residual {} vs predicted {predicted}",
+                    s.residual
                 );
                 delta[leg] = fault;
                 let s = forward_kinematics(&m, &(l + delta), &th, &opts).unwrap();

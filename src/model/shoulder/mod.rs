@@ -65,7 +65,9 @@ pub enum ShoulderModelError {
         residual: f64,
     },
     /// The forward-kinematics solution lies outside ±(π/6 + margin).
-    #[error("forward kinematics left the workspace: angle[{axis}] = {value} rad outside ±{limit} rad")]
+    #[error(
+        "forward kinematics left the workspace: angle[{axis}] = {value} rad outside ±{limit} rad"
+    )]
     FkOutOfWorkspace {
         /// Axis index (0 = x, 1 = y, 2 = z).
         axis: usize,
@@ -237,12 +239,7 @@ impl ShoulderInertia {
         let asym = (self.inertia - self.inertia.transpose()).norm() / scale;
         check_range("inertia.inertia (asymmetry)", asym, 0.0, 1e-9)?;
         let min_eig = self.inertia.symmetric_eigenvalues().min();
-        check_range(
-            "inertia.inertia (smallest eigenvalue)",
-            min_eig,
-            1e-12,
-            1e6,
-        )?;
+        check_range("inertia.inertia (smallest eigenvalue)", min_eig, 1e-12, 1e6)?;
         check_range("inertia.gravity (norm)", self.gravity.norm(), 0.0, 100.0)
     }
 
