@@ -28,15 +28,17 @@ pub fn param_specs() -> Vec<ParamSpec> {
     let d = ShoulderPlantConfig::default();
     let mut p = vec![
         ParamSpec::string("plant", "shoulder", &["shoulder"], "which plant to simulate").read_only(),
-        ParamSpec::double("rate_hz", 1000.0, 1.0..=10000.0, "publish and integration-period rate, Hz").read_only(),
-        ParamSpec::double("mass_scale", 1.0, 0.1..=10.0, "true mass and inertia = plant.* × mass_scale (model mismatch)")
+        ParamSpec::double("rate_hz", 1000.0, 1.0..=10000.0, "publish rate = integration period, Hz").read_only(),
+        ParamSpec::double("mass_scale", d.mass_scale, 0.1..=10.0, "true mass and inertia = plant.* × mass_scale (model mismatch)")
             .read_only(),
-        ParamSpec::double("force_lag", d.force_lag, 0.0..=1.0, "first-order hydraulic force lag time constant, s")
+        ParamSpec::double("force_lag", d.force_time_constant, 0.0..=1.0, "hydraulic force-loop time constant, s")
             .read_only(),
-        ParamSpec::double("damping", d.damping, 0.0..=1e4, "viscous damping on the platform angles, N·m·s/rad")
-            .read_only(),
-        ParamSpec::double("lvdt_noise", d.lvdt_noise, 0.0..=1e-2, "LVDT noise standard deviation, m").read_only(),
-        ParamSpec::double("substep", d.substep, 1e-6..=1e-2, "integration step inside each period, s").read_only(),
+        ParamSpec::double("leg_damping", d.leg_damping, 0.0..=1e6, "viscous damping of each leg, N·s/m").read_only(),
+        ParamSpec::double("length_noise", d.length_noise, 0.0..=1e-2, "LVDT noise σ, m").read_only(),
+        ParamSpec::double("rate_noise", d.rate_noise, 0.0..=1.0, "leg-rate noise σ, m/s").read_only(),
+        ParamSpec::double("force_noise", d.force_noise, 0.0..=1e3, "force-sensor noise σ, N").read_only(),
+        ParamSpec::double("force_limit", d.force_limit, 1.0..=1e6, "actuator capability ±, N").read_only(),
+        ParamSpec::double("substep", d.step, 1e-6..=1e-2, "RK4 step inside each period, s").read_only(),
         ParamSpec::int("seed", d.seed as i64, 0..=i64::MAX, "noise seed").read_only(),
         ParamSpec::double_array("initial_angles", vec![0.0; 3], Some(3), -0.5..=0.5, "initial platform angles, rad")
             .read_only(),
@@ -49,15 +51,17 @@ pub fn param_specs() -> Vec<ParamSpec> {
 }
 
 fn plant_config(t: &ParamTable) -> anyhow::Result<ShoulderPlantConfig> {
-    let model = model_from_params(t, "plant")?;
-    let scale = t.get_f64("mass_scale")?;
     let a = t.get_f64_array("initial_angles")?;
     Ok(ShoulderPlantConfig {
-        model: crate::model::shoulder::ShoulderModel { inertia: model.inertia.scaled(scale), ..model },
-        force_lag: t.get_f64("force_lag")?,
-        damping: t.get_f64("damping")?,
-        lvdt_noise: t.get_f64("lvdt_noise")?,
-        substep: t.get_f64("substep")?,
+        model: model_from_params(t, "plant")?,
+        mass_scale: t.get_f64("mass_scale")?,
+        force_time_constant: t.get_f64("force_lag")?,
+        leg_damping: t.get_f64("leg_damping")?,
+        length_noise: t.get_f64("length_noise")?,
+        rate_noise: t.get_f64("rate_noise")?,
+        force_noise: t.get_f64("force_noise")?,
+        force_limit: t.get_f64("force_limit")?,
+        step: t.get_f64("substep")?,
         seed: t.get_i64("seed")? as u64,
         initial_angles: Vec3::new(a[0], a[1], a[2]),
         ..ShoulderPlantConfig::default()
@@ -116,12 +120,13 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                 _ => Vec4::zeros(),
             };
             counters.mode.store(u8::from(disconnect), Ordering::Relaxed);
+            plant.set_length_offset(offset);
             plant.step(tick.dt, &forces);
             if disconnect {
                 return;
             }
             let m = plant.measure();
-            let lengths = m.lengths + offset;
+            let lengths = m.lengths;
             let msg = JointState {
                 header: Header::now("shoulder_base"),
                 name: names.clone(),
