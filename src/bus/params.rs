@@ -94,11 +94,15 @@ impl ParamValue {
                 if seq.is_empty() {
                     return Some(ParamValue::StrArray(Vec::new()));
                 }
-                let items: Option<Vec<ParamValue>> = seq.iter().map(ParamValue::from_yaml).collect();
+                let items: Option<Vec<ParamValue>> =
+                    seq.iter().map(ParamValue::from_yaml).collect();
                 let items = items?;
                 if items.iter().all(|x| matches!(x, ParamValue::Bool(_))) {
                     Some(ParamValue::BoolArray(
-                        items.iter().map(|x| matches!(x, ParamValue::Bool(true))).collect(),
+                        items
+                            .iter()
+                            .map(|x| matches!(x, ParamValue::Bool(true)))
+                            .collect(),
                     ))
                 } else if items.iter().all(|x| matches!(x, ParamValue::Int(_))) {
                     Some(ParamValue::IntArray(
@@ -125,7 +129,13 @@ impl ParamValue {
                     Some(ParamValue::StrArray(
                         items
                             .into_iter()
-                            .map(|x| if let ParamValue::Str(s) = x { s } else { String::new() })
+                            .map(|x| {
+                                if let ParamValue::Str(s) = x {
+                                    s
+                                } else {
+                                    String::new()
+                                }
+                            })
                             .collect(),
                     ))
                 } else {
@@ -384,7 +394,9 @@ pub enum ParamError {
         allowed: Vec<String>,
     },
     /// A run-time set of a read-only parameter.
-    #[error("parameter `{name}` is read-only: it can only be set at start-up (--params-file or -p)")]
+    #[error(
+        "parameter `{name}` is read-only: it can only be set at start-up (--params-file or -p)"
+    )]
     ReadOnly {
         /// Parameter name.
         name: String,
@@ -487,20 +499,35 @@ impl ParamSpec {
 
     /// A bool parameter.
     pub fn bool(name: &str, default: bool, description: &str) -> Self {
-        Self::make(name, ParamKind::Bool, ParamValue::Bool(default), description)
+        Self::make(
+            name,
+            ParamKind::Bool,
+            ParamValue::Bool(default),
+            description,
+        )
     }
 
     /// An integer parameter in the inclusive `range`.
     pub fn int(name: &str, default: i64, range: RangeInclusive<i64>, description: &str) -> Self {
         let (min, max) = range.into_inner();
-        Self::make(name, ParamKind::Int { min, max }, ParamValue::Int(default), description)
+        Self::make(
+            name,
+            ParamKind::Int { min, max },
+            ParamValue::Int(default),
+            description,
+        )
     }
 
     /// A finite double parameter in the inclusive `range`, e.g.
     /// `ParamSpec::double("kp", 100.0, 0.0..=1e6, "position gain, N·m/rad")`.
     pub fn double(name: &str, default: f64, range: RangeInclusive<f64>, description: &str) -> Self {
         let (min, max) = range.into_inner();
-        Self::make(name, ParamKind::Double { min, max }, ParamValue::Double(default), description)
+        Self::make(
+            name,
+            ParamKind::Double { min, max },
+            ParamValue::Double(default),
+            description,
+        )
     }
 
     /// A string parameter; `allowed` empty means any string.
@@ -516,8 +543,18 @@ impl ParamSpec {
     }
 
     /// A bool array parameter, of length `len` if given.
-    pub fn bool_array(name: &str, default: Vec<bool>, len: Option<usize>, description: &str) -> Self {
-        Self::make(name, ParamKind::BoolArray { len }, ParamValue::BoolArray(default), description)
+    pub fn bool_array(
+        name: &str,
+        default: Vec<bool>,
+        len: Option<usize>,
+        description: &str,
+    ) -> Self {
+        Self::make(
+            name,
+            ParamKind::BoolArray { len },
+            ParamValue::BoolArray(default),
+            description,
+        )
     }
 
     /// An integer array parameter, of length `len` if given, elements in the inclusive `range`.
@@ -555,8 +592,18 @@ impl ParamSpec {
     }
 
     /// A string array parameter, of length `len` if given.
-    pub fn string_array(name: &str, default: Vec<String>, len: Option<usize>, description: &str) -> Self {
-        Self::make(name, ParamKind::StrArray { len }, ParamValue::StrArray(default), description)
+    pub fn string_array(
+        name: &str,
+        default: Vec<String>,
+        len: Option<usize>,
+        description: &str,
+    ) -> Self {
+        Self::make(
+            name,
+            ParamKind::StrArray { len },
+            ParamValue::StrArray(default),
+            description,
+        )
     }
 
     /// Marks the parameter read-only (start-up only).
@@ -782,7 +829,9 @@ impl ParamTable {
         let mut values = Vec::with_capacity(specs.len());
         for (i, s) in specs.iter().enumerate() {
             if index.insert(s.name.clone(), i).is_some() {
-                return Err(ParamError::Duplicate { name: s.name.clone() });
+                return Err(ParamError::Duplicate {
+                    name: s.name.clone(),
+                });
             }
             let v = s.validate(&s.default).map_err(|e| ParamError::BadDefault {
                 name: s.name.clone(),
@@ -824,7 +873,10 @@ impl ParamTable {
     }
 
     fn slot(&self, name: &str) -> Result<usize, ParamError> {
-        self.index.get(name).copied().ok_or_else(|| self.unknown(name))
+        self.index
+            .get(name)
+            .copied()
+            .ok_or_else(|| self.unknown(name))
     }
 
     /// Loads `files` in order (ROS parameter YAML; sections for `node_fqn`, its bare name, and `/**`-style
@@ -847,7 +899,10 @@ impl ParamTable {
             for (name, value, wildcard) in entries {
                 let Some(&i) = next.index.get(&name) else {
                     if wildcard {
-                        log::debug!("{}: skipping `{name}` (not a parameter of {node_fqn})", file.display());
+                        log::debug!(
+                            "{}: skipping `{name}` (not a parameter of {node_fqn})",
+                            file.display()
+                        );
                         continue;
                     }
                     return Err(ParamError::InFile {
@@ -855,10 +910,13 @@ impl ParamTable {
                         source: Box::new(next.unknown(&name)),
                     });
                 };
-                next.values[i] = next.specs[i].validate(&value).map_err(|e| ParamError::InFile {
-                    file: file.clone(),
-                    source: Box::new(e),
-                })?;
+                next.values[i] =
+                    next.specs[i]
+                        .validate(&value)
+                        .map_err(|e| ParamError::InFile {
+                            file: file.clone(),
+                            source: Box::new(e),
+                        })?;
             }
         }
         for (name, value) in overrides {
@@ -1024,9 +1082,7 @@ fn section_matches(pattern: &str, node_fqn: &str) -> bool {
         match p.first() {
             None => s.is_empty(),
             Some(&"**") => (0..=s.len()).any(|k| m(&p[1..], &s[k..])),
-            Some(&tok) => {
-                !s.is_empty() && (tok == "*" || tok == s[0]) && m(&p[1..], &s[1..])
-            }
+            Some(&tok) => !s.is_empty() && (tok == "*" || tok == s[0]) && m(&p[1..], &s[1..]),
         }
     }
     m(&pat, &fqn_tokens)
@@ -1043,7 +1099,10 @@ fn yaml_key(k: &serde_yaml::Value) -> Option<String> {
 
 /// Parses one ROS parameter file and returns `(name, value, from_wildcard_section)` for every parameter in the
 /// sections that apply to `node_fqn`, in document order.
-pub fn load_param_file(file: &Path, node_fqn: &str) -> Result<Vec<(String, ParamValue, bool)>, ParamError> {
+pub fn load_param_file(
+    file: &Path,
+    node_fqn: &str,
+) -> Result<Vec<(String, ParamValue, bool)>, ParamError> {
     let text = std::fs::read_to_string(file).map_err(|e| ParamError::Io {
         file: file.to_path_buf(),
         reason: e.to_string(),
@@ -1089,7 +1148,9 @@ pub fn parse_param_yaml(
             let key = yaml_key(k).ok_or_else(|| bad(format!("non-string key under `{path}`")))?;
             if key == "ros__parameters" {
                 if path.is_empty() {
-                    return Err(bad("`ros__parameters` must be under a node name".to_string()));
+                    return Err(bad(
+                        "`ros__parameters` must be under a node name".to_string()
+                    ));
                 }
                 let params = match v {
                     serde_yaml::Value::Mapping(m) => m,
@@ -1119,7 +1180,11 @@ pub fn parse_param_yaml(
                 let child = if path.is_empty() {
                     key.clone()
                 } else {
-                    format!("{}/{}", path.trim_end_matches('/'), key.trim_start_matches('/'))
+                    format!(
+                        "{}/{}",
+                        path.trim_end_matches('/'),
+                        key.trim_start_matches('/')
+                    )
                 };
                 match v {
                     serde_yaml::Value::Mapping(m) => walk_nodes(m, &child, node_fqn, out, bad)?,
@@ -1199,31 +1264,49 @@ mod tests {
     }
 
     fn table() -> ParamTable {
-        ParamTable::new(specs()).unwrap().with_check(force_order).unwrap()
+        ParamTable::new(specs())
+            .unwrap()
+            .with_check(force_order)
+            .unwrap()
     }
 
     #[test]
     fn range_error_message_names_param_value_and_range() {
         let s = ParamSpec::double("kp", 100.0, 0.0..=1e6, "gain");
         let e = s.validate(&ParamValue::Int(-3)).unwrap_err();
-        assert_eq!(e.to_string(), "parameter `kp` = -3 is outside the allowed range [0, 1000000]");
+        assert_eq!(
+            e.to_string(),
+            "parameter `kp` = -3 is outside the allowed range [0, 1000000]"
+        );
     }
 
     #[test]
     fn int_accepted_for_double_and_nonfinite_rejected() {
         let s = ParamSpec::double("kp", 1.0, 0.0..=10.0, "");
-        assert_eq!(s.validate(&ParamValue::Int(5)).unwrap(), ParamValue::Double(5.0));
-        assert!(matches!(s.validate(&ParamValue::Double(f64::NAN)), Err(ParamError::NotFinite { .. })));
+        assert_eq!(
+            s.validate(&ParamValue::Int(5)).unwrap(),
+            ParamValue::Double(5.0)
+        );
+        assert!(matches!(
+            s.validate(&ParamValue::Double(f64::NAN)),
+            Err(ParamError::NotFinite { .. })
+        ));
         let a = ParamSpec::double_array("q", vec![], None, -1.0..=1.0, "");
         assert_eq!(
             a.validate(&ParamValue::IntArray(vec![1, 0])).unwrap(),
             ParamValue::DoubleArray(vec![1.0, 0.0])
         );
-        let e = a.validate(&ParamValue::DoubleArray(vec![0.0, f64::INFINITY])).unwrap_err();
+        let e = a
+            .validate(&ParamValue::DoubleArray(vec![0.0, f64::INFINITY]))
+            .unwrap_err();
         assert!(e.to_string().contains("q[1]"), "{e}");
         assert!(matches!(
             s.validate(&ParamValue::Str("x".into())),
-            Err(ParamError::WrongType { got: "string", expected: "double", .. })
+            Err(ParamError::WrongType {
+                got: "string",
+                expected: "double",
+                ..
+            })
         ));
     }
 
@@ -1232,17 +1315,30 @@ mod tests {
         let a = ParamSpec::double_array("q_home", vec![0.0; 3], Some(3), -1.0..=1.0, "");
         assert!(matches!(
             a.validate(&ParamValue::DoubleArray(vec![0.0; 2])),
-            Err(ParamError::WrongLength { len: 2, expected: 3, .. })
+            Err(ParamError::WrongLength {
+                len: 2,
+                expected: 3,
+                ..
+            })
         ));
-        let e = a.validate(&ParamValue::DoubleArray(vec![0.0, 2.0, 0.0])).unwrap_err();
-        assert_eq!(e.to_string(), "parameter `q_home`[1] = 2 is outside the allowed range [-1, 1]");
+        let e = a
+            .validate(&ParamValue::DoubleArray(vec![0.0, 2.0, 0.0]))
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "parameter `q_home`[1] = 2 is outside the allowed range [-1, 1]"
+        );
     }
 
     #[test]
     fn bad_default_and_duplicates_rejected() {
         let e = ParamTable::new(vec![ParamSpec::double("kp", -1.0, 0.0..=1.0, "")]).unwrap_err();
         assert!(matches!(e, ParamError::BadDefault { .. }));
-        let e = ParamTable::new(vec![ParamSpec::bool("a", true, ""), ParamSpec::bool("a", true, "")]).unwrap_err();
+        let e = ParamTable::new(vec![
+            ParamSpec::bool("a", true, ""),
+            ParamSpec::bool("a", true, ""),
+        ])
+        .unwrap_err();
         assert!(matches!(e, ParamError::Duplicate { .. }));
     }
 
@@ -1267,18 +1363,38 @@ mod tests {
     #[test]
     fn cross_field_check_refuses_and_rolls_back() {
         let mut t = table();
-        let e = t.try_set("force_min", ParamValue::Double(20.0)).unwrap_err();
+        let e = t
+            .try_set("force_min", ParamValue::Double(20.0))
+            .unwrap_err();
         assert!(matches!(e, ParamError::Check { .. }));
         assert_eq!(t.get_f64("force_min").unwrap(), 0.0);
         // atomically moving both is fine
-        t.try_set_many(&[("force_max".into(), 30.0.into()), ("force_min".into(), 20.0.into())])
-            .unwrap();
-        assert_eq!((t.get_f64("force_min").unwrap(), t.get_f64("force_max").unwrap()), (20.0, 30.0));
+        t.try_set_many(&[
+            ("force_max".into(), 30.0.into()),
+            ("force_min".into(), 20.0.into()),
+        ])
+        .unwrap();
+        assert_eq!(
+            (
+                t.get_f64("force_min").unwrap(),
+                t.get_f64("force_max").unwrap()
+            ),
+            (20.0, 30.0)
+        );
         // a failing batch changes nothing
         assert!(t
-            .try_set_many(&[("force_max".into(), 50.0.into()), ("force_min".into(), 60.0.into())])
+            .try_set_many(&[
+                ("force_max".into(), 50.0.into()),
+                ("force_min".into(), 60.0.into())
+            ])
             .is_err());
-        assert_eq!((t.get_f64("force_min").unwrap(), t.get_f64("force_max").unwrap()), (20.0, 30.0));
+        assert_eq!(
+            (
+                t.get_f64("force_min").unwrap(),
+                t.get_f64("force_max").unwrap()
+            ),
+            (20.0, 30.0)
+        );
     }
 
     #[test]
@@ -1296,24 +1412,51 @@ mod tests {
         assert!(e.to_string().contains("did you mean `kp`"), "{e}");
         let e = t.try_set("zzzzzzzz", ParamValue::Double(1.0)).unwrap_err();
         assert!(!e.to_string().contains("did you mean"), "{e}");
-        assert_eq!(suggest("kd", ["gains.kd", "kp_x"].into_iter()), Some("gains.kd".into()));
+        assert_eq!(
+            suggest("kd", ["gains.kd", "kp_x"].into_iter()),
+            Some("gains.kd".into())
+        );
     }
 
     #[test]
     fn parse_ros_values_like_ros() {
         assert_eq!(ParamValue::parse_ros("1"), ParamValue::Int(1));
         assert_eq!(ParamValue::parse_ros("1.0"), ParamValue::Double(1.0));
-        assert_eq!(ParamValue::parse_ros("-2.5e-3"), ParamValue::Double(-2.5e-3));
+        assert_eq!(
+            ParamValue::parse_ros("-2.5e-3"),
+            ParamValue::Double(-2.5e-3)
+        );
         assert_eq!(ParamValue::parse_ros("true"), ParamValue::Bool(true));
-        assert_eq!(ParamValue::parse_ros("[1.0, 2.0]"), ParamValue::DoubleArray(vec![1.0, 2.0]));
-        assert_eq!(ParamValue::parse_ros("[1, 2]"), ParamValue::IntArray(vec![1, 2]));
-        assert_eq!(ParamValue::parse_ros("[true, false]"), ParamValue::BoolArray(vec![true, false]));
-        assert_eq!(ParamValue::parse_ros("[a, b]"), ParamValue::StrArray(vec!["a".into(), "b".into()]));
-        assert_eq!(ParamValue::parse_ros("hello world"), ParamValue::Str("hello world".into()));
+        assert_eq!(
+            ParamValue::parse_ros("[1.0, 2.0]"),
+            ParamValue::DoubleArray(vec![1.0, 2.0])
+        );
+        assert_eq!(
+            ParamValue::parse_ros("[1, 2]"),
+            ParamValue::IntArray(vec![1, 2])
+        );
+        assert_eq!(
+            ParamValue::parse_ros("[true, false]"),
+            ParamValue::BoolArray(vec![true, false])
+        );
+        assert_eq!(
+            ParamValue::parse_ros("[a, b]"),
+            ParamValue::StrArray(vec!["a".into(), "b".into()])
+        );
+        assert_eq!(
+            ParamValue::parse_ros("hello world"),
+            ParamValue::Str("hello world".into())
+        );
         assert_eq!(ParamValue::parse_ros("'1'"), ParamValue::Str("1".into()));
         assert_eq!(ParamValue::parse_ros(""), ParamValue::Str("".into()));
-        assert_eq!(ParamValue::parse_ros("{a: 1}"), ParamValue::Str("{a: 1}".into()));
-        assert_eq!(ParamValue::parse_ros("[1, a]"), ParamValue::Str("[1, a]".into()));
+        assert_eq!(
+            ParamValue::parse_ros("{a: 1}"),
+            ParamValue::Str("{a: 1}".into())
+        );
+        assert_eq!(
+            ParamValue::parse_ros("[1, a]"),
+            ParamValue::Str("[1, a]".into())
+        );
     }
 
     #[test]
@@ -1383,7 +1526,8 @@ robot:
 
     #[test]
     fn yaml_error_names_file_and_line() {
-        let e = parse_param_yaml("a:\n  b: [1, 2\n  c: 3\n", Path::new("/cfg/x.yaml"), "/n").unwrap_err();
+        let e = parse_param_yaml("a:\n  b: [1, 2\n  c: 3\n", Path::new("/cfg/x.yaml"), "/n")
+            .unwrap_err();
         match &e {
             ParamError::Yaml { file, line, .. } => {
                 assert_eq!(file, Path::new("/cfg/x.yaml"));
@@ -1391,6 +1535,10 @@ robot:
             }
             other => panic!("{other:?}"),
         }
-        assert!(e.to_string().starts_with("parameter file /cfg/x.yaml line "), "{e}");
+        assert!(
+            e.to_string()
+                .starts_with("parameter file /cfg/x.yaml line "),
+            "{e}"
+        );
     }
 }

@@ -141,7 +141,9 @@ pub fn parse<I: IntoIterator<Item = String>>(args: I) -> Result<RosArgs, RosArgs
                         out.node_name = Some(to.to_string());
                     }
                     "__ns" => out.namespace = Some(normalize_namespace(to)?),
-                    _ if from.contains(':') => return Err(RosArgsError::NodeSpecificRemap { arg: v }),
+                    _ if from.contains(':') => {
+                        return Err(RosArgsError::NodeSpecificRemap { arg: v })
+                    }
                     _ => {
                         validate_topic(from)?;
                         validate_topic(to)?;
@@ -151,22 +153,29 @@ pub fn parse<I: IntoIterator<Item = String>>(args: I) -> Result<RosArgs, RosArgs
             }
             "-p" | "--param" => {
                 let v = value(&arg)?;
-                let (name, text) = v.split_once(":=").ok_or_else(|| RosArgsError::BadAssignment {
-                    flag: arg.clone(),
-                    arg: v.clone(),
-                })?;
+                let (name, text) =
+                    v.split_once(":=")
+                        .ok_or_else(|| RosArgsError::BadAssignment {
+                            flag: arg.clone(),
+                            arg: v.clone(),
+                        })?;
                 if name.is_empty() || name.contains(':') {
                     return Err(RosArgsError::BadAssignment {
                         flag: arg.clone(),
                         arg: v.clone(),
                     });
                 }
-                out.params.push((name.to_string(), ParamValue::parse_ros(text)));
+                out.params
+                    .push((name.to_string(), ParamValue::parse_ros(text)));
             }
             "--params-file" => out.params_files.push(PathBuf::from(value(&arg)?)),
             "--log-level" => {
                 let v = value(&arg)?;
-                let level = v.rsplit_once(":=").map(|(_, l)| l).unwrap_or(&v).to_ascii_lowercase();
+                let level = v
+                    .rsplit_once(":=")
+                    .map(|(_, l)| l)
+                    .unwrap_or(&v)
+                    .to_ascii_lowercase();
                 if !LOG_LEVELS.contains(&level.as_str()) {
                     return Err(RosArgsError::InvalidLogLevel { level: v });
                 }
@@ -201,8 +210,12 @@ fn token_problem(tok: &str) -> Option<&'static str> {
     match chars.next() {
         None => Some("empty name token (`//` or a trailing `/`)"),
         Some(c) if c.is_ascii_digit() => Some("a name token must not start with a digit"),
-        Some(c) if !(c.is_ascii_alphanumeric() || c == '_') => Some("only alphanumerics and `_` are allowed"),
-        _ if !chars.all(|c| c.is_ascii_alphanumeric() || c == '_') => Some("only alphanumerics and `_` are allowed"),
+        Some(c) if !(c.is_ascii_alphanumeric() || c == '_') => {
+            Some("only alphanumerics and `_` are allowed")
+        }
+        _ if !chars.all(|c| c.is_ascii_alphanumeric() || c == '_') => {
+            Some("only alphanumerics and `_` are allowed")
+        }
         _ => None,
     }
 }
@@ -293,10 +306,13 @@ impl RosArgs {
             return Ok(name.to_string());
         }
         if name == "~" || name.starts_with("~/") {
-            let node = self.node_name.as_deref().ok_or_else(|| RosArgsError::InvalidTopic {
-                name: name.to_string(),
-                reason: "a private (`~`) name needs a node name (`-r __node:=NAME`)",
-            })?;
+            let node = self
+                .node_name
+                .as_deref()
+                .ok_or_else(|| RosArgsError::InvalidTopic {
+                    name: name.to_string(),
+                    reason: "a private (`~`) name needs a node name (`-r __node:=NAME`)",
+                })?;
             let base = join(self.namespace_or_root(), node);
             return Ok(match name.strip_prefix("~/") {
                 Some(rest) => join(&base, rest),
@@ -382,7 +398,10 @@ mod tests {
                 ("mode".to_string(), ParamValue::Str("torque".into())),
             ]
         );
-        assert_eq!(a.params_files, vec![PathBuf::from("a.yaml"), PathBuf::from("b.yaml")]);
+        assert_eq!(
+            a.params_files,
+            vec![PathBuf::from("a.yaml"), PathBuf::from("b.yaml")]
+        );
         assert_eq!(a.log_level.as_deref(), Some("debug"));
         assert_eq!(a.user_args, vec!["run".to_string(), "--fast".to_string()]);
     }
@@ -391,36 +410,75 @@ mod tests {
     fn no_ros_args_is_all_user_args() {
         let a = p(&["-p", "x", "--"]).unwrap();
         assert_eq!(a.user_args, vec!["-p", "x", "--"]);
-        assert_eq!(a, RosArgs { user_args: a.user_args.clone(), ..Default::default() });
+        assert_eq!(
+            a,
+            RosArgs {
+                user_args: a.user_args.clone(),
+                ..Default::default()
+            }
+        );
     }
 
     #[test]
     fn ignored_launch_flags() {
-        let a = p(&["--ros-args", "--disable-stdout-logs", "--log-config-file", "x.conf", "-r", "__node:=n"]).unwrap();
+        let a = p(&[
+            "--ros-args",
+            "--disable-stdout-logs",
+            "--log-config-file",
+            "x.conf",
+            "-r",
+            "__node:=n",
+        ])
+        .unwrap();
         assert_eq!(a.node_name.as_deref(), Some("n"));
     }
 
     #[test]
     fn errors_name_the_argument() {
-        assert_eq!(p(&["--ros-args", "-p"]), Err(RosArgsError::MissingValue { flag: "-p".into() }));
+        assert_eq!(
+            p(&["--ros-args", "-p"]),
+            Err(RosArgsError::MissingValue { flag: "-p".into() })
+        );
         assert_eq!(
             p(&["--ros-args", "-p", "kp=3"]),
-            Err(RosArgsError::BadAssignment { flag: "-p".into(), arg: "kp=3".into() })
+            Err(RosArgsError::BadAssignment {
+                flag: "-p".into(),
+                arg: "kp=3".into()
+            })
         );
-        assert_eq!(p(&["--ros-args", "--bogus"]), Err(RosArgsError::UnknownFlag { arg: "--bogus".into() }));
+        assert_eq!(
+            p(&["--ros-args", "--bogus"]),
+            Err(RosArgsError::UnknownFlag {
+                arg: "--bogus".into()
+            })
+        );
         assert!(matches!(
             p(&["--ros-args", "-r", "__node:=9lives"]),
             Err(RosArgsError::InvalidNodeName { .. })
         ));
-        assert!(matches!(p(&["--ros-args", "-r", "__ns:=robot"]), Err(RosArgsError::InvalidNamespace { .. })));
-        assert!(matches!(p(&["--ros-args", "-r", "__ns:=/a//b"]), Err(RosArgsError::InvalidNamespace { .. })));
-        assert!(matches!(p(&["--ros-args", "-r", "a:=b-c"]), Err(RosArgsError::InvalidTopic { .. })));
-        assert!(matches!(p(&["--ros-args", "-r", "n:a:=b"]), Err(RosArgsError::NodeSpecificRemap { .. })));
+        assert!(matches!(
+            p(&["--ros-args", "-r", "__ns:=robot"]),
+            Err(RosArgsError::InvalidNamespace { .. })
+        ));
+        assert!(matches!(
+            p(&["--ros-args", "-r", "__ns:=/a//b"]),
+            Err(RosArgsError::InvalidNamespace { .. })
+        ));
+        assert!(matches!(
+            p(&["--ros-args", "-r", "a:=b-c"]),
+            Err(RosArgsError::InvalidTopic { .. })
+        ));
+        assert!(matches!(
+            p(&["--ros-args", "-r", "n:a:=b"]),
+            Err(RosArgsError::NodeSpecificRemap { .. })
+        ));
         assert!(matches!(
             p(&["--ros-args", "--log-level", "loud"]),
             Err(RosArgsError::InvalidLogLevel { .. })
         ));
-        let e = p(&["--ros-args", "-r", "__node:=a.b"]).unwrap_err().to_string();
+        let e = p(&["--ros-args", "-r", "__node:=a.b"])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("`a.b`"), "{e}");
     }
 
@@ -439,8 +497,18 @@ mod tests {
 
     #[test]
     fn resolve_topics() {
-        let a = p(&["--ros-args", "-r", "__ns:=/robot", "-r", "__node:=ctrl", "-r", "cmd:=/hw/cmd", "-r", "/abs:=rel"])
-            .unwrap();
+        let a = p(&[
+            "--ros-args",
+            "-r",
+            "__ns:=/robot",
+            "-r",
+            "__node:=ctrl",
+            "-r",
+            "cmd:=/hw/cmd",
+            "-r",
+            "/abs:=rel",
+        ])
+        .unwrap();
         assert_eq!(a.resolve_topic("state").unwrap(), "/robot/state");
         assert_eq!(a.resolve_topic("/state").unwrap(), "/state");
         assert_eq!(a.resolve_topic("cmd").unwrap(), "/hw/cmd");

@@ -1,0 +1,160 @@
+//! Proves that the real-time paths allocate nothing: a counting global allocator that counts only on threads
+//! that opted in (a thread-local flag), so the test harness and other threads do not disturb the count.
+//!
+//! To check another hot path (a controller's `update()`), build and warm it up outside, then wrap one or more
+//! calls in [`assert_no_alloc`]:
+//! ```ignore
+//! let mut ctrl = Controller::new(cfg)?;
+//! ctrl.update(0.0, dt, &input, &mut out)?;          // warm-up may allocate lazily
+//! assert_no_alloc(|| ctrl.update(dt, dt, &input, &mut out)).unwrap();
+//! ```
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use continuum_control::bus::rt::{spawn_loop, Latest, LoopConfig};
+
+struct CountingAlloc;
+
+thread_local! {
+    static TRACKING: Cell<bool> = const { Cell::new(false) };
+    static COUNT: Cell<u64> = const { Cell::new(0) };
+}
+
+fn note() {
+    // `try_with`: the thread-locals may already be gone while a thread exits.
+    let _ = TRACKING.try_with(|t| {
+        if t.get() {
+            let _ = COUNT.try_with(|c| c.set(c.get() + 1));
+        }
+    });
+}
+
+// SAFETY: forwards to the system allocator; the bookkeeping uses const-initialised thread-locals without destructors,
+// which never allocate.
+unsafe impl GlobalAlloc for CountingAlloc {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        note();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: CountingAlloc = CountingAlloc;
+
+/// Starts counting allocations on the current thread.
+fn start_counting() {
+    COUNT.with(|c| c.set(0));
+    TRACKING.with(|t| t.set(true));
+}
+
+/// Stops counting on the current thread and returns the number of allocations since [`start_counting`].
+fn stop_counting() -> u64 {
+    TRACKING.with(|t| t.set(false));
+    COUNT.with(|c| c.get())
+}
+
+/// Runs `f` and returns its result, or an error naming how many allocations (alloc, alloc_zeroed, realloc) it made
+/// on this thread.
+fn assert_no_alloc<R>(f: impl FnOnce() -> R) -> Result<R, String> {
+    start_counting();
+    let r = f();
+    let n = stop_counting();
+    if n == 0 {
+        Ok(r)
+    } else {
+        Err(format!("{n} allocation(s) where none are allowed"))
+    }
+}
+
+#[test]
+fn the_counter_counts_this_thread_only() {
+    // the instrument itself: an allocation on this thread is seen...
+    let e = assert_no_alloc(|| std::hint::black_box(vec![1u8; 16])).unwrap_err();
+    assert!(e.starts_with("1 allocation"), "{e}");
+    // ...and one on another thread while this one counts is not
+    let go = Arc::new(AtomicBool::new(false));
+    let done = Arc::new(AtomicBool::new(false));
+    let (g, d) = (go.clone(), done.clone());
+    let child = std::thread::spawn(move || {
+        while !g.load(Ordering::Acquire) {
+            std::hint::spin_loop();
+        }
+        std::hint::black_box(vec![0u8; 64]);
+        d.store(true, Ordering::Release);
+    });
+    assert_no_alloc(|| {
+        go.store(true, Ordering::Release);
+        while !done.load(Ordering::Acquire) {
+            std::hint::spin_loop();
+        }
+    })
+    .unwrap();
+    child.join().unwrap();
+}
+
+#[test]
+fn latest_store_and_load_do_not_allocate() {
+    let l = Latest::<[f64; 8]>::new();
+    l.store([0.0; 8]); // warm-up
+    let _ = l.load();
+    assert_no_alloc(|| {
+        for k in 0..10_000 {
+            l.store([k as f64; 8]);
+            let s = l.load().unwrap();
+            assert_eq!(s.value[0], k as f64);
+        }
+    })
+    .unwrap();
+}
+
+#[test]
+fn loop_runner_bookkeeping_does_not_allocate() {
+    const CYCLES: u64 = 200;
+    let shutdown = Arc::new(AtomicBool::new(false));
+    let count = Arc::new(AtomicU64::new(u64::MAX));
+    let done = Arc::new(AtomicBool::new(false));
+    let (sd, cnt, dn) = (shutdown.clone(), count.clone(), done.clone());
+    // Counting starts in tick 0 and stops in tick CYCLES on the loop thread; everything between is the runner's
+    // per-cycle bookkeeping (stats, clock reads, sleeping, overrun arithmetic) around an empty body.
+    let h = spawn_loop(
+        LoopConfig::new("no_alloc_loop", 2000.0),
+        shutdown,
+        move |tick| {
+            if tick.index == 0 {
+                start_counting();
+            } else if tick.index >= CYCLES && !dn.load(Ordering::Relaxed) {
+                cnt.store(stop_counting(), Ordering::Relaxed);
+                dn.store(true, Ordering::Relaxed);
+                sd.store(true, Ordering::Release);
+            }
+        },
+    )
+    .unwrap();
+    let stats = h.stats.clone();
+    let t0 = std::time::Instant::now();
+    while !h.is_finished() && t0.elapsed() < Duration::from_secs(30) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    h.join().unwrap();
+    assert!(stats.cycles() > CYCLES);
+    assert_eq!(
+        count.load(Ordering::Relaxed),
+        0,
+        "allocations on the loop thread over {CYCLES} cycles"
+    );
+}
