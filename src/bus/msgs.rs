@@ -8,7 +8,7 @@
 use serde::{Deserialize, Serialize};
 
 /// A ROS 2 message type: package and type name, as in `package/msg/Type`.
-pub trait RosMessage: Serialize + for<'de> Deserialize<'de> + Send + 'static {
+pub trait RosMessage: Serialize + for<'de> Deserialize<'de> + Send + Sync + 'static {
     /// Interface package, e.g. `sensor_msgs`.
     const PACKAGE: &'static str;
     /// Type name, e.g. `JointState`.

@@ -23,9 +23,9 @@ use std::time::{Duration, Instant};
 /// This profile is what `ros2 bag record` and rclpy's default `QoSProfile(depth=10)` match.
 pub fn qos() -> QosProfile {
     QosProfile::publisher_default()
-        .reliability_reliable(ros2_client::WhenFull::Fail)
-        .durability(ros2_client::Durability::Volatile)
-        .history(ros2_client::History::KeepLast { depth: 10 })
+        .reliability_reliable(ros2_client::qos::WhenFull::Fail)
+        .durability(ros2_client::qos::Durability::Volatile)
+        .history(ros2_client::qos::History::KeepLast { depth: 10 })
 }
 
 /// What a node is: its default name and its parameters.
@@ -178,7 +178,7 @@ impl RosNode {
         self.args.resolve_topic(topic).map_err(|e| anyhow!("topic {topic}: {e}"))
     }
 
-    fn topic<M: RosMessage>(&self, topic: &str) -> anyhow::Result<ros2_client::Topic> {
+    fn topic<M: RosMessage>(&self, topic: &str) -> anyhow::Result<rustdds::Topic> {
         let full = self.topic_name(topic)?;
         let name = Name::parse(&full).map_err(|e| anyhow!("topic name {full}: {e:?}"))?;
         self.node

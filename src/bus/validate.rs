@@ -108,7 +108,7 @@ pub fn joint_state<const N: usize>(
         }
     }
     let mut out = JointArrays::<N>::default();
-    let mut fill = |field: &'static str, src: &[f64], dst: &mut [f64; N], required: bool| {
+    let fill = |field: &'static str, src: &[f64], dst: &mut [f64; N], required: bool| {
         if !required {
             return Ok(());
         }

@@ -116,7 +116,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             }
             let cmd = cmd_slot.load();
             let forces = match cmd {
-                Some(c) if tick.now.saturating_duration_since(c.at) <= timeout => Vec4::from(c.value.effort),
+                Some(c) if tick.now.saturating_duration_since(c.stamp) <= timeout => Vec4::from(c.value.effort),
                 _ => Vec4::zeros(),
             };
             counters.mode.store(u8::from(disconnect), Ordering::Relaxed);
@@ -157,7 +157,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         std::thread::sleep(Duration::from_millis(20));
     }
     loop_stop.store(true, Ordering::SeqCst);
-    handle.join();
+    let _ = handle.join();
     drop(node);
     Ok(())
 }

@@ -196,11 +196,11 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         let stopping = shutdown.load(Ordering::Relaxed);
         // read
         let state = state_slot.load();
-        let gm = guard.check(now, state.as_ref().map(|s| s.at), lp.enabled && !stopping);
+        let gm = guard.check(now, state.as_ref().map(|s| s.stamp), lp.enabled && !stopping);
         let ext = if lp.internal_only { None } else { setpoint_slot.load() };
         external_seen |= ext.is_some();
         let sp = match ext {
-            Some(e) if now.saturating_duration_since(e.at) <= lp.setpoint_timeout => e.value,
+            Some(e) if now.saturating_duration_since(e.stamp) <= lp.setpoint_timeout => e.value,
             Some(e) => Sp { angles: e.value.angles, rates: Vec3::zeros(), accelerations: Vec3::zeros() },
             None => {
                 let s = controller.config().trajectory.setpoint(traj_t * lp.time_scale);
@@ -319,7 +319,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     while !node.shutdown.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(20));
     }
-    handle.join();
+    let _ = handle.join();
     log::info!("safe command sent, leaving the DDS domain");
     drop(node);
     Ok(())
