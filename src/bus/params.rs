@@ -1051,17 +1051,20 @@ fn edit_distance(a: &str, b: &str) -> usize {
     prev[b.len()]
 }
 
-/// The closest of `candidates` to `name` if it is close enough (≤ 1/3 of the length, at least 1 edit, at most 3),
-/// or a candidate whose last dotted component equals `name`.
+/// The closest of `candidates` to `name` if it is close enough: at most max(1, min(3, len/3)) edits, where the
+/// distance is the smaller of the edit distances of the whole names and of their last dotted components.
 pub fn suggest<'a>(name: &str, candidates: impl Iterator<Item = &'a str>) -> Option<String> {
     let limit = (name.chars().count() / 3).clamp(1, 3);
     let mut best: Option<(usize, &str)> = None;
     for c in candidates {
-        let d = if c.rsplit('.').next() == Some(name) || name.rsplit('.').next() == Some(c) {
-            1
-        } else {
-            edit_distance(name, c)
-        };
+        // compare whole names and last dotted components (`kdd` → `gains.kd`)
+        let (c_last, n_last) = (
+            c.rsplit('.').next().unwrap_or(c),
+            name.rsplit('.').next().unwrap_or(name),
+        );
+        let d = edit_distance(name, c)
+            .min(edit_distance(n_last, c_last))
+            .max(1);
         if d <= limit && best.is_none_or(|(bd, _)| d < bd) {
             best = Some((d, c));
         }

@@ -84,9 +84,11 @@ pub struct LoopOptions {
 }
 
 impl Default for LoopOptions {
-    /// Measured on the 2-core development VM with `benches/loop_jitter.rs`: `SCHED_FIFO` plus 1 ns timer slack
-    /// give p99 jitter in the low microseconds; yield-spinning the last 50 µs improved it further (see the bench
-    /// figures in the module docs of the bench), at ~5 % of a core at 1 kHz.
+    /// Chosen by measurement (`benches/loop_jitter.rs`, 1 kHz, 2 × 20 s, 2-core VM, root so FIFO was granted):
+    /// period jitter p50/p99 was 0.07–0.08 / 0.3–24 µs with FIFO + 50 µs yield-spin, 1.6–1.7 / 38–52 µs with FIFO
+    /// and no spin, 1.1–1.3 / 270–540 µs with neither, against 62 / 87–3200 µs for a naive `sleep(period)` loop
+    /// (which also ran 7–19 % slow). The spin costs ~5 % of a core at 1 kHz (1 % without). Multi-millisecond
+    /// stalls of the VM hit every variant alike (max 13–99 ms).
     fn default() -> Self {
         LoopOptions {
             spin: DEFAULT_SPIN,
