@@ -1,0 +1,239 @@
+"""pytest fixtures for the rclpy tests: one ROS domain per test session, an rclpy context spinning in a thread,
+a fresh test node per test, and the system under test started per test in its own process group.
+
+Run through launch_scripts/test.sh, or by hand:
+    launch_scripts/setup_ros_env.sh && source launch_scripts/ros_env.sh && pytest tests/rclpy
+Knobs: CONTINUUM_TEST_DOMAIN_ID (default: random in 1..101), CONTINUUM_BIN (default target/release/continuum),
+CONTINUUM_TEST_DISCOVERY_TIMEOUT (s, default 20).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import sys
+import threading
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parents[1]
+if str(HERE) not in sys.path:
+    sys.path.insert(0, str(HERE))
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Session set-up: environment check and ROS domain, before anything touches rclpy.
+
+_ENV_HELP = "source launch_scripts/ros_env.sh first (after launch_scripts/setup_ros_env.sh), or run launch_scripts/test.sh"
+
+
+def _pick_domain() -> int:
+    v = os.environ.get("CONTINUUM_TEST_DOMAIN_ID")
+    if v:
+        return int(v)
+    # Random, so parallel test sessions on one machine do not see each other. 1..101, not 100..232: with the
+    # RTPS port formula (7400 + 250·domain + ...) domains above 101 put DDS ports inside Linux's ephemeral port
+    # range (32768-60999), where they can collide with ports the kernel hands out to other sockets.
+    return random.SystemRandom().randint(1, 101)
+
+
+def pytest_configure(config):
+    problems = []
+    if os.environ.get("RMW_IMPLEMENTATION") != "rmw_fastrtps_cpp":
+        problems.append(f"RMW_IMPLEMENTATION={os.environ.get('RMW_IMPLEMENTATION')!r} (want rmw_fastrtps_cpp)")
+    if "continuum_msgs" not in os.environ.get("AMENT_PREFIX_PATH", ""):
+        problems.append("AMENT_PREFIX_PATH does not contain continuum_msgs")
+    try:
+        import rclpy  # noqa: F401
+        from continuum_msgs.msg import ShoulderControllerState  # noqa: F401
+    except Exception as e:  # ImportError or a missing shared library
+        problems.append(f"cannot import rclpy / continuum_msgs: {e!r}")
+    if problems:
+        raise pytest.UsageError("the ROS 2 test environment is not active:\n  - " + "\n  - ".join(problems) + "\n" + _ENV_HELP)
+
+    domain = _pick_domain()
+    os.environ["ROS_DOMAIN_ID"] = str(domain)  # read by rclpy.init and inherited by the system under test
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    os.environ.setdefault("ROS_LOCALHOST_ONLY", "1")
+    config._continuum_domain = domain
+    config._continuum_metrics = {}
+
+
+def pytest_report_header(config):
+    return [
+        f"continuum: ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')} RMW={os.environ.get('RMW_IMPLEMENTATION')} "
+        f"discovery_range={os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')} bin={_bin_path()}"
+    ]
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    metrics = getattr(config, "_continuum_metrics", {})
+    if not metrics:
+        return
+    terminalreporter.section("continuum rclpy measurements")
+    for k in sorted(metrics):
+        terminalreporter.write_line(f"{k}: {metrics[k]}")
+    out = Path(os.environ.get("CONTINUUM_BUILD_DIR", REPO / "target" / "ros")) / "rclpy-metrics.json"
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(metrics, indent=2, sort_keys=True, default=str))
+        terminalreporter.write_line(f"(written to {out})")
+    except OSError as e:
+        terminalreporter.write_line(f"(could not write {out}: {e})")
+
+
+@pytest.fixture(scope="session")
+def metrics(request):
+    """A dict the tests put measurements in; printed at the end of the run and written as JSON."""
+    return request.config._continuum_metrics
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# rclpy: one context per session, spun by one executor thread; one node per test.
+
+
+@pytest.fixture(scope="session")
+def ros_context():
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
+    executor = SingleThreadedExecutor(context=ctx)
+    stop = threading.Event()
+
+    def spin():
+        while not stop.is_set() and ctx.ok():
+            try:
+                executor.spin_once(timeout_sec=0.05)
+            except Exception as e:  # keep spinning; a callback error is reported by the test that waits on it
+                if not stop.is_set():
+                    print(f"[conftest] executor: {e!r}", file=sys.stderr)
+
+    th = threading.Thread(target=spin, name="rclpy-executor", daemon=True)
+    th.start()
+    yield ctx, executor
+    stop.set()
+    th.join(timeout=5)
+    executor.shutdown(timeout_sec=2)
+    rclpy.shutdown(context=ctx)
+
+
+@pytest.fixture
+def node(ros_context):
+    """A fresh rclpy node for this test, spun by the session executor."""
+    import rclpy
+
+    ctx, executor = ros_context
+    n = rclpy.create_node(f"continuum_test_{uuid.uuid4().hex[:8]}", context=ctx)
+    executor.add_node(n)
+    yield n
+    executor.remove_node(n)
+    n.destroy_node()
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# The system under test
+
+
+def _bin_path() -> Path:
+    return Path(os.environ.get("CONTINUUM_BIN", REPO / "target" / "release" / "continuum"))
+
+
+def launch_system(node, tmp_path, system: str = "shoulder", extra_args=()):
+    """Start `continuum launch <system>`; wait until its nodes are in the ROS graph. Returns SystemUnderTest."""
+    from harness import CONTROLLER_NODE, DISCOVERY_TIMEOUT, HARDWARE_NODE, SystemUnderTest, node_names
+
+    binary = _bin_path()
+    missing = [str(p) for p in (binary, binary.with_name("fake_hardware"), binary.with_name("shoulder_controller")) if not p.is_file()]
+    if missing:
+        pytest.fail(
+            "the system under test is not built: missing " + ", ".join(missing) + "\n"
+            "build it with `cargo build --release --bins` (launch_scripts/test.sh does), or set CONTINUUM_BIN",
+            pytrace=False,
+        )
+    log = tmp_path / f"continuum-launch-{system}.log"
+    sut = SystemUnderTest([str(binary), "launch", system, *extra_args], log)
+    want = {"/" + HARDWARE_NODE, "/" + CONTROLLER_NODE}
+    deadline = time.monotonic() + DISCOVERY_TIMEOUT
+    seen: set[str] = set()
+    while True:
+        if not sut.alive():
+            sut.stop()
+            pytest.fail(
+                f"`{' '.join(sut.args)}` exited with code {sut.proc.returncode} during start-up\n"
+                f"--- last lines of {log} ---\n{sut.log_tail()}",
+                pytrace=False,
+            )
+        seen = node_names(node)
+        if want <= seen:
+            break
+        if time.monotonic() > deadline:
+            tail = sut.log_tail()
+            sut.stop()
+            pytest.fail(
+                f"nodes {sorted(want - seen)} did not appear in the ROS graph within {DISCOVERY_TIMEOUT:.0f} s "
+                f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')}; seen: {sorted(seen)}). "
+                "Does the Rust side read ROS_DOMAIN_ID and keep discovery on loopback?\n"
+                f"--- last lines of {log} ---\n{tail}",
+                pytrace=False,
+            )
+        time.sleep(0.05)
+    return sut
+
+
+@pytest.fixture
+def shoulder(node, tmp_path):
+    """`continuum launch shoulder` for this test only; stopped (whole process group) at teardown."""
+    sut = launch_system(node, tmp_path, "shoulder")
+    yield sut
+    died = not sut.alive()
+    code = sut.stop()
+    if died:
+        pytest.fail(
+            f"the system under test died during the test (exit code {code})\n"
+            f"--- last lines of {sut.log_path} ---\n{sut.log_tail()}",
+            pytrace=False,
+        )
+
+
+@pytest.fixture
+def probe(node):
+    """probe(msg_type, topic) -> TopicProbe on the test node; destroyed at teardown."""
+    from harness import TopicProbe
+
+    made = []
+
+    def make(msg_type, topic, **kw):
+        p = TopicProbe(node, msg_type, topic, **kw)
+        made.append(p)
+        return p
+
+    yield make
+    for p in made:
+        p.destroy()
+
+
+@pytest.fixture
+def controller_params(node, shoulder):
+    from harness import CONTROLLER_NODE, ParamClient
+
+    c = ParamClient(node, CONTROLLER_NODE)
+    c.wait_ready()
+    yield c
+    c.destroy()
+
+
+@pytest.fixture
+def hardware_params(node, shoulder):
+    from harness import HARDWARE_NODE, ParamClient
+
+    c = ParamClient(node, HARDWARE_NODE)
+    c.wait_ready()
+    yield c
+    c.destroy()
