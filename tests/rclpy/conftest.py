@@ -73,6 +73,13 @@ def pytest_report_header(config):
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config):
     metrics = getattr(config, "_continuum_metrics", {})
+    try:
+        from harness import RESENDS
+
+        if RESENDS:
+            metrics["service_requests_resent"] = dict(RESENDS)
+    except ImportError:
+        pass
     if not metrics:
         return
     terminalreporter.section("continuum rclpy measurements")

@@ -7,6 +7,7 @@ Everything waits by polling a condition with a deadline, never by a fixed sleep,
 
 from __future__ import annotations
 
+import atexit
 import math
 import os
 import signal
@@ -41,7 +42,7 @@ def env_float(name: str, default: float) -> float:
 
 # Discovery on a loaded machine can take a while: 20 s by default.
 DISCOVERY_TIMEOUT = env_float("CONTINUUM_TEST_DISCOVERY_TIMEOUT", 20.0)
-SERVICE_TIMEOUT = env_float("CONTINUUM_TEST_SERVICE_TIMEOUT", 10.0)
+SERVICE_TIMEOUT = env_float("CONTINUUM_TEST_SERVICE_TIMEOUT", 15.0)
 
 HARDWARE_NODE = "shoulder_hardware"
 CONTROLLER_NODE = "shoulder_controller"
@@ -205,22 +206,47 @@ class TopicProbe:
 # Services
 
 
-def call_service(node: Node, client, request, timeout: float = SERVICE_TIMEOUT, what: str = ""):
-    """Call a service and wait for the reply (the executor spins in another thread)."""
+# service name -> how often a request had to be re-sent (reported at the end of the run)
+RESENDS: dict[str, int] = {}
+
+
+def call_service(node: Node, client, request, timeout: float = SERVICE_TIMEOUT, what: str = "",
+                 attempt_timeout: float = 2.0):
+    """Call a service and wait for the reply (the executor spins in another thread).
+
+    Re-sends the request if no reply came within attempt_timeout: right after discovery, wait_for_service() can
+    be true (our request writer matched) while the server's reply writer has not matched our reply reader yet,
+    and that first reply is lost. Every call made here is idempotent (list/get/set to the same values), and
+    whichever reply arrives first is taken."""
     if not client.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT):
         raise WaitTimeout(f"service {client.srv_name} did not appear within {DISCOVERY_TIMEOUT:.0f} s")
     done = threading.Event()
-    fut = client.call_async(request)
-    fut.add_done_callback(lambda _f: done.set())
-    if not done.wait(timeout):
-        fut.cancel()
-        raise WaitTimeout(
-            f"no reply from {client.srv_name} within {timeout:.0f} s to {what or type(request).__name__} "
-            "(the service exists; a reply that never arrives is a server-side bug, cf. ros2-client #24/#35)"
-        )
-    if fut.exception() is not None:
-        raise fut.exception()
-    return fut.result()
+    futs: list = []
+    deadline = time.monotonic() + timeout
+    while True:
+        if futs:
+            RESENDS[client.srv_name] = RESENDS.get(client.srv_name, 0) + 1
+        fut = client.call_async(request)
+        fut.add_done_callback(lambda _f: done.set())
+        futs.append(fut)
+        done.wait(max(0.0, min(attempt_timeout, deadline - time.monotonic())))
+        finished = [f for f in futs if f.done()]
+        if finished:
+            for f in futs:
+                if not f.done():
+                    f.cancel()
+            f = finished[0]
+            if f.exception() is not None:
+                raise f.exception()
+            return f.result()
+        if time.monotonic() >= deadline:
+            for f in futs:
+                f.cancel()
+            raise WaitTimeout(
+                f"no reply from {client.srv_name} within {timeout:.0f} s ({len(futs)} requests sent) to "
+                f"{what or type(request).__name__} (the service exists: a reply that never arrives is a "
+                "server-side bug, cf. ros2-client #24/#35)"
+            )
 
 
 def wait_future(fut, timeout: float, what: str):
@@ -317,6 +343,19 @@ def diag_for(msg, node_name: str) -> Optional[dict[str, str]]:
 # The system under test
 
 
+_LIVE_GROUPS: set[int] = set()
+
+
+@atexit.register
+def _kill_leftover_groups() -> None:
+    """Last resort if pytest exits without running teardown (e.g. a hard timeout): no orphaned nodes."""
+    for pgid in list(_LIVE_GROUPS):
+        try:
+            os.killpg(pgid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+
+
 class SystemUnderTest:
     """`continuum launch <system>` in its own process group (so teardown reaches every node it starts)."""
 
@@ -334,6 +373,7 @@ class SystemUnderTest:
             start_new_session=True,  # own session and process group
         )
         self.pgid = self.proc.pid
+        _LIVE_GROUPS.add(self.pgid)
         self.started = time.monotonic()
 
     def alive(self) -> bool:
@@ -377,6 +417,7 @@ class SystemUnderTest:
             self.proc.wait(timeout=3.0)
         except subprocess.TimeoutExpired:
             pass
+        _LIVE_GROUPS.discard(self.pgid)
         self._log.close()
         return self.proc.returncode
 
