@@ -152,6 +152,9 @@ import pytest, rosbags, numpy
   say "venv ready in $(($(date +%s) - T0)) s"
 fi
 
+flock -u 9 # the venv is done; the build below is per clone
+exec 9>&-
+
 # ---------------------------------------------------------------------------------------------------
 # Step 3: colcon build of msg/ (per clone). The stamp covers msg/ contents and the venv it was built with.
 T1=$(date +%s)
