@@ -107,10 +107,19 @@ impl ser::Serializer for Rec {
     fn serialize_unit_struct(self, _: &'static str) -> Result<Ty, SchemaErr> {
         Err(SchemaErr("unit struct".into()))
     }
-    fn serialize_unit_variant(self, _: &'static str, _: u32, _: &'static str) -> Result<Ty, SchemaErr> {
+    fn serialize_unit_variant(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+    ) -> Result<Ty, SchemaErr> {
         Err(SchemaErr("enum".into()))
     }
-    fn serialize_newtype_struct<T: Serialize + ?Sized>(self, _: &'static str, v: &T) -> Result<Ty, SchemaErr> {
+    fn serialize_newtype_struct<T: Serialize + ?Sized>(
+        self,
+        _: &'static str,
+        v: &T,
+    ) -> Result<Ty, SchemaErr> {
         v.serialize(Rec)
     }
     fn serialize_newtype_variant<T: Serialize + ?Sized>(
@@ -123,13 +132,22 @@ impl ser::Serializer for Rec {
         Err(SchemaErr("enum".into()))
     }
     fn serialize_seq(self, _: Option<usize>) -> Result<SeqRec, SchemaErr> {
-        Ok(SeqRec { elems: vec![], fixed: None })
+        Ok(SeqRec {
+            elems: vec![],
+            fixed: None,
+        })
     }
     fn serialize_tuple(self, len: usize) -> Result<SeqRec, SchemaErr> {
-        Ok(SeqRec { elems: vec![], fixed: Some(len) })
+        Ok(SeqRec {
+            elems: vec![],
+            fixed: Some(len),
+        })
     }
     fn serialize_tuple_struct(self, _: &'static str, len: usize) -> Result<SeqRec, SchemaErr> {
-        Ok(SeqRec { elems: vec![], fixed: Some(len) })
+        Ok(SeqRec {
+            elems: vec![],
+            fixed: Some(len),
+        })
     }
     fn serialize_tuple_variant(
         self,
@@ -159,11 +177,9 @@ impl ser::Serializer for Rec {
 
 impl SeqRec {
     fn finish(self) -> Result<Ty, SchemaErr> {
-        let first = self
-            .elems
-            .first()
-            .cloned()
-            .ok_or_else(|| SchemaErr("empty sequence in sample: give every Vec one element".into()))?;
+        let first = self.elems.first().cloned().ok_or_else(|| {
+            SchemaErr("empty sequence in sample: give every Vec one element".into())
+        })?;
         if self.elems.iter().any(|e| *e != first) {
             return Err(SchemaErr("heterogeneous sequence".into()));
         }
@@ -209,7 +225,11 @@ impl ser::SerializeTupleStruct for SeqRec {
 impl ser::SerializeStruct for StructRec {
     type Ok = Ty;
     type Error = SchemaErr;
-    fn serialize_field<T: Serialize + ?Sized>(&mut self, key: &'static str, v: &T) -> Result<(), SchemaErr> {
+    fn serialize_field<T: Serialize + ?Sized>(
+        &mut self,
+        key: &'static str,
+        v: &T,
+    ) -> Result<(), SchemaErr> {
         self.fields.push((key.to_string(), v.serialize(Rec)?));
         Ok(())
     }
@@ -252,12 +272,18 @@ fn parse_type(t: &str, pkg: &str) -> Ty {
         return Ty::Seq(Box::new(parse_type(base, pkg)));
     }
     if let Some((base, n)) = t.strip_suffix(']').and_then(|s| s.split_once('[')) {
-        assert!(!n.starts_with("<="), "bounded arrays are not used here: {t}");
-        return Ty::Fixed(Box::new(parse_type(base, pkg)), n.parse().expect("array size"));
+        assert!(
+            !n.starts_with("<="),
+            "bounded arrays are not used here: {t}"
+        );
+        return Ty::Fixed(
+            Box::new(parse_type(base, pkg)),
+            n.parse().expect("array size"),
+        );
     }
     match t {
-        "bool" | "int8" | "int16" | "int32" | "int64" | "uint8" | "uint16" | "uint32" | "uint64" | "float32"
-        | "float64" | "string" => Ty::Prim(match t {
+        "bool" | "int8" | "int16" | "int32" | "int64" | "uint8" | "uint16" | "uint32"
+        | "uint64" | "float32" | "float64" | "string" => Ty::Prim(match t {
             "bool" => "bool",
             "int8" => "int8",
             "int16" => "int16",
@@ -303,11 +329,17 @@ fn parse_msg(pkg_type: &str) -> Ty {
 fn check<T: Serialize>(sample: &T, pkg_type: &str) {
     let rust = rec(sample);
     let msg = parse_msg(pkg_type);
-    assert_eq!(rust, msg, "{pkg_type}: Rust struct and .msg definition differ\nrust: {rust:#?}\nmsg: {msg:#?}");
+    assert_eq!(
+        rust, msg,
+        "{pkg_type}: Rust struct and .msg definition differ\nrust: {rust:#?}\nmsg: {msg:#?}"
+    );
 }
 
 fn header() -> Header {
-    Header { stamp: Time { sec: 1, nanosec: 2 }, frame_id: "base".into() }
+    Header {
+        stamp: Time { sec: 1, nanosec: 2 },
+        frame_id: "base".into(),
+    }
 }
 
 #[test]
@@ -320,7 +352,10 @@ fn joint_state_matches_sensor_msgs() {
         effort: vec![0.3],
     };
     check(&js, "sensor_msgs/JointState");
-    assert_eq!((JointState::PACKAGE, JointState::NAME), ("sensor_msgs", "JointState"));
+    assert_eq!(
+        (JointState::PACKAGE, JointState::NAME),
+        ("sensor_msgs", "JointState")
+    );
 }
 
 #[test]
@@ -332,7 +367,10 @@ fn diagnostic_array_matches_diagnostic_msgs() {
             name: "n".into(),
             message: "m".into(),
             hardware_id: "h".into(),
-            values: vec![KeyValue { key: "k".into(), value: "v".into() }],
+            values: vec![KeyValue {
+                key: "k".into(),
+                value: "v".into(),
+            }],
         }],
     };
     check(&d, "diagnostic_msgs/DiagnosticArray");
@@ -340,13 +378,22 @@ fn diagnostic_array_matches_diagnostic_msgs() {
 
 #[test]
 fn shoulder_setpoint_matches_msg() {
-    check(&ShoulderSetpoint { header: header(), ..Default::default() }, "continuum_msgs/ShoulderSetpoint");
+    check(
+        &ShoulderSetpoint {
+            header: header(),
+            ..Default::default()
+        },
+        "continuum_msgs/ShoulderSetpoint",
+    );
 }
 
 #[test]
 fn shoulder_controller_state_matches_msg() {
     check(
-        &ShoulderControllerState { header: header(), ..Default::default() },
+        &ShoulderControllerState {
+            header: header(),
+            ..Default::default()
+        },
         "continuum_msgs/ShoulderControllerState",
     );
 }
@@ -360,7 +407,10 @@ fn shoulder_mode_constants_match_msg() {
         .filter_map(|l| {
             let l = l.split('#').next()?.trim();
             let (lhs, v) = l.split_once('=')?;
-            Some((lhs.split_whitespace().nth(1)?.to_string(), v.trim().parse().ok()?))
+            Some((
+                lhs.split_whitespace().nth(1)?.to_string(),
+                v.trim().parse().ok()?,
+            ))
         })
         .collect();
     let want = [
@@ -371,7 +421,10 @@ fn shoulder_mode_constants_match_msg() {
     ];
     assert_eq!(consts.len(), want.len(), "constants in .msg: {consts:?}");
     for (n, v) in want {
-        assert!(consts.contains(&(n.to_string(), v)), "{n} = {v} not in .msg: {consts:?}");
+        assert!(
+            consts.contains(&(n.to_string(), v)),
+            "{n} = {v} not in .msg: {consts:?}"
+        );
     }
 }
 
@@ -383,7 +436,10 @@ fn every_msg_file_is_mirrored() {
     for e in std::fs::read_dir(dir).unwrap() {
         let p = e.unwrap().path();
         let stem = p.file_stem().unwrap().to_string_lossy().to_string();
-        assert!(mirrored.contains(&stem.as_str()), "{stem}.msg has no drift check in tests/msg_drift.rs");
+        assert!(
+            mirrored.contains(&stem.as_str()),
+            "{stem}.msg has no drift check in tests/msg_drift.rs"
+        );
     }
 }
 

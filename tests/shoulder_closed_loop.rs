@@ -23,7 +23,13 @@ fn run(ctl_params: &[&str], hw_params: &[&str], want_mode: u8, warmup: f64, secs
     let domain = private_domain();
     let mut procs = Procs::new(domain);
     let cfg = config("shoulder.yaml");
-    let mut hw_args = vec!["--ros-args", "-r", "__node:=shoulder_hardware", "--params-file", &cfg];
+    let mut hw_args = vec![
+        "--ros-args",
+        "-r",
+        "__node:=shoulder_hardware",
+        "--params-file",
+        &cfg,
+    ];
     for p in hw_params {
         hw_args.extend(["-p", p]);
     }
@@ -44,11 +50,18 @@ fn run(ctl_params: &[&str], hw_params: &[&str], want_mode: u8, warmup: f64, secs
     take_until(&sub, Duration::from_secs_f64(60.0 + warmup + secs), |m| {
         let t = m.header.stamp.as_secs_f64();
         let start = *t0.get_or_insert(t);
-        assert!(m.commanded_forces.iter().all(|f| f.is_finite()), "non-finite command");
+        assert!(
+            m.commanded_forces.iter().all(|f| f.is_finite()),
+            "non-finite command"
+        );
         if t - start < warmup {
             return false;
         }
-        assert_eq!(m.mode, want_mode, "mode changed during the run: {}", m.mode_name);
+        assert_eq!(
+            m.mode, want_mode,
+            "mode changed during the run: {}",
+            m.mode_name
+        );
         let e2: f64 = m.tracking_error.iter().map(|e| e * e).sum();
         sum += e2;
         max = max.max(e2.sqrt());
@@ -56,25 +69,50 @@ fn run(ctl_params: &[&str], hw_params: &[&str], want_mode: u8, warmup: f64, secs
         t - start >= warmup + secs
     });
     procs.assert_alive();
-    assert!(n as f64 > 0.5 * secs * 1000.0, "too few samples: {n} in {secs} s");
-    Run { rms: (sum / n as f64).sqrt(), max, samples: n }
+    assert!(
+        n as f64 > 0.5 * secs * 1000.0,
+        "too few samples: {n} in {secs} s"
+    );
+    Run {
+        rms: (sum / n as f64).sqrt(),
+        max,
+        samples: n,
+    }
 }
 
 #[test]
 fn computed_torque_beats_pd_and_is_robust_to_mass_mismatch() {
     let ct = run(&[], &[], shoulder_mode::COMPUTED_TORQUE, 1.0, 6.0);
     let pd = run(&["mode:=pd"], &[], shoulder_mode::PD, 1.0, 6.0);
-    let mm = run(&[], &["mass_scale:=1.2"], shoulder_mode::COMPUTED_TORQUE, 1.0, 6.0);
+    let mm = run(
+        &[],
+        &["mass_scale:=1.2"],
+        shoulder_mode::COMPUTED_TORQUE,
+        1.0,
+        6.0,
+    );
     let ratio = pd.rms / ct.rms;
     println!(
         "DDS closed loop: CT rms {:.3e} rad (max {:.3e}, {} samples), PD rms {:.3e} rad (max {:.3e}), PD/CT = {ratio:.1}; \
          CT with +20 % mass: rms {:.3e} rad (max {:.3e})",
         ct.rms, ct.max, ct.samples, pd.rms, pd.max, mm.rms, mm.max
     );
-    assert!(ratio >= 5.0, "computed torque must track ≥5× better than PD (paper 004 §VII): ratio {ratio:.2}");
+    assert!(
+        ratio >= 5.0,
+        "computed torque must track ≥5× better than PD (paper 004 §VII): ratio {ratio:.2}"
+    );
     // Robust stability (paper 004 §VI): bounded and still far better than PD.
-    assert!(mm.max < 0.05, "CT with +20 % mass mismatch not bounded: max error {:.3e} rad", mm.max);
-    assert!(mm.rms < pd.rms / 2.0, "CT with mismatch should still beat PD: {:.3e} vs {:.3e}", mm.rms, pd.rms);
+    assert!(
+        mm.max < 0.05,
+        "CT with +20 % mass mismatch not bounded: max error {:.3e} rad",
+        mm.max
+    );
+    assert!(
+        mm.rms < pd.rms / 2.0,
+        "CT with mismatch should still beat PD: {:.3e} vs {:.3e}",
+        mm.rms,
+        pd.rms
+    );
 }
 
 #[test]
@@ -85,44 +123,76 @@ fn watchdog_safe_state_and_recovery_over_dds() {
     procs.spawn(
         "shoulder_hardware",
         HW,
-        &["--ros-args", "-r", "__node:=shoulder_hardware", "--params-file", &cfg],
+        &[
+            "--ros-args",
+            "-r",
+            "__node:=shoulder_hardware",
+            "--params-file",
+            &cfg,
+        ],
     );
-    procs.spawn("shoulder_controller", CTL, &["--ros-args", "--params-file", &cfg]);
+    procs.spawn(
+        "shoulder_controller",
+        CTL,
+        &["--ros-args", "--params-file", &cfg],
+    );
     let mut node = test_node(domain, "watchdog_test");
     let sub = subscribe::<ShoulderControllerState>(&mut node, "/shoulder/controller_state");
     let states = subscribe::<JointState>(&mut node, "/shoulder/actuator_states");
     assert!(
-        take_until(&sub, Duration::from_secs(30), |m| m.mode == shoulder_mode::COMPUTED_TORQUE),
+        take_until(&sub, Duration::from_secs(30), |m| m.mode
+            == shoulder_mode::COMPUTED_TORQUE),
         "controller never became active"
     );
-    // kill the hardware: states stop; the controller must switch to SAFE within state_timeout + 2 periods
+    // kill the hardware: states stop; the controller must switch to SAFE within state_timeout + 2 periods.
+    // Both streams are drained in one loop so the last actuator state's stamp is known.
+    let mut last_state = 0.0f64;
+    let mut seen = 0;
+    take_until(&states, Duration::from_secs(10), |m| {
+        last_state = last_state.max(m.header.stamp.as_secs_f64());
+        seen += 1;
+        seen >= 200
+    });
+    assert!(seen >= 200, "the test saw only {seen} actuator states");
     procs.interrupt("shoulder_hardware");
-    let mut last_active_stamp = None;
     let mut first_safe_stamp = None;
-    assert!(
-        take_until(&sub, Duration::from_secs(10), |m| {
+    let t0 = std::time::Instant::now();
+    while first_safe_stamp.is_none() && t0.elapsed() < Duration::from_secs(10) {
+        let mut idle = true;
+        while let Ok(Some((m, _))) = states.take() {
+            last_state = last_state.max(m.header.stamp.as_secs_f64());
+            idle = false;
+        }
+        if let Ok(Some((m, _))) = sub.take() {
+            idle = false;
             if m.mode == shoulder_mode::SAFE {
                 first_safe_stamp = Some(m.header.stamp.as_secs_f64());
-                true
-            } else {
-                last_active_stamp = Some(m.header.stamp.as_secs_f64());
-                false
             }
-        }),
-        "controller never entered the safe state after the hardware stopped"
-    );
-    // the last state the hardware sent
-    let mut last_state = 0.0f64;
-    take_until(&states, Duration::from_millis(500), |m| {
-        last_state = last_state.max(m.header.stamp.as_secs_f64());
-        false
-    });
-    let safe_at = first_safe_stamp.expect("safe stamp");
+        }
+        if idle {
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+    let safe_at = first_safe_stamp
+        .expect("controller never entered the safe state after the hardware stopped");
     let delay = safe_at - last_state;
-    println!("watchdog: safe state {:.1} ms after the last actuator state (state_timeout 20 ms)", delay * 1e3);
-    // state_timeout (20 ms) + two periods (2 ms) + DDS delivery of the last state (measured p99 ≈ 4 ms here)
-    assert!(last_state > 0.0 && delay <= 0.020 + 0.002 + 0.010, "safe state too late: {:.1} ms", delay * 1e3);
-    assert!(delay >= 0.018, "safe state before the timeout: {:.1} ms", delay * 1e3);
+    println!(
+        "watchdog: safe state {:.1} ms after the last actuator state (state_timeout 20 ms)",
+        delay * 1e3
+    );
+    // state_timeout (20 ms) + two periods (2 ms) + DDS delivery of the last state (a few ms; up to ~20 ms on a
+    // loaded 2-core machine). The exact "first cycle after the timeout" property is unit-tested on
+    // `control::guard::Guard` with a synthetic clock; this checks the wiring end to end.
+    assert!(
+        last_state > 0.0 && delay <= 0.020 + 0.002 + 0.020,
+        "safe state too late: {:.1} ms",
+        delay * 1e3
+    );
+    assert!(
+        delay >= 0.018,
+        "safe state before the timeout: {:.1} ms",
+        delay * 1e3
+    );
     // the safe command is finite and within the limits (checked on the next messages)
     let mut checked = 0;
     take_until(&sub, Duration::from_secs(5), |m| {
@@ -136,13 +206,23 @@ fn watchdog_safe_state_and_recovery_over_dds() {
     procs.spawn(
         "shoulder_hardware",
         HW,
-        &["--ros-args", "-r", "__node:=shoulder_hardware", "--params-file", &cfg],
+        &[
+            "--ros-args",
+            "-r",
+            "__node:=shoulder_hardware",
+            "--params-file",
+            &cfg,
+        ],
     );
     assert!(
-        take_until(&sub, Duration::from_secs(30), |m| m.mode == shoulder_mode::COMPUTED_TORQUE),
+        take_until(&sub, Duration::from_secs(30), |m| m.mode
+            == shoulder_mode::COMPUTED_TORQUE),
         "controller did not recover when fresh state returned"
     );
     // clean shutdown: SIGINT → exit code 0
-    assert_eq!(procs.interrupt("shoulder_controller"), Some(0), "controller did not exit cleanly on SIGINT");
-    let _ = last_active_stamp;
+    assert_eq!(
+        procs.interrupt("shoulder_controller"),
+        Some(0),
+        "controller did not exit cleanly on SIGINT"
+    );
 }

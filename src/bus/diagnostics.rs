@@ -44,30 +44,65 @@ pub struct Extra {
 }
 
 fn kv(k: &str, v: impl ToString) -> KeyValue {
-    KeyValue { key: k.to_string(), value: v.to_string() }
+    KeyValue {
+        key: k.to_string(),
+        value: v.to_string(),
+    }
 }
 
 /// Build the status of one node from its loop statistics, counters and extra figures.
-pub fn status(name: &str, stats: &LoopStats, counters: &NodeCounters, extra: Extra) -> DiagnosticStatus {
+pub fn status(
+    name: &str,
+    stats: &LoopStats,
+    counters: &NodeCounters,
+    extra: Extra,
+) -> DiagnosticStatus {
     let s = stats.snapshot();
     let mut values = vec![
         kv("rate_hz", format!("{:.1}", s.rate_hz)),
-        kv("period_jitter_p50_us", format!("{:.1}", s.period_jitter_us.p50)),
-        kv("period_jitter_p99_us", format!("{:.1}", s.period_jitter_us.p99)),
-        kv("period_jitter_max_us", format!("{:.1}", s.period_jitter_us.max)),
+        kv(
+            "period_jitter_p50_us",
+            format!("{:.1}", s.period_jitter_us.p50),
+        ),
+        kv(
+            "period_jitter_p99_us",
+            format!("{:.1}", s.period_jitter_us.p99),
+        ),
+        kv(
+            "period_jitter_max_us",
+            format!("{:.1}", s.period_jitter_us.max),
+        ),
         kv("compute_p50_us", format!("{:.1}", s.compute_us.p50)),
         kv("compute_p99_us", format!("{:.1}", s.compute_us.p99)),
         kv("compute_max_us", format!("{:.1}", s.compute_us.max)),
         kv("cycles", s.cycles),
         kv("overruns", s.overruns),
-        kv("inputs_dropped", counters.inputs_dropped.load(Ordering::Relaxed)),
-        kv("watchdog_trips", counters.watchdog_trips.load(Ordering::Relaxed)),
-        kv("publish_failures", counters.publish_failures.load(Ordering::Relaxed)),
+        kv(
+            "inputs_dropped",
+            counters.inputs_dropped.load(Ordering::Relaxed),
+        ),
+        kv(
+            "watchdog_trips",
+            counters.watchdog_trips.load(Ordering::Relaxed),
+        ),
+        kv(
+            "publish_failures",
+            counters.publish_failures.load(Ordering::Relaxed),
+        ),
         kv("published", counters.published.load(Ordering::Relaxed)),
         kv("mode", &extra.mode),
     ];
-    values.extend(extra.values.into_iter().map(|(k, v)| KeyValue { key: k, value: v }));
-    let level = if s.overruns > 0 && extra.level == diag_level::OK { diag_level::OK } else { extra.level };
+    values.extend(
+        extra
+            .values
+            .into_iter()
+            .map(|(k, v)| KeyValue { key: k, value: v }),
+    );
+    let level = if s.overruns > 0 && extra.level == diag_level::OK {
+        diag_level::OK
+    } else {
+        extra.level
+    };
     DiagnosticStatus {
         level,
         name: name.to_string(),
@@ -87,14 +122,17 @@ pub fn spawn(
     let publisher = node.publisher::<DiagnosticArray>("/diagnostics")?;
     let name = node.name().to_string();
     let shutdown = node.shutdown.clone();
-    node.runtime.spawn(async move {
+    node.rt().spawn(async move {
         let mut tick = tokio::time::interval(Duration::from_secs(1));
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         tick.tick().await;
         while !shutdown.load(Ordering::Relaxed) {
             tick.tick().await;
             let st = status(&name, &stats, &counters, extra());
-            let msg = DiagnosticArray { header: Header::now(""), status: vec![st] };
+            let msg = DiagnosticArray {
+                header: Header::now(""),
+                status: vec![st],
+            };
             if publisher.async_publish(msg).await.is_err() {
                 counters.publish_failures.fetch_add(1, Ordering::Relaxed);
             }

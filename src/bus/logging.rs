@@ -7,11 +7,22 @@ use std::io::Write;
 
 struct StderrLogger;
 
+static MUTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// From now on print only our own messages (used at teardown, see `RosNode`'s `Drop`).
+pub fn mute_dependencies() {
+    MUTED.store(true, std::sync::atomic::Ordering::SeqCst);
+}
+
 impl Log for StderrLogger {
     fn enabled(&self, m: &Metadata) -> bool {
-        // RustDDS and ros2-client are chatty at info; keep them at warn unless asked for debug.
-        let ours = m.target().starts_with("continuum_control") || m.target().starts_with("shoulder_controller");
-        ours || m.level() <= Level::Warn || log::max_level() >= LevelFilter::Debug
+        // RustDDS and ros2-client are chatty (warnings per packet during discovery): errors only unless debug.
+        let ours = m.target().starts_with("continuum_control")
+            || m.target().starts_with("shoulder_controller");
+        if MUTED.load(std::sync::atomic::Ordering::Relaxed) {
+            return ours;
+        }
+        ours || m.level() <= Level::Error || log::max_level() >= LevelFilter::Debug
     }
     fn log(&self, r: &Record) {
         if self.enabled(r.metadata()) {
@@ -27,7 +38,10 @@ static LOGGER: StderrLogger = StderrLogger;
 /// Install the logger once (later calls only change the level).
 pub fn init(level: Option<&str>) {
     let env = std::env::var("RUST_LOG").ok();
-    let lvl = level.or(env.as_deref()).unwrap_or("info").to_ascii_lowercase();
+    let lvl = level
+        .or(env.as_deref())
+        .unwrap_or("info")
+        .to_ascii_lowercase();
     let filter = match lvl.as_str() {
         "error" | "fatal" => LevelFilter::Error,
         "warn" | "warning" => LevelFilter::Warn,

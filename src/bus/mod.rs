@@ -4,8 +4,8 @@
 pub mod diagnostics;
 pub mod logging;
 pub mod msgs;
-pub mod nodes;
 pub mod node;
+pub mod nodes;
 pub mod params;
 pub mod ros_args;
 pub mod rt;

@@ -39,7 +39,10 @@ impl Time {
         let d = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .unwrap_or_default();
-        Time { sec: d.as_secs() as i32, nanosec: d.subsec_nanos() }
+        Time {
+            sec: d.as_secs() as i32,
+            nanosec: d.subsec_nanos(),
+        }
     }
     /// Seconds as a float.
     pub fn as_secs_f64(&self) -> f64 {
@@ -48,7 +51,10 @@ impl Time {
     /// From seconds (non-negative).
     pub fn from_secs_f64(s: f64) -> Time {
         let sec = s.floor();
-        Time { sec: sec as i32, nanosec: (((s - sec) * 1e9) as u32).min(999_999_999) }
+        Time {
+            sec: sec as i32,
+            nanosec: (((s - sec) * 1e9) as u32).min(999_999_999),
+        }
     }
 }
 
@@ -64,7 +70,10 @@ pub struct Header {
 impl Header {
     /// A header stamped now.
     pub fn now(frame_id: &str) -> Header {
-        Header { stamp: Time::now(), frame_id: frame_id.to_string() }
+        Header {
+            stamp: Time::now(),
+            frame_id: frame_id.to_string(),
+        }
     }
 }
 
@@ -173,7 +182,11 @@ pub struct ShoulderControllerState {
     /// `internal` or `external`.
     pub setpoint_source: String,
 }
-ros_message!(ShoulderControllerState, "continuum_msgs", "ShoulderControllerState");
+ros_message!(
+    ShoulderControllerState,
+    "continuum_msgs",
+    "ShoulderControllerState"
+);
 
 /// Constants of `ShoulderControllerState.mode`.
 pub mod shoulder_mode {

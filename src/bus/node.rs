@@ -11,8 +11,8 @@ use crate::bus::ros_args::RosArgs;
 use crate::bus::rt::Latest;
 use anyhow::{anyhow, Context as _};
 use ros2_client::{
-    Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, QosProfile,
-    Subscription,
+    Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher,
+    QosProfile, Subscription,
 };
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -26,6 +26,41 @@ pub fn qos() -> QosProfile {
         .reliability_reliable(ros2_client::qos::WhenFull::Fail)
         .durability(ros2_client::qos::Durability::Volatile)
         .history(ros2_client::qos::History::KeepLast { depth: 10 })
+}
+
+/// Discovery range from the standard ROS 2 variables: `ROS_AUTOMATIC_DISCOVERY_RANGE` = `LOCALHOST` | `SUBNET`
+/// (`OFF` is treated as `LOCALHOST`), or the older `ROS_LOCALHOST_ONLY=1`. Unset, our nodes stay on
+/// **localhost** — unlike ROS 2's SUBNET default — so a control graph never appears on a LAN by accident; set
+/// `ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET` to reach other machines.
+pub fn localhost_only() -> bool {
+    match std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE")
+        .ok()
+        .as_deref()
+        .map(str::trim)
+    {
+        Some(r) if r.eq_ignore_ascii_case("SUBNET") => false,
+        Some(r) if !r.is_empty() => true,
+        _ => !matches!(
+            std::env::var("ROS_LOCALHOST_ONLY").ok().as_deref(),
+            Some("0")
+        ),
+    }
+}
+
+/// The DDS participant of a node on `domain_id`, on loopback only when [`localhost_only`].
+pub fn dds_context(domain_id: u16) -> anyhow::Result<Context> {
+    let err = |e: &dyn std::fmt::Debug| {
+        anyhow!("cannot create the DDS participant on domain {domain_id}: {e:?}")
+    };
+    if localhost_only() {
+        let dp = rustdds::DomainParticipantBuilder::new(domain_id)
+            .with_only_networks([std::net::IpAddr::from([127, 0, 0, 1])])
+            .build()
+            .map_err(|e| err(&e))?;
+        Context::from_domain_participant(dp).map_err(|e| err(&e))
+    } else {
+        Context::with_options(ContextOptions::new().domain_id(domain_id)).map_err(|e| err(&e))
+    }
 }
 
 /// What a node is: its default name and its parameters.
@@ -61,14 +96,21 @@ impl SharedParams {
     pub fn read<R>(&self, f: impl FnOnce(&ParamTable) -> R) -> R {
         f(&self.table.lock().unwrap_or_else(|e| e.into_inner()))
     }
-    /// Validate a set on a copy of the table (nothing changes).
+    /// Validate a set on a copy of the table (nothing changes). Setting the current value is always accepted
+    /// (ros2-client re-validates the declared values when the node is created, read-only ones included).
     fn check(&self, name: &str, value: ParamValue) -> Result<(), String> {
+        if self.read(|t| t.get(name).map(|v| *v == value).unwrap_or(false)) {
+            return Ok(());
+        }
         let mut copy = self.read(|t| t.clone());
         copy.try_set(name, value).map_err(|e| e.to_string())
     }
     /// Validate and apply a set.
     pub fn set(&self, name: &str, value: ParamValue) -> Result<(), String> {
         let mut t = self.table.lock().unwrap_or_else(|e| e.into_inner());
+        if t.get(name).map(|v| *v == value).unwrap_or(false) {
+            return Ok(());
+        }
         t.try_set(name, value).map_err(|e| e.to_string())?;
         self.generation.fetch_add(1, Ordering::AcqRel);
         Ok(())
@@ -77,16 +119,16 @@ impl SharedParams {
 
 /// A running ROS 2 node of ours.
 pub struct RosNode {
-    /// The ros2-client node (its spinner runs on [`RosNode::runtime`]).
-    pub node: Node,
+    /// Tokio runtime running the spinner, subscriptions and diagnostics (`None` only while dropping).
+    runtime: Option<tokio::runtime::Runtime>,
+    /// The ros2-client node (`None` only while dropping).
+    node: Option<Node>,
     /// Parsed `--ros-args`.
     pub args: RosArgs,
     /// Validated parameters.
     pub params: Arc<SharedParams>,
     /// Set by SIGINT/SIGTERM; the loop thread sends its safe command and stops.
     pub shutdown: Arc<AtomicBool>,
-    /// Tokio runtime running the spinner, subscriptions and diagnostics.
-    pub runtime: tokio::runtime::Runtime,
     name: String,
 }
 
@@ -97,13 +139,22 @@ impl RosNode {
     pub fn start(spec: NodeSpec, argv: Vec<String>) -> anyhow::Result<RosNode> {
         let args = crate::bus::ros_args::parse(argv).map_err(|e| anyhow!("{e}"))?;
         crate::bus::logging::init(args.log_level.as_deref());
-        let name = args.node_name.clone().unwrap_or_else(|| spec.default_name.to_string());
+        let name = args
+            .node_name
+            .clone()
+            .unwrap_or_else(|| spec.default_name.to_string());
         let ns = args.namespace.clone().unwrap_or_else(|| "/".to_string());
-        let fqn = if ns == "/" { format!("/{name}") } else { format!("{ns}/{name}") };
+        let fqn = if ns == "/" {
+            format!("/{name}")
+        } else {
+            format!("{ns}/{name}")
+        };
 
         let mut table = ParamTable::new(spec.params).map_err(|e| anyhow!("node {fqn}: {e}"))?;
         if let Some(check) = spec.check {
-            table = table.with_check(check).map_err(|e| anyhow!("node {fqn}: {e}"))?;
+            table = table
+                .with_check(check)
+                .map_err(|e| anyhow!("node {fqn}: {e}"))?;
         }
         table
             .apply_startup(&args.params_files, &args.params, &fqn)
@@ -118,14 +169,31 @@ impl RosNode {
                 .ok_or_else(|| anyhow!("ROS_DOMAIN_ID = {s:?} is not an integer in [0, 232]"))?,
             _ => 0,
         };
-        let context = Context::with_options(ContextOptions::new().domain_id(domain_id))
-            .map_err(|e| anyhow!("cannot create the DDS participant on domain {domain_id}: {e:?}"))?;
+        // ros2-client warns when ROS_DISTRO is unset; we know which distribution we were built for.
+        if std::env::var_os("ROS_DISTRO").is_none() {
+            std::env::set_var(
+                "ROS_DISTRO",
+                if cfg!(feature = "kilted") {
+                    "kilted"
+                } else {
+                    "jazzy"
+                },
+            );
+        }
+        let context = dds_context(domain_id)?;
 
-        let shared = Arc::new(SharedParams { table: Mutex::new(table), generation: AtomicU64::new(0) });
-        let mut options = NodeOptions::new().enable_rosout(true).start_parameter_services(true);
-        for (pname, value) in
-            shared.read(|t| t.iter().map(|(s, v)| (s.name.clone(), v.clone())).collect::<Vec<_>>())
-        {
+        let shared = Arc::new(SharedParams {
+            table: Mutex::new(table),
+            generation: AtomicU64::new(0),
+        });
+        let mut options = NodeOptions::new()
+            .enable_rosout(true)
+            .start_parameter_services(true);
+        for (pname, value) in shared.read(|t| {
+            t.iter()
+                .map(|(s, v)| (s.name.clone(), v.clone()))
+                .collect::<Vec<_>>()
+        }) {
             options = options.declare_parameter(&pname, value.into());
         }
         let v = shared.clone();
@@ -134,8 +202,11 @@ impl RosNode {
             .parameter_validator(Box::new(move |n, val| v.check(n, to_param(n, val)?)))
             .parameter_set_action(Box::new(move |n, val| a.set(n, to_param(n, val)?)));
 
-        let node_name = NodeName::new(&ns, &name).map_err(|e| anyhow!("node name {ns}/{name}: {e:?}"))?;
-        let mut node = context.new_node(node_name, options).map_err(|e| anyhow!("cannot create node {fqn}: {e}"))?;
+        let node_name =
+            NodeName::new(&ns, &name).map_err(|e| anyhow!("node name {ns}/{name}: {e:?}"))?;
+        let mut node = context
+            .new_node(node_name, options)
+            .map_err(|e| anyhow!("cannot create node {fqn}: {e}"))?;
 
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(2)
@@ -154,8 +225,10 @@ impl RosNode {
             let shutdown = shutdown.clone();
             runtime.spawn(async move {
                 use tokio::signal::unix::{signal, SignalKind};
-                let (Ok(mut int), Ok(mut term)) = (signal(SignalKind::interrupt()), signal(SignalKind::terminate()))
-                else {
+                let (Ok(mut int), Ok(mut term)) = (
+                    signal(SignalKind::interrupt()),
+                    signal(SignalKind::terminate()),
+                ) else {
                     log::error!("cannot install signal handlers");
                     return;
                 };
@@ -165,7 +238,26 @@ impl RosNode {
             });
         }
         log::info!("node {fqn} up on ROS_DOMAIN_ID {domain_id}");
-        Ok(RosNode { node, args, params: shared, shutdown, runtime, name: fqn })
+        Ok(RosNode {
+            node: Some(node),
+            args,
+            params: shared,
+            shutdown,
+            runtime: Some(runtime),
+            name: fqn,
+        })
+    }
+
+    /// The tokio runtime of the node.
+    pub fn rt(&self) -> &tokio::runtime::Runtime {
+        self.runtime.as_ref().expect("runtime present until drop")
+    }
+    /// The ros2-client node.
+    pub fn ros(&self) -> &Node {
+        self.node.as_ref().expect("node present until drop")
+    }
+    fn ros_mut(&mut self) -> &mut Node {
+        self.node.as_mut().expect("node present until drop")
     }
 
     /// Fully qualified node name.
@@ -175,13 +267,15 @@ impl RosNode {
 
     /// Resolve a topic name: remaps, then the node namespace for relative names.
     pub fn topic_name(&self, topic: &str) -> anyhow::Result<String> {
-        self.args.resolve_topic(topic).map_err(|e| anyhow!("topic {topic}: {e}"))
+        self.args
+            .resolve_topic(topic)
+            .map_err(|e| anyhow!("topic {topic}: {e}"))
     }
 
     fn topic<M: RosMessage>(&self, topic: &str) -> anyhow::Result<rustdds::Topic> {
         let full = self.topic_name(topic)?;
         let name = Name::parse(&full).map_err(|e| anyhow!("topic name {full}: {e:?}"))?;
-        self.node
+        self.ros()
             .create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), &qos())
             .map_err(|e| anyhow!("topic {full}: {e:?}"))
     }
@@ -189,13 +283,17 @@ impl RosNode {
     /// A publisher with [`qos`].
     pub fn publisher<M: RosMessage>(&mut self, topic: &str) -> anyhow::Result<Publisher<M>> {
         let t = self.topic::<M>(topic)?;
-        self.node.create_publisher::<M>(&t, Some(qos())).map_err(|e| anyhow!("publisher {topic}: {e:?}"))
+        self.ros_mut()
+            .create_publisher::<M>(&t, Some(qos()))
+            .map_err(|e| anyhow!("publisher {topic}: {e:?}"))
     }
 
     /// A subscription with [`qos`].
     pub fn subscription<M: RosMessage>(&mut self, topic: &str) -> anyhow::Result<Subscription<M>> {
         let t = self.topic::<M>(topic)?;
-        self.node.create_subscription::<M>(&t, Some(qos())).map_err(|e| anyhow!("subscription {topic}: {e:?}"))
+        self.ros_mut()
+            .create_subscription::<M>(&t, Some(qos()))
+            .map_err(|e| anyhow!("subscription {topic}: {e:?}"))
     }
 
     /// Subscribe and run `handle` on every message, on tokio. `handle` validates the message and stores it
@@ -209,7 +307,7 @@ impl RosNode {
         let sub = self.subscription::<M>(topic)?;
         let topic = self.topic_name(topic)?;
         let shutdown = self.shutdown.clone();
-        self.runtime.spawn(async move {
+        self.rt().spawn(async move {
             let stream = sub.async_stream();
             futures::pin_mut!(stream);
             while let Some(item) = stream.next().await {
@@ -227,7 +325,27 @@ impl RosNode {
 }
 
 fn to_param(name: &str, v: &ros2_client::ParameterValue) -> Result<ParamValue, String> {
-    ParamValue::try_from(v.clone()).map_err(|_| format!("parameter `{name}` cannot be unset (NOT_SET)"))
+    ParamValue::try_from(v.clone())
+        .map_err(|_| format!("parameter `{name}` cannot be unset (NOT_SET)"))
+}
+
+impl Drop for RosNode {
+    /// Orderly exit: stop the spinner, end the tokio tasks (and the subscriptions they own), then drop the node
+    /// and with it the DDS participant, so peers see the node leave.
+    fn drop(&mut self) {
+        self.shutdown.store(true, Ordering::SeqCst);
+        // ros2-client/RustDDS log "cannot remove entity" errors for entities removed after their event loop
+        // has stopped; at teardown that is expected, so their messages are muted from here on.
+        crate::bus::logging::mute_dependencies();
+        if let Some(n) = &self.node {
+            n.stop_spinner();
+        }
+        std::thread::sleep(Duration::from_millis(30));
+        if let Some(rt) = self.runtime.take() {
+            rt.shutdown_timeout(Duration::from_millis(200));
+        }
+        drop(self.node.take());
+    }
 }
 
 /// A throttled warning: at most one line per `every`, with the number of suppressed repeats.
@@ -240,7 +358,11 @@ pub struct Throttle {
 impl Throttle {
     /// Warn at most once per `every`.
     pub fn new(every: Duration) -> Throttle {
-        Throttle { every, last: Mutex::new(None), suppressed: AtomicU64::new(0) }
+        Throttle {
+            every,
+            last: Mutex::new(None),
+            suppressed: AtomicU64::new(0),
+        }
     }
     /// Log `msg()` unless throttled (the closure only runs when a line is printed).
     pub fn warn(&self, msg: impl FnOnce() -> String) {

@@ -52,9 +52,17 @@ pub struct Fields {
 
 impl Fields {
     /// Actuator states: position, velocity and effort.
-    pub const STATE: Fields = Fields { position: true, velocity: true, effort: true };
+    pub const STATE: Fields = Fields {
+        position: true,
+        velocity: true,
+        effort: true,
+    };
     /// Effort commands.
-    pub const EFFORT: Fields = Fields { position: false, velocity: false, effort: true };
+    pub const EFFORT: Fields = Fields {
+        position: false,
+        velocity: false,
+        effort: true,
+    };
 }
 
 /// A validated JointState, reordered to the expected names. Fields not required are zero.
@@ -70,7 +78,11 @@ pub struct JointArrays<const N: usize> {
 
 impl<const N: usize> Default for JointArrays<N> {
     fn default() -> Self {
-        JointArrays { position: [0.0; N], velocity: [0.0; N], effort: [0.0; N] }
+        JointArrays {
+            position: [0.0; N],
+            velocity: [0.0; N],
+            effort: [0.0; N],
+        }
     }
 }
 
@@ -89,7 +101,11 @@ pub fn joint_state<const N: usize>(
         }
     } else {
         if msg.name.len() != N {
-            return Err(InputError::WrongSize { field: "name", got: msg.name.len(), want: N });
+            return Err(InputError::WrongSize {
+                field: "name",
+                got: msg.name.len(),
+                want: N,
+            });
         }
         let mut seen = [false; N];
         for (k, n) in msg.name.iter().enumerate() {
@@ -113,11 +129,19 @@ pub fn joint_state<const N: usize>(
             return Ok(());
         }
         if src.len() != N {
-            return Err(InputError::WrongSize { field, got: src.len(), want: N });
+            return Err(InputError::WrongSize {
+                field,
+                got: src.len(),
+                want: N,
+            });
         }
         for (k, v) in src.iter().enumerate() {
             if !v.is_finite() {
-                return Err(InputError::NonFinite { field, index: k, value: *v });
+                return Err(InputError::NonFinite {
+                    field,
+                    index: k,
+                    value: *v,
+                });
             }
             dst[order[k]] = *v;
         }
@@ -132,7 +156,11 @@ pub fn joint_state<const N: usize>(
 /// Reject a fixed-size array with a non-finite entry.
 pub fn finite<const N: usize>(field: &'static str, v: &[f64; N]) -> Result<(), InputError> {
     match v.iter().position(|x| !x.is_finite()) {
-        Some(index) => Err(InputError::NonFinite { field, index, value: v[index] }),
+        Some(index) => Err(InputError::NonFinite {
+            field,
+            index,
+            value: v[index],
+        }),
         None => Ok(()),
     }
 }
@@ -166,19 +194,45 @@ mod tests {
         let ok = js(&["a", "b"], &[1.0, 2.0], &[0.0, 0.0], &[0.0, 0.0]);
         assert!(joint_state(&ok, &N, Fields::STATE).is_ok());
         let nan = js(&["a", "b"], &[1.0, f64::NAN], &[0.0, 0.0], &[0.0, 0.0]);
-        assert!(matches!(joint_state(&nan, &N, Fields::STATE), Err(InputError::NonFinite { field: "position", index: 1, .. })));
+        assert!(matches!(
+            joint_state(&nan, &N, Fields::STATE),
+            Err(InputError::NonFinite {
+                field: "position",
+                index: 1,
+                ..
+            })
+        ));
         let inf = js(&["a", "b"], &[1.0, 2.0], &[0.0, 0.0], &[f64::INFINITY, 0.0]);
-        assert!(matches!(joint_state(&inf, &N, Fields::STATE), Err(InputError::NonFinite { field: "effort", .. })));
+        assert!(matches!(
+            joint_state(&inf, &N, Fields::STATE),
+            Err(InputError::NonFinite {
+                field: "effort",
+                ..
+            })
+        ));
         let short = js(&["a", "b"], &[1.0], &[0.0, 0.0], &[0.0, 0.0]);
-        assert!(matches!(joint_state(&short, &N, Fields::STATE), Err(InputError::WrongSize { field: "position", got: 1, want: 2 })));
+        assert!(matches!(
+            joint_state(&short, &N, Fields::STATE),
+            Err(InputError::WrongSize {
+                field: "position",
+                got: 1,
+                want: 2
+            })
+        ));
         let dup = js(&["a", "a"], &[1.0, 2.0], &[0.0, 0.0], &[0.0, 0.0]);
-        assert!(matches!(joint_state(&dup, &N, Fields::STATE), Err(InputError::UnknownName { .. })));
+        assert!(matches!(
+            joint_state(&dup, &N, Fields::STATE),
+            Err(InputError::UnknownName { .. })
+        ));
         let other = js(&["a", "c"], &[1.0, 2.0], &[0.0, 0.0], &[0.0, 0.0]);
         assert!(joint_state(&other, &N, Fields::STATE).is_err());
         // effort-only commands ignore empty position/velocity but still check effort
         let cmd = js(&["a", "b"], &[], &[], &[1.0, f64::NAN]);
         assert!(joint_state(&cmd, &N, Fields::EFFORT).is_err());
         let cmd = js(&["a", "b"], &[], &[], &[1.0, 2.0]);
-        assert_eq!(joint_state(&cmd, &N, Fields::EFFORT).unwrap().effort, [1.0, 2.0]);
+        assert_eq!(
+            joint_state(&cmd, &N, Fields::EFFORT).unwrap().effort,
+            [1.0, 2.0]
+        );
     }
 }

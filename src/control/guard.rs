@@ -31,7 +31,12 @@ pub struct Guard {
 impl Guard {
     /// A guard tripping when the state input is older than `timeout`. Starts stale (no input yet).
     pub fn new(timeout: Duration) -> Guard {
-        Guard { timeout, was_stale: true, trips: 0, rejected_commands: 0 }
+        Guard {
+            timeout,
+            was_stale: true,
+            trips: 0,
+            rejected_commands: 0,
+        }
     }
     /// Change the timeout (parameter set at run time).
     pub fn set_timeout(&mut self, timeout: Duration) {
@@ -81,7 +86,11 @@ impl Guard {
         }
         for v in cmd.iter_mut() {
             // a non-finite safe command must still never reach an actuator
-            *v = if v.is_finite() { v.clamp(lo, hi) } else { 0.0f64.clamp(lo, hi) };
+            *v = if v.is_finite() {
+                v.clamp(lo, hi)
+            } else {
+                0.0f64.clamp(lo, hi)
+            };
         }
         replaced
     }
@@ -123,7 +132,10 @@ mod tests {
         let last_input = k_stop - 1;
         let k = first_stale.expect("never stale");
         let age = period * (k - last_input);
-        assert!(age > timeout && age <= timeout + period, "tripped at age {age:?}");
+        assert!(
+            age > timeout && age <= timeout + period,
+            "tripped at age {age:?}"
+        );
         assert_eq!(g.trips(), 1);
     }
 
@@ -153,7 +165,9 @@ mod tests {
         let mut c = Vector4::new(f64::NAN, 0.0, 0.0, 0.0);
         let bad_safe = Vector4::new(f64::NAN, 50.0, 0.0, 0.0);
         g.finalize(&mut c, &bad_safe, -10.0, 10.0);
-        assert!(c.iter().all(|v| v.is_finite() && (-10.0..=10.0).contains(v)));
+        assert!(c
+            .iter()
+            .all(|v| v.is_finite() && (-10.0..=10.0).contains(v)));
         assert_eq!(g.rejected_commands(), 3);
     }
 }

@@ -4,7 +4,7 @@
 
 use continuum_control::bus::msgs::RosMessage;
 use continuum_control::bus::node::qos;
-use ros2_client::{Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions};
+use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU16, Ordering};
 use std::time::{Duration, Instant};
@@ -12,9 +12,10 @@ use std::time::{Duration, Instant};
 static NEXT: AtomicU16 = AtomicU16::new(0);
 
 /// A domain id private to this test: spread by process id, then by test.
+/// Domains stay ≤ 101 so that DDS ports (7400 + 250·domain + …) stay below Linux's ephemeral port range.
 pub fn private_domain() -> u16 {
-    let base = (std::process::id() % 40) as u16 * 2;
-    140 + (base + NEXT.fetch_add(1, Ordering::SeqCst)) % 90
+    let base = (std::process::id() % 30) as u16 * 3;
+    1 + (base + NEXT.fetch_add(1, Ordering::SeqCst)) % 100
 }
 
 /// Child processes killed (SIGINT, then SIGKILL) when dropped.
@@ -25,7 +26,10 @@ pub struct Procs {
 
 impl Procs {
     pub fn new(domain: u16) -> Procs {
-        Procs { children: vec![], domain }
+        Procs {
+            children: vec![],
+            domain,
+        }
     }
     /// Start `bin` (a cargo binary of this package) with `args`.
     pub fn spawn(&mut self, name: &str, bin: &str, args: &[&str]) {
@@ -86,14 +90,22 @@ impl Drop for Procs {
 
 /// A ros2-client node of the test process on `domain`.
 pub fn test_node(domain: u16, name: &str) -> Node {
-    let ctx = Context::with_options(ContextOptions::new().domain_id(domain)).expect("DDS participant");
-    ctx.new_node(NodeName::new("/", name).unwrap(), NodeOptions::new().enable_rosout(false)).expect("node")
+    let ctx = continuum_control::bus::node::dds_context(domain).expect("DDS participant");
+    ctx.new_node(
+        NodeName::new("/", name).unwrap(),
+        NodeOptions::new().enable_rosout(false),
+    )
+    .expect("node")
 }
 
 /// Subscribe with our QoS.
 pub fn subscribe<M: RosMessage>(node: &mut Node, topic: &str) -> ros2_client::Subscription<M> {
     let t = node
-        .create_topic(&Name::parse(topic).unwrap(), MessageTypeName::new(M::PACKAGE, M::NAME), &qos())
+        .create_topic(
+            &Name::parse(topic).unwrap(),
+            MessageTypeName::new(M::PACKAGE, M::NAME),
+            &qos(),
+        )
         .unwrap();
     node.create_subscription::<M>(&t, Some(qos())).unwrap()
 }
@@ -101,7 +113,11 @@ pub fn subscribe<M: RosMessage>(node: &mut Node, topic: &str) -> ros2_client::Su
 /// Publish with our QoS.
 pub fn publisher<M: RosMessage>(node: &mut Node, topic: &str) -> ros2_client::Publisher<M> {
     let t = node
-        .create_topic(&Name::parse(topic).unwrap(), MessageTypeName::new(M::PACKAGE, M::NAME), &qos())
+        .create_topic(
+            &Name::parse(topic).unwrap(),
+            MessageTypeName::new(M::PACKAGE, M::NAME),
+            &qos(),
+        )
         .unwrap();
     node.create_publisher::<M>(&t, Some(qos())).unwrap()
 }

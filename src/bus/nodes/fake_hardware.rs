@@ -27,24 +27,103 @@ use std::time::Duration;
 pub fn param_specs() -> Vec<ParamSpec> {
     let d = ShoulderPlantConfig::default();
     let mut p = vec![
-        ParamSpec::string("plant", "shoulder", &["shoulder"], "which plant to simulate").read_only(),
-        ParamSpec::double("rate_hz", 1000.0, 1.0..=10000.0, "publish rate = integration period, Hz").read_only(),
-        ParamSpec::double("mass_scale", d.mass_scale, 0.1..=10.0, "true mass and inertia = plant.* × mass_scale (model mismatch)")
-            .read_only(),
-        ParamSpec::double("force_lag", d.force_time_constant, 0.0..=1.0, "hydraulic force-loop time constant, s")
-            .read_only(),
-        ParamSpec::double("leg_damping", d.leg_damping, 0.0..=1e6, "viscous damping of each leg, N·s/m").read_only(),
-        ParamSpec::double("length_noise", d.length_noise, 0.0..=1e-2, "LVDT noise σ, m").read_only(),
-        ParamSpec::double("rate_noise", d.rate_noise, 0.0..=1.0, "leg-rate noise σ, m/s").read_only(),
-        ParamSpec::double("force_noise", d.force_noise, 0.0..=1e3, "force-sensor noise σ, N").read_only(),
-        ParamSpec::double("force_limit", d.force_limit, 1.0..=1e6, "actuator capability ±, N").read_only(),
-        ParamSpec::double("substep", d.step, 1e-6..=1e-2, "RK4 step inside each period, s").read_only(),
+        ParamSpec::string(
+            "plant",
+            "shoulder",
+            &["shoulder"],
+            "which plant to simulate",
+        )
+        .read_only(),
+        ParamSpec::double(
+            "rate_hz",
+            1000.0,
+            1.0..=10000.0,
+            "publish rate = integration period, Hz",
+        )
+        .read_only(),
+        ParamSpec::double(
+            "mass_scale",
+            d.mass_scale,
+            0.1..=10.0,
+            "true mass and inertia = plant.* × mass_scale (model mismatch)",
+        )
+        .read_only(),
+        ParamSpec::double(
+            "force_lag",
+            d.force_time_constant,
+            0.0..=1.0,
+            "hydraulic force-loop time constant, s",
+        )
+        .read_only(),
+        ParamSpec::double(
+            "leg_damping",
+            d.leg_damping,
+            0.0..=1e6,
+            "viscous damping of each leg, N·s/m",
+        )
+        .read_only(),
+        ParamSpec::double(
+            "length_noise",
+            d.length_noise,
+            0.0..=1e-2,
+            "LVDT noise σ, m",
+        )
+        .read_only(),
+        ParamSpec::double(
+            "rate_noise",
+            d.rate_noise,
+            0.0..=1.0,
+            "leg-rate noise σ, m/s",
+        )
+        .read_only(),
+        ParamSpec::double(
+            "force_noise",
+            d.force_noise,
+            0.0..=1e3,
+            "force-sensor noise σ, N",
+        )
+        .read_only(),
+        ParamSpec::double(
+            "force_limit",
+            d.force_limit,
+            1.0..=1e6,
+            "actuator capability ±, N",
+        )
+        .read_only(),
+        ParamSpec::double(
+            "substep",
+            d.step,
+            1e-6..=1e-2,
+            "RK4 step inside each period, s",
+        )
+        .read_only(),
         ParamSpec::int("seed", d.seed as i64, 0..=i64::MAX, "noise seed").read_only(),
-        ParamSpec::double_array("initial_angles", vec![0.0; 3], Some(3), -0.5..=0.5, "initial platform angles, rad")
-            .read_only(),
-        ParamSpec::double("command_timeout", 0.05, 0.001..=10.0, "age of a command after which zero force is applied, s"),
-        ParamSpec::bool("simulate_disconnect", false, "stop publishing actuator states (fault injection)"),
-        ParamSpec::double_array("lvdt_offset", vec![0.0; 4], Some(4), -0.1..=0.1, "per-leg LVDT offset, m (fault injection)"),
+        ParamSpec::double_array(
+            "initial_angles",
+            vec![0.0; 3],
+            Some(3),
+            -0.5..=0.5,
+            "initial platform angles, rad",
+        )
+        .read_only(),
+        ParamSpec::double(
+            "command_timeout",
+            0.05,
+            0.001..=10.0,
+            "age of a command after which zero force is applied, s",
+        ),
+        ParamSpec::bool(
+            "simulate_disconnect",
+            false,
+            "stop publishing actuator states (fault injection)",
+        ),
+        ParamSpec::double_array(
+            "lvdt_offset",
+            vec![0.0; 4],
+            Some(4),
+            -0.1..=0.1,
+            "per-leg LVDT offset, m (fault injection)",
+        ),
     ];
     p.extend(model_params("plant"));
     p
@@ -70,7 +149,11 @@ fn plant_config(t: &ParamTable) -> anyhow::Result<ShoulderPlantConfig> {
 
 /// Run the node until SIGINT/SIGTERM.
 pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
-    let spec = NodeSpec { default_name: "fake_hardware", params: param_specs(), check: None };
+    let spec = NodeSpec {
+        default_name: "fake_hardware",
+        params: param_specs(),
+        check: None,
+    };
     let mut node = RosNode::start(spec, argv)?;
     let cfg = node.params.read(plant_config)?;
     let mut plant = ShoulderPlant::new(cfg).map_err(|e| anyhow::anyhow!("plant: {e}"))?;
@@ -93,65 +176,91 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     }
     let params = node.params.clone();
     let loop_stop = Arc::new(AtomicBool::new(false));
-    let handle = spawn_loop(LoopConfig { name: "shoulder_hw".into(), rate_hz }, loop_stop.clone(), {
-        let counters = counters.clone();
-        let mut gen = u64::MAX;
-        let mut timeout = Duration::from_millis(50);
-        let mut disconnect = false;
-        let mut offset = Vec4::zeros();
-        let names: Vec<String> = SHOULDER_LEGS.iter().map(|s| s.to_string()).collect();
-        move |tick| {
-            let g = params.generation();
-            if g != gen {
-                let read = |t: &ParamTable| -> Result<(f64, bool, Vec4), crate::bus::params::ParamError> {
+    let handle = spawn_loop(
+        LoopConfig {
+            name: "shoulder_hw".into(),
+            rate_hz,
+        },
+        loop_stop.clone(),
+        {
+            let counters = counters.clone();
+            let mut gen = u64::MAX;
+            let mut timeout = Duration::from_millis(50);
+            let mut disconnect = false;
+            let mut offset = Vec4::zeros();
+            let names: Vec<String> = SHOULDER_LEGS.iter().map(|s| s.to_string()).collect();
+            move |tick| {
+                let g = params.generation();
+                if g != gen {
+                    let read = |t: &ParamTable| -> Result<(f64, bool, Vec4), crate::bus::params::ParamError> {
                     let o = t.get_f64_array("lvdt_offset")?;
                     Ok((t.get_f64("command_timeout")?, t.get_bool("simulate_disconnect")?, Vec4::new(o[0], o[1], o[2], o[3])))
                 };
-                if let Some(Ok((to, dc, off))) = params.try_read(read) {
-                    timeout = Duration::from_secs_f64(to);
-                    disconnect = dc;
-                    offset = off;
-                    gen = g;
+                    if let Some(Ok((to, dc, off))) = params.try_read(read) {
+                        timeout = Duration::from_secs_f64(to);
+                        disconnect = dc;
+                        offset = off;
+                        gen = g;
+                    }
+                }
+                let cmd = cmd_slot.load();
+                let forces = match cmd {
+                    Some(c) if tick.now.saturating_duration_since(c.stamp) <= timeout => {
+                        Vec4::from(c.value.effort)
+                    }
+                    _ => Vec4::zeros(),
+                };
+                counters.mode.store(u8::from(disconnect), Ordering::Relaxed);
+                plant.set_length_offset(offset);
+                plant.step(tick.dt, &forces);
+                if disconnect {
+                    return;
+                }
+                let m = plant.measure();
+                let lengths = m.lengths;
+                let msg = JointState {
+                    header: Header::now("shoulder_base"),
+                    name: names.clone(),
+                    position: lengths.as_slice().to_vec(),
+                    velocity: m.rates.as_slice().to_vec(),
+                    effort: m.forces.as_slice().to_vec(),
+                };
+                if state_pub.publish(msg).is_ok() {
+                    counters.published.fetch_add(1, Ordering::Relaxed);
+                } else {
+                    counters.publish_failures.fetch_add(1, Ordering::Relaxed);
                 }
             }
-            let cmd = cmd_slot.load();
-            let forces = match cmd {
-                Some(c) if tick.now.saturating_duration_since(c.stamp) <= timeout => Vec4::from(c.value.effort),
-                _ => Vec4::zeros(),
-            };
-            counters.mode.store(u8::from(disconnect), Ordering::Relaxed);
-            plant.set_length_offset(offset);
-            plant.step(tick.dt, &forces);
-            if disconnect {
-                return;
-            }
-            let m = plant.measure();
-            let lengths = m.lengths;
-            let msg = JointState {
-                header: Header::now("shoulder_base"),
-                name: names.clone(),
-                position: lengths.as_slice().to_vec(),
-                velocity: m.rates.as_slice().to_vec(),
-                effort: m.forces.as_slice().to_vec(),
-            };
-            if state_pub.publish(msg).is_ok() {
-                counters.published.fetch_add(1, Ordering::Relaxed);
-            } else {
-                counters.publish_failures.fetch_add(1, Ordering::Relaxed);
-            }
-        }
-    })?;
+        },
+    )?;
     {
         let counters = counters.clone();
-        diagnostics::spawn(&mut node, handle.stats.clone(), counters.clone(), move || {
-            let disconnected = counters.mode.load(Ordering::Relaxed) == 1;
-            Extra {
-                level: if disconnected { diag_level::WARN } else { diag_level::OK },
-                message: if disconnected { "simulating a disconnect".into() } else { "running".into() },
-                mode: if disconnected { "disconnected".into() } else { "running".into() },
-                values: vec![("plant".into(), "shoulder".into())],
-            }
-        })?;
+        diagnostics::spawn(
+            &mut node,
+            handle.stats.clone(),
+            counters.clone(),
+            move || {
+                let disconnected = counters.mode.load(Ordering::Relaxed) == 1;
+                Extra {
+                    level: if disconnected {
+                        diag_level::WARN
+                    } else {
+                        diag_level::OK
+                    },
+                    message: if disconnected {
+                        "simulating a disconnect".into()
+                    } else {
+                        "running".into()
+                    },
+                    mode: if disconnected {
+                        "disconnected".into()
+                    } else {
+                        "running".into()
+                    },
+                    values: vec![("plant".into(), "shoulder".into())],
+                }
+            },
+        )?;
     }
     while !node.shutdown.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(20));

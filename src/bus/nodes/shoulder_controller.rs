@@ -16,7 +16,9 @@
 //! safe state (hardware not up yet) still starts the trajectory from rest.
 
 use crate::bus::diagnostics::{self, Extra, NodeCounters};
-use crate::bus::msgs::{diag_level, shoulder_mode, Header, JointState, ShoulderControllerState, ShoulderSetpoint};
+use crate::bus::msgs::{
+    diag_level, shoulder_mode, Header, JointState, ShoulderControllerState, ShoulderSetpoint,
+};
 use crate::bus::node::{NodeSpec, RosNode, Throttle};
 use crate::bus::nodes::shoulder_common::{model_from_params, model_params};
 use crate::bus::nodes::{shoulder_topics as topics, SHOULDER_LEGS};
@@ -25,8 +27,8 @@ use crate::bus::rt::{spawn_loop, Latest, LoopConfig};
 use crate::bus::validate::{self, Fields};
 use crate::control::guard::{Guard, GuardMode};
 use crate::control::shoulder::{
-    ShoulderController, ShoulderControllerConfig, ShoulderMeasurement, ShoulderMode, ShoulderOutput,
-    ShoulderSetpoint as Sp,
+    ShoulderController, ShoulderControllerConfig, ShoulderMeasurement, ShoulderMode,
+    ShoulderOutput, ShoulderSetpoint as Sp,
 };
 use crate::math::{Vec3, Vec4};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -94,7 +96,11 @@ fn loop_params(t: &ParamTable) -> anyhow::Result<LoopParams> {
         force_min: t.get_f64("force_min")?,
         force_max: t.get_f64("force_max")?,
         fk_fault_threshold: t.get_f64("fk_fault_threshold")?,
-        mode: if t.get_str("mode")? == "pd" { ShoulderMode::Pd } else { ShoulderMode::ComputedTorque },
+        mode: if t.get_str("mode")? == "pd" {
+            ShoulderMode::Pd
+        } else {
+            ShoulderMode::ComputedTorque
+        },
         ..ShoulderControllerConfig::default()
     };
     c.nominal = model_from_params(t, "nominal")?;
@@ -110,7 +116,11 @@ fn loop_params(t: &ParamTable) -> anyhow::Result<LoopParams> {
 
 /// Run the node until SIGINT/SIGTERM.
 pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
-    let spec = NodeSpec { default_name: "shoulder_controller", params: param_specs(), check: Some(check) };
+    let spec = NodeSpec {
+        default_name: "shoulder_controller",
+        params: param_specs(),
+        check: Some(check),
+    };
     let mut node = RosNode::start(spec, argv)?;
     let mut lp = node.params.read(loop_params)?;
     let mut controller = ShoulderController::new(lp.cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -196,16 +206,35 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         let stopping = shutdown.load(Ordering::Relaxed);
         // read
         let state = state_slot.load();
-        let gm = guard.check(now, state.as_ref().map(|s| s.stamp), lp.enabled && !stopping);
-        let ext = if lp.internal_only { None } else { setpoint_slot.load() };
+        let gm = guard.check(
+            now,
+            state.as_ref().map(|s| s.stamp),
+            lp.enabled && !stopping,
+        );
+        let ext = if lp.internal_only {
+            None
+        } else {
+            setpoint_slot.load()
+        };
         external_seen |= ext.is_some();
         let sp = match ext {
             Some(e) if now.saturating_duration_since(e.stamp) <= lp.setpoint_timeout => e.value,
-            Some(e) => Sp { angles: e.value.angles, rates: Vec3::zeros(), accelerations: Vec3::zeros() },
+            Some(e) => Sp {
+                angles: e.value.angles,
+                rates: Vec3::zeros(),
+                accelerations: Vec3::zeros(),
+            },
             None => {
-                let s = controller.config().trajectory.setpoint(traj_t * lp.time_scale);
+                let s = controller
+                    .config()
+                    .trajectory
+                    .setpoint(traj_t * lp.time_scale);
                 let k = lp.time_scale;
-                Sp { angles: s.angles, rates: s.rates * k, accelerations: s.accelerations * (k * k) }
+                Sp {
+                    angles: s.angles,
+                    rates: s.rates * k,
+                    accelerations: s.accelerations * (k * k),
+                }
             }
         };
         // update
@@ -241,9 +270,16 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         };
         // the last check before the write: non-finite → safe command; saturate to the limits
         controller.safe_command(&mut safe);
-        guard.finalize(&mut out.forces, &safe.forces, lp.cfg.force_min, lp.cfg.force_max);
+        guard.finalize(
+            &mut out.forces,
+            &safe.forces,
+            lp.cfg.force_min,
+            lp.cfg.force_max,
+        );
         counters.mode.store(mode, Ordering::Relaxed);
-        counters.watchdog_trips.store(guard.trips(), Ordering::Relaxed);
+        counters
+            .watchdog_trips
+            .store(guard.trips(), Ordering::Relaxed);
         // write
         let header = Header::now("shoulder_base");
         let cmd = JointState {
@@ -273,7 +309,12 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             measured_forces: state.map(|s| s.value.effort).unwrap_or([0.0; 4]),
             mode,
             mode_name: mode_name(mode).to_string(),
-            setpoint_source: if ext.is_some() { "external" } else { "internal" }.to_string(),
+            setpoint_source: if ext.is_some() {
+                "external"
+            } else {
+                "internal"
+            }
+            .to_string(),
         };
         match state_pub.publish(cs) {
             Ok(()) => sent += 1,
@@ -297,23 +338,41 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             loop_stop_w.store(true, Ordering::SeqCst);
         }
     };
-    let handle = spawn_loop(LoopConfig { name: "shoulder_ctl".into(), rate_hz }, loop_stop, body)?;
+    let handle = spawn_loop(
+        LoopConfig {
+            name: "shoulder_ctl".into(),
+            rate_hz,
+        },
+        loop_stop,
+        body,
+    )?;
 
     {
         let counters = counters.clone();
-        diagnostics::spawn(&mut node, handle.stats.clone(), counters.clone(), move || {
-            let mode = counters.mode.load(Ordering::Relaxed);
-            Extra {
-                level: if mode == shoulder_mode::SAFE { diag_level::WARN } else { diag_level::OK },
-                message: match mode {
-                    shoulder_mode::SAFE => "safe command: actuator states stale or invalid".into(),
-                    shoulder_mode::DISABLED => "disabled: safe command".into(),
-                    _ => "tracking".into(),
-                },
-                mode: mode_name(mode).to_string(),
-                values: vec![],
-            }
-        })?;
+        diagnostics::spawn(
+            &mut node,
+            handle.stats.clone(),
+            counters.clone(),
+            move || {
+                let mode = counters.mode.load(Ordering::Relaxed);
+                Extra {
+                    level: if mode == shoulder_mode::SAFE {
+                        diag_level::WARN
+                    } else {
+                        diag_level::OK
+                    },
+                    message: match mode {
+                        shoulder_mode::SAFE => {
+                            "safe command: actuator states stale or invalid".into()
+                        }
+                        shoulder_mode::DISABLED => "disabled: safe command".into(),
+                        _ => "tracking".into(),
+                    },
+                    mode: mode_name(mode).to_string(),
+                    values: vec![],
+                }
+            },
+        )?;
     }
 
     while !node.shutdown.load(Ordering::Relaxed) {
