@@ -158,3 +158,67 @@ fn loop_runner_bookkeeping_does_not_allocate() {
         "allocations on the loop thread over {CYCLES} cycles"
     );
 }
+
+/// The shoulder controller's `update()` (FK + model + force distribution), its safe command and the guard's
+/// watchdog and final command check allocate nothing, in both control laws, over a moving trajectory.
+#[test]
+fn shoulder_controller_update_does_not_allocate() {
+    use continuum_control::control::guard::Guard;
+    use continuum_control::control::shoulder::{
+        ShoulderController, ShoulderControllerConfig, ShoulderMeasurement, ShoulderMode,
+        ShoulderOutput,
+    };
+    use continuum_control::math::{Vec3, Vec4};
+    use continuum_control::model::shoulder::{jacobian, leg_lengths, ShoulderModel};
+    use std::time::Instant;
+
+    let model = ShoulderModel::default();
+    for mode in [ShoulderMode::ComputedTorque, ShoulderMode::Pd] {
+        let cfg = ShoulderControllerConfig {
+            mode,
+            ..ShoulderControllerConfig::default()
+        };
+        let traj = cfg.trajectory;
+        let mut ctrl = ShoulderController::new(cfg).unwrap();
+        let mut guard = Guard::new(Duration::from_millis(20));
+        let mut out = ShoulderOutput::default();
+        let mut safe = ShoulderOutput::default();
+        // measurements of a platform following the trajectory a little behind it
+        let meas_at = |t: f64| {
+            let q = traj.setpoint(t - 0.01).angles;
+            let qd = traj.setpoint(t - 0.01).rates;
+            ShoulderMeasurement {
+                lengths: leg_lengths(&model, &q),
+                rates: jacobian(&model, &q) * qd,
+                forces: Vec4::zeros(),
+            }
+        };
+        let m0 = meas_at(1.5);
+        ctrl.update(&traj.setpoint(1.5), &m0, &mut out).unwrap(); // warm-up
+        let samples: Vec<_> = (0..200)
+            .map(|k| {
+                (
+                    traj.setpoint(1.5 + k as f64 * 1e-3),
+                    meas_at(1.5 + k as f64 * 1e-3),
+                )
+            })
+            .collect();
+        let now = Instant::now();
+        let n = assert_no_alloc(|| {
+            let mut ok = 0;
+            for (sp, m) in &samples {
+                let _ = guard.check(now, Some(now), true);
+                if ctrl.update(sp, m, &mut out).is_ok() {
+                    ok += 1;
+                }
+                ctrl.safe_command(&mut safe);
+                guard.finalize(&mut out.forces, &safe.forces, -500.0, 1500.0);
+            }
+            ok
+        })
+        .unwrap_or_else(|e| panic!("{mode:?}: {e}"));
+        assert_eq!(n, samples.len(), "{mode:?}: every update succeeded");
+        assert!(out.forces.iter().all(|f| f.is_finite()));
+        let _ = Vec3::zeros();
+    }
+}

@@ -117,12 +117,13 @@ pub struct FkOptions {
 }
 
 impl Default for FkOptions {
-    /// 30 iterations, 1e-12 rad step tolerance, 0.1 rad margin.
+    /// 30 iterations, 1e-12 rad step tolerance, 0.2 rad margin (beyond the plant's mechanical stops at
+    /// π/6 + 0.15 rad, so the controller can still estimate, and recover, a platform that fell onto them).
     fn default() -> Self {
         Self {
             max_iterations: 30,
             step_tolerance: 1e-12,
-            margin: 0.1,
+            margin: 0.2,
         }
     }
 }
