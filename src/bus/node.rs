@@ -6,7 +6,7 @@
 //! calls the controller's `update()`, writes the command. This module owns everything around that.
 
 use crate::bus::msgs::RosMessage;
-use crate::bus::params::{ParamError, ParamSpec, ParamTable, ParamValue};
+use crate::bus::params::{ParamSpec, ParamTable, ParamValue};
 use crate::bus::ros_args::RosArgs;
 use crate::bus::rt::Latest;
 use anyhow::{anyhow, Context as _};
@@ -70,7 +70,7 @@ pub struct NodeSpec {
     /// Declared parameters with types, defaults and allowed ranges.
     pub params: Vec<ParamSpec>,
     /// Cross-field check run on every start-up and every set (e.g. `force_min < force_max`).
-    pub check: Option<fn(&ParamTable) -> Result<(), ParamError>>,
+    pub check: Option<crate::bus::params::ParamCheck>,
 }
 
 /// Parameters shared between the parameter services (tokio side) and the loop thread.

@@ -31,7 +31,7 @@ use crate::control::shoulder::{
     ShoulderOutput, ShoulderSetpoint as Sp,
 };
 use crate::math::{Vec3, Vec4};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -127,6 +127,9 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     let rate_hz = node.params.read(|t| t.get_f64("rate_hz"))?;
 
     let counters = Arc::new(NodeCounters::default());
+    // last FK residual (f64 bits) and LVDT-fault flag, for /diagnostics
+    let fk_residual = Arc::new(AtomicU64::new(0));
+    let lvdt_fault = Arc::new(AtomicBool::new(false));
     let state_slot = Arc::new(Latest::<validate::JointArrays<4>>::new());
     let setpoint_slot = Arc::new(Latest::<Sp>::new());
 
@@ -179,6 +182,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     let loop_stop = Arc::new(AtomicBool::new(false));
     let loop_stop_w = loop_stop.clone();
     let loop_counters = counters.clone();
+    let (fk_w, fault_w) = (fk_residual.clone(), lvdt_fault.clone());
     let mut gen = params.generation();
     let mut guard = Guard::new(lp.state_timeout);
     let mut out = ShoulderOutput::default();
@@ -277,6 +281,8 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             lp.cfg.force_max,
         );
         counters.mode.store(mode, Ordering::Relaxed);
+        fk_w.store(out.fk_residual.to_bits(), Ordering::Relaxed);
+        fault_w.store(out.lvdt_fault, Ordering::Relaxed);
         counters
             .watchdog_trips
             .store(guard.trips(), Ordering::Relaxed);
