@@ -1,3 +1,4 @@
 //! The physics, pure: no I/O, no ROS.
 
 pub mod shoulder;
+pub mod special;
