@@ -74,7 +74,11 @@ pub fn j0(x: f64) -> f64 {
 /// J1(x) = −J0′(x) (odd in x).
 pub fn j1(x: f64) -> f64 {
     let a = x.abs();
-    let v = if a <= SWITCH { series(a, 1) } else { asymptotic(a, 1) };
+    let v = if a <= SWITCH {
+        series(a, 1)
+    } else {
+        asymptotic(a, 1)
+    };
     if x < 0.0 {
         -v
     } else {
@@ -99,7 +103,7 @@ pub fn j0_inverse(y: f64) -> Option<f64> {
     // J0(x) ≈ 1 − x²/4 + x⁴/64: invert the quadratic in x² for a start value
     let d = (1.0 - y).max(0.0);
     let mut x = (8.0 - 8.0 * (1.0 - d).sqrt().max(0.0)).max(0.0).sqrt();
-    if !(x > lo && x < hi) || !x.is_finite() {
+    if !(x > lo && x < hi && x.is_finite()) {
         x = 2.0 * d.sqrt();
     }
     x = x.clamp(1e-300, hi);
@@ -112,7 +116,11 @@ pub fn j0_inverse(y: f64) -> Option<f64> {
             hi = x;
         }
         let df = -j1(x);
-        let mut next = if df != 0.0 { x - f / df } else { 0.5 * (lo + hi) };
+        let mut next = if df != 0.0 {
+            x - f / df
+        } else {
+            0.5 * (lo + hi)
+        };
         if !(next > lo && next < hi) {
             next = 0.5 * (lo + hi);
         }
@@ -159,7 +167,8 @@ mod tests {
             let x = -20.0 + 0.1 * k as f64 + 0.013;
             // fourth-order central difference: truncation ≈ h⁴/30, round-off ≈ 1e-12/h
             let h = 1e-2;
-            let fd = (j0(x - 2.0 * h) - 8.0 * j0(x - h) + 8.0 * j0(x + h) - j0(x + 2.0 * h)) / (12.0 * h);
+            let fd = (j0(x - 2.0 * h) - 8.0 * j0(x - h) + 8.0 * j0(x + h) - j0(x + 2.0 * h))
+                / (12.0 * h);
             assert!((fd + j1(x)).abs() < 2e-9, "x = {x}: {fd} vs {}", -j1(x));
         }
     }

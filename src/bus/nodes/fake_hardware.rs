@@ -11,9 +11,9 @@
 
 use crate::bus::diagnostics::{self, Extra, NodeCounters};
 use crate::bus::msgs::{diag_level, Header, JointState};
-use crate::bus::node::{NodeSpec, RosNode, Throttle};
+use crate::bus::node::{NodeSpec, RosNode};
 use crate::bus::nodes::shoulder_common::{model_from_params, model_params};
-use crate::bus::nodes::{shoulder_topics as topics, SHOULDER_LEGS};
+use crate::bus::nodes::{shoulder_topics as topics, spawn_joint_input, SHOULDER_LEGS};
 use crate::bus::params::{ParamSpec, ParamTable};
 use crate::bus::rt::{spawn_loop, Latest, LoopConfig};
 use crate::bus::validate::{self, Fields};
@@ -161,19 +161,14 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     let counters = Arc::new(NodeCounters::default());
     let cmd_slot = Arc::new(Latest::<validate::JointArrays<4>>::new());
     let state_pub = node.publisher::<JointState>(topics::ACTUATOR_STATES)?;
-    {
-        let (slot, counters) = (cmd_slot.clone(), counters.clone());
-        let warn = Throttle::new(Duration::from_secs(2));
-        node.spawn_subscription::<JointState, _>(topics::ACTUATOR_COMMANDS, move |m, _| {
-            match validate::joint_state(&m, &SHOULDER_LEGS, Fields::EFFORT) {
-                Ok(j) => slot.store(j),
-                Err(e) => {
-                    counters.drop_input();
-                    warn.warn(|| format!("dropped actuator command: {e}"));
-                }
-            }
-        })?;
-    }
+    spawn_joint_input(
+        &mut node,
+        topics::ACTUATOR_COMMANDS,
+        SHOULDER_LEGS,
+        Fields::EFFORT,
+        cmd_slot.clone(),
+        counters.clone(),
+    )?;
     let params = node.params.clone();
     let loop_stop = Arc::new(AtomicBool::new(false));
     let handle = spawn_loop(

@@ -19,3 +19,34 @@ pub mod shoulder_topics {
     /// `continuum_msgs/ShoulderControllerState`.
     pub const CONTROLLER_STATE: &str = "shoulder/controller_state";
 }
+
+use crate::bus::diagnostics::NodeCounters;
+use crate::bus::msgs::JointState;
+use crate::bus::node::{RosNode, Throttle};
+use crate::bus::rt::Latest;
+use crate::bus::validate::{self, Fields, JointArrays};
+use std::sync::Arc;
+
+/// Subscribe to a `JointState` input of the loop: validate every message against the actuator `names` and the
+/// required `fields`, hand valid ones to the loop thread through `slot`, drop and count the others (with a
+/// warning at most every 2 s).
+pub fn spawn_joint_input<const N: usize>(
+    node: &mut RosNode,
+    topic: &str,
+    names: [&'static str; N],
+    fields: Fields,
+    slot: Arc<Latest<JointArrays<N>>>,
+    counters: Arc<NodeCounters>,
+) -> anyhow::Result<()> {
+    let warn = Throttle::new(std::time::Duration::from_secs(2));
+    let what = topic.to_string();
+    node.spawn_subscription::<JointState, _>(topic, move |m, _| {
+        match validate::joint_state(&m, &names, fields) {
+            Ok(j) => slot.store(j),
+            Err(e) => {
+                counters.drop_input();
+                warn.warn(|| format!("dropped a message on {what}: {e}"));
+            }
+        }
+    })
+}

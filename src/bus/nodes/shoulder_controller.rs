@@ -21,7 +21,7 @@ use crate::bus::msgs::{
 };
 use crate::bus::node::{NodeSpec, RosNode, Throttle};
 use crate::bus::nodes::shoulder_common::{model_from_params, model_params};
-use crate::bus::nodes::{shoulder_topics as topics, SHOULDER_LEGS};
+use crate::bus::nodes::{shoulder_topics as topics, spawn_joint_input, SHOULDER_LEGS};
 use crate::bus::params::{ParamError, ParamSpec, ParamTable};
 use crate::bus::rt::{spawn_loop, Latest, LoopConfig};
 use crate::bus::validate::{self, Fields};
@@ -138,19 +138,14 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     let sp_pub = node.publisher::<ShoulderSetpoint>(topics::SETPOINT)?;
     let own_gid = ros2_client::Gid::from(sp_pub.guid());
 
-    {
-        let (slot, counters) = (state_slot.clone(), counters.clone());
-        let warn = Throttle::new(Duration::from_secs(2));
-        node.spawn_subscription::<JointState, _>(topics::ACTUATOR_STATES, move |m, _| {
-            match validate::joint_state(&m, &SHOULDER_LEGS, Fields::STATE) {
-                Ok(j) => slot.store(j),
-                Err(e) => {
-                    counters.drop_input();
-                    warn.warn(|| format!("dropped actuator state: {e}"));
-                }
-            }
-        })?;
-    }
+    spawn_joint_input(
+        &mut node,
+        topics::ACTUATOR_STATES,
+        SHOULDER_LEGS,
+        Fields::STATE,
+        state_slot.clone(),
+        counters.clone(),
+    )?;
     {
         let (slot, counters) = (setpoint_slot.clone(), counters.clone());
         let warn = Throttle::new(Duration::from_secs(2));
