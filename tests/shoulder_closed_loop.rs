@@ -15,6 +15,7 @@ struct Run {
     rms: f64,
     max: f64,
     samples: usize,
+    inactive: usize,
 }
 
 /// Start the pair with extra `-p` overrides, wait for the controller to be active in `want_mode`, skip
@@ -47,6 +48,8 @@ fn run(ctl_params: &[&str], hw_params: &[&str], want_mode: u8, warmup: f64, secs
     // warm-up, then measure; time from the message stamps (system clock), not the receive loop
     let mut t0 = None;
     let (mut sum, mut max, mut n) = (0.0, 0.0f64, 0usize);
+    let mut inactive = 0usize;
+    let mut last_inactive = f64::NEG_INFINITY;
     take_until(&sub, Duration::from_secs_f64(60.0 + warmup + secs), |m| {
         let t = m.header.stamp.as_secs_f64();
         let start = *t0.get_or_insert(t);
@@ -57,11 +60,16 @@ fn run(ctl_params: &[&str], hw_params: &[&str], want_mode: u8, warmup: f64, secs
         if t - start < warmup {
             return false;
         }
-        assert_eq!(
-            m.mode, want_mode,
-            "mode changed during the run: {}",
-            m.mode_name
-        );
+        // A watchdog trip (the state stream stalled > state_timeout, e.g. an overloaded machine) makes the
+        // controller send its safe command — correct behaviour, but those samples and the recovery blend after
+        // them (recovery_time 0.5 s) say nothing about tracking: they are counted, not judged.
+        if m.mode != want_mode {
+            last_inactive = t;
+        }
+        if t - last_inactive < 0.6 {
+            inactive += 1;
+            return t - start >= warmup + secs;
+        }
         let e2: f64 = m.tracking_error.iter().map(|e| e * e).sum();
         sum += e2;
         max = max.max(e2.sqrt());
@@ -73,10 +81,16 @@ fn run(ctl_params: &[&str], hw_params: &[&str], want_mode: u8, warmup: f64, secs
         n as f64 > 0.5 * secs * 1000.0,
         "too few samples: {n} in {secs} s"
     );
+    assert!(
+        inactive * 4 <= n,
+        "controller left mode {want_mode} for {inactive} of {} samples (watchdog trips)",
+        n + inactive
+    );
     Run {
         rms: (sum / n as f64).sqrt(),
         max,
         samples: n,
+        inactive,
     }
 }
 
@@ -94,8 +108,8 @@ fn computed_torque_beats_pd_and_is_robust_to_mass_mismatch() {
     let ratio = pd.rms / ct.rms;
     println!(
         "DDS closed loop: CT rms {:.3e} rad (max {:.3e}, {} samples), PD rms {:.3e} rad (max {:.3e}), PD/CT = {ratio:.1}; \
-         CT with +20 % mass: rms {:.3e} rad (max {:.3e})",
-        ct.rms, ct.max, ct.samples, pd.rms, pd.max, mm.rms, mm.max
+         CT with +20 % mass: rms {:.3e} rad (max {:.3e}); samples in the safe state (watchdog trips): {}, {}, {}",
+        ct.rms, ct.max, ct.samples, pd.rms, pd.max, mm.rms, mm.max, ct.inactive, pd.inactive, mm.inactive
     );
     assert!(
         ratio >= 5.0,

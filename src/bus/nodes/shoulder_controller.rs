@@ -13,7 +13,10 @@
 //!   written is the safe one.
 //!
 //! The internal trajectory's clock only advances while the controller is active, so a run that starts in the
-//! safe state (hardware not up yet) still starts the trajectory from rest.
+//! safe state (hardware not up yet) still starts the trajectory from rest. On every (re-)entry into active
+//! control the tracked setpoint starts at the measured pose and blends into the commanded one over
+//! `recovery_time` ([`Blend`]): after a watchdog trip the platform may have drifted far from the setpoint, and the
+//! control law must not see that as a step. `controller_state.desired_*` report the tracked (blended) setpoint.
 
 use crate::bus::diagnostics::{self, Extra, NodeCounters};
 use crate::bus::msgs::{
@@ -25,12 +28,14 @@ use crate::bus::nodes::{shoulder_topics as topics, spawn_joint_input, SHOULDER_L
 use crate::bus::params::{ParamError, ParamSpec, ParamTable};
 use crate::bus::rt::{spawn_loop, Latest, LoopConfig};
 use crate::bus::validate::{self, Fields};
+use crate::control::blend::Blend;
 use crate::control::guard::{Guard, GuardMode};
 use crate::control::shoulder::{
     ShoulderController, ShoulderControllerConfig, ShoulderMeasurement, ShoulderMode,
     ShoulderOutput, ShoulderSetpoint as Sp,
 };
 use crate::math::{Vec3, Vec4};
+use crate::model::shoulder::forward_kinematics;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -55,6 +60,13 @@ pub fn param_specs() -> Vec<ParamSpec> {
             "auto",
             &["auto", "internal"],
             "auto: follow an outside setpoint when one appears; internal: ignore outside setpoints",
+        ),
+        ParamSpec::double(
+            "recovery_time",
+            0.5,
+            0.0..=10.0,
+            "on (re-)entering active control the setpoint blends from the measured pose into the commanded one \
+             over this time, s (0 = no blend)",
         ),
         ParamSpec::double(
             "trajectory.time_scale",
@@ -86,6 +98,7 @@ struct LoopParams {
     setpoint_timeout: Duration,
     internal_only: bool,
     time_scale: f64,
+    recovery_time: f64,
 }
 
 fn loop_params(t: &ParamTable) -> anyhow::Result<LoopParams> {
@@ -111,6 +124,7 @@ fn loop_params(t: &ParamTable) -> anyhow::Result<LoopParams> {
         setpoint_timeout: Duration::from_secs_f64(t.get_f64("setpoint_timeout")?),
         internal_only: t.get_str("setpoint_source")? == "internal",
         time_scale: t.get_f64("trajectory.time_scale")?,
+        recovery_time: t.get_f64("recovery_time")?,
     })
 }
 
@@ -184,6 +198,8 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     let mut safe = ShoulderOutput::default();
     let mut traj_t = 0.0f64;
     let mut external_seen = false;
+    let mut was_active = false;
+    let mut blend = Blend::<3>::idle();
     let names: Vec<String> = SHOULDER_LEGS.iter().map(|s| s.to_string()).collect();
     let body = move |tick: &crate::bus::rt::Tick| {
         let counters = &loop_counters;
@@ -236,7 +252,8 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                 }
             }
         };
-        // update
+        // update (`tracked` is what the control law tracks: the setpoint, blended after (re-)entry)
+        let mut tracked = sp;
         let mode = match (gm, state) {
             (GuardMode::Active, Some(s)) => {
                 let meas = ShoulderMeasurement {
@@ -244,7 +261,26 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                     rates: s.value.velocity.into(),
                     forces: s.value.effort.into(),
                 };
-                match controller.update(&sp, &meas, &mut out) {
+                if !was_active {
+                    // (re-)entering active control: start the setpoint at the pose the platform has now
+                    let from = forward_kinematics(
+                        &lp.cfg.nominal,
+                        &meas.lengths,
+                        &controller.estimate(),
+                        &lp.cfg.fk,
+                    )
+                    .map(|fk| fk.angles)
+                    .unwrap_or_else(|_| controller.estimate());
+                    controller.reset(from);
+                    blend.start(from, lp.recovery_time);
+                }
+                let (a, r, acc) = blend.apply((sp.angles, sp.rates, sp.accelerations), tick.dt);
+                tracked = Sp {
+                    angles: a,
+                    rates: r,
+                    accelerations: acc,
+                };
+                match controller.update(&tracked, &meas, &mut out) {
                     Ok(()) => {
                         if ext.is_none() {
                             traj_t += tick.dt;
@@ -267,6 +303,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                 shoulder_mode::SAFE
             }
         };
+        was_active = matches!(mode, shoulder_mode::COMPUTED_TORQUE | shoulder_mode::PD);
         // the last check before the write: non-finite → safe command; saturate to the limits
         controller.safe_command(&mut safe);
         guard.finalize(
@@ -299,8 +336,8 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         }
         let cs = ShoulderControllerState {
             header: header.clone(),
-            desired_angles: sp.angles.into(),
-            desired_rates: sp.rates.into(),
+            desired_angles: tracked.angles.into(),
+            desired_rates: tracked.rates.into(),
             estimated_angles: out.angles.into(),
             estimated_rates: out.rates.into(),
             tracking_error: out.error.into(),
