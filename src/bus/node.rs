@@ -237,11 +237,7 @@ impl RosNode {
                 shutdown.store(true, Ordering::SeqCst);
             });
         }
-        spawn_discovery_reannouncer(&runtime, &context, shutdown.clone());
-        log::info!(
-            "node {fqn} up on ROS_DOMAIN_ID {domain_id} (DDS participant id {})",
-            context.domain_participant().participant_id()
-        );
+        log::info!("node {fqn} up on ROS_DOMAIN_ID {domain_id}");
         Ok(RosNode {
             node: Some(node),
             args,
@@ -326,78 +322,6 @@ impl RosNode {
         });
         Ok(())
     }
-}
-
-/// When the node re-announces its `ros_discovery_info` (s after start; then every [`REANNOUNCE_PERIOD`]).
-const REANNOUNCE_AT: [f64; 6] = [0.25, 0.5, 1.0, 2.0, 4.0, 7.0];
-const REANNOUNCE_PERIOD: Duration = Duration::from_secs(10);
-
-/// Workaround for node names that never reach rclpy (Fast DDS) although the DDS participant, its topics and
-/// endpoints do: ros2-client publishes the node's `ParticipantEntitiesInfo` on `ros_discovery_info` only when
-/// the node's entity set changes (`Context::update_node` → `broadcast_node_infos`,
-/// ros2-client-0.12.1/src/context.rs:405-432; triggered from `Node::add_reader`/`add_writer`,
-/// src/node.rs:775-787), i.e. in a burst while the node is being built, and relies on the writer's
-/// TRANSIENT_LOCAL/KEEP_LAST(1) history (src/builtin_topics.rs:7-15) to reach readers that match later.
-/// In roughly 1 of 30 quick restarts that late-joiner delivery never happens, so an rclpy graph never learns
-/// the node's name (`get_node_names_and_namespaces()` misses it for > 60 s while `get_topic_names_and_types()`
-/// and publisher counts already show its endpoints), and nothing is ever sent again.
-/// ROS 2 graph caches (`rmw_dds_common::GraphCache::update_participant_entities`) key that message by the
-/// participant GID inside it and take the latest one, so re-sending the same content from a second writer of
-/// this participant is harmless and makes the node name converge: a few times right after start, then
-/// every [`REANNOUNCE_PERIOD`]. The task ends with the node's runtime, before the node itself is dropped, so
-/// ros2-client's final empty announcement (`impl Drop for ContextInner`) is still the last word.
-fn spawn_discovery_reannouncer(
-    rt: &tokio::runtime::Runtime,
-    context: &Context,
-    shutdown: Arc<AtomicBool>,
-) {
-    use ros2_client::builtin_topics::ros_discovery;
-    let dp = context.domain_participant();
-    let writer = (|| -> Result<_, String> {
-        let topic = dp
-            .create_topic(
-                ros_discovery::TOPIC_NAME.to_string(),
-                ros_discovery::TYPE_NAME.to_string(),
-                &ros_discovery::QOS_PUB,
-                rustdds::TopicKind::NoKey,
-            )
-            .map_err(|e| format!("{e:?}"))?;
-        let publisher = dp
-            .create_publisher(&ros_discovery::QOS_PUB)
-            .map_err(|e| format!("{e:?}"))?;
-        publisher
-            .create_datawriter_no_key_cdr::<ros2_client::entities_info::ParticipantEntitiesInfo>(
-                &topic, None,
-            )
-            .map_err(|e| format!("{e:?}"))
-    })();
-    let writer = match writer {
-        Ok(w) => w,
-        Err(e) => {
-            log::warn!("cannot create the ros_discovery_info re-announcer (node names may appear late): {e}");
-            return;
-        }
-    };
-    let context = context.clone();
-    rt.spawn(async move {
-        let start = tokio::time::Instant::now();
-        let mut k = 0usize;
-        loop {
-            let due = match REANNOUNCE_AT.get(k) {
-                Some(s) => start + Duration::from_secs_f64(*s),
-                None => tokio::time::Instant::now() + REANNOUNCE_PERIOD,
-            };
-            k += 1;
-            tokio::time::sleep_until(due).await;
-            if shutdown.load(Ordering::Relaxed) {
-                break;
-            }
-            let info = context.participant_entities_info();
-            if let Err(e) = writer.write(info, None) {
-                log::debug!("ros_discovery_info re-announce failed: {e:?}");
-            }
-        }
-    });
 }
 
 fn to_param(name: &str, v: &ros2_client::ParameterValue) -> Result<ParamValue, String> {
