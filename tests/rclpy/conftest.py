@@ -154,7 +154,7 @@ def _bin_path() -> Path:
 
 def launch_system(node, tmp_path, system: str = "shoulder", extra_args=()):
     """Start `continuum launch <system>`; wait until its nodes are in the ROS graph. Returns SystemUnderTest."""
-    from harness import CONTROLLER_NODE, DISCOVERY_TIMEOUT, HARDWARE_NODE, SystemUnderTest, node_names
+    from harness import CONTROLLER_NODE, DISCOVERY_TIMEOUT, HARDWARE_NODE, SystemUnderTest, node_names, topic_types
 
     binary = _bin_path()
     missing = [str(p) for p in (binary, binary.with_name("fake_hardware"), binary.with_name("shoulder_controller")) if not p.is_file()]
@@ -182,11 +182,14 @@ def launch_system(node, tmp_path, system: str = "shoulder", extra_args=()):
             break
         if time.monotonic() > deadline:
             tail = sut.log_tail()
+            # the DDS-level view tells "participants not discovered" (no topics of ours) from "participants and
+            # endpoints discovered, but no ros_discovery_info node names" (topics present)
+            dds_topics = sorted(topic_types(node))
             sut.stop()
             pytest.fail(
                 f"nodes {sorted(want - seen)} did not appear in the ROS graph within {DISCOVERY_TIMEOUT:.0f} s "
-                f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')}; seen: {sorted(seen)}). "
-                "Does the Rust side read ROS_DOMAIN_ID and keep discovery on loopback?\n"
+                f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')}; seen: {sorted(seen)}; DDS topics seen: "
+                f"{dds_topics}). Does the Rust side read ROS_DOMAIN_ID and keep discovery on loopback?\n"
                 f"--- last lines of {log} ---\n{tail}",
                 pytrace=False,
             )
