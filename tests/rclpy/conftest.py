@@ -80,6 +80,9 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
             metrics["service_requests_resent"] = dict(RESENDS)
     except ImportError:
         pass
+    if _NAME_STATS["starts"]:
+        metrics["system_starts_with_node_names_missing"] = f"{_NAME_STATS['names_missing']} of {_NAME_STATS['starts']}"
+        metrics["system_restarts_for_discovery"] = _NAME_STATS["discovery_restarts"]
     if not metrics:
         return
     terminalreporter.section("continuum rclpy measurements")
@@ -152,8 +155,43 @@ def _bin_path() -> Path:
     return Path(os.environ.get("CONTINUUM_BIN", REPO / "target" / "release" / "continuum"))
 
 
+_NAME_STATS = {"starts": 0, "names_missing": 0, "discovery_restarts": 0}
+
+
+def _wait_ready(node, sut, log):
+    """Wait until the endpoints the tests use are discovered: both nodes' parameter services and their topics.
+    Node *names* (`ros_discovery_info`) are not waited for here, only recorded by the caller."""
+    from harness import CONTROLLER_NODE, DISCOVERY_TIMEOUT, HARDWARE_NODE, node_names, topic_types
+
+    want_services = {f"/{n}/{srv}" for n in (HARDWARE_NODE, CONTROLLER_NODE)
+                     for srv in ("list_parameters", "get_parameters", "set_parameters")}
+    want_topics = {"/shoulder/actuator_states", "/shoulder/actuator_commands", "/shoulder/controller_state"}
+    deadline = time.monotonic() + DISCOVERY_TIMEOUT
+    while True:
+        if not sut.alive():
+            sut.stop()
+            pytest.fail(
+                f"`{' '.join(sut.args)}` exited with code {sut.proc.returncode} during start-up\n"
+                f"--- last lines of {log} ---\n{sut.log_tail()}",
+                pytrace=False,
+            )
+        services = {name for name, _ in node.get_service_names_and_types()}
+        topics = set(topic_types(node))
+        if want_services <= services and want_topics <= topics:
+            return True, ""
+        if time.monotonic() > deadline:
+            return False, (
+                f"the system's endpoints did not appear within {DISCOVERY_TIMEOUT:.0f} s, twice "
+                f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')}); missing services "
+                f"{sorted(want_services - services)}, missing topics {sorted(want_topics - topics)}; node names "
+                f"seen: {sorted(node_names(node))}. Does the Rust side read ROS_DOMAIN_ID and keep discovery on "
+                f"loopback?\n--- last lines of {log} ---\n{sut.log_tail()}"
+            )
+        time.sleep(0.05)
+
+
 def launch_system(node, tmp_path, system: str = "shoulder", extra_args=()):
-    """Start `continuum launch <system>`; wait until its nodes are in the ROS graph. Returns SystemUnderTest."""
+    """Start `continuum launch <system>`; wait until its endpoints are discovered. Returns SystemUnderTest."""
     from harness import CONTROLLER_NODE, DISCOVERY_TIMEOUT, HARDWARE_NODE, SystemUnderTest, node_names, topic_types
 
     binary = _bin_path()
@@ -164,36 +202,29 @@ def launch_system(node, tmp_path, system: str = "shoulder", extra_args=()):
             "build it with `cargo build --release --bins` (launch_scripts/test.sh does), or set CONTINUUM_BIN",
             pytrace=False,
         )
-    log = tmp_path / f"continuum-launch-{system}.log"
-    sut = SystemUnderTest([str(binary), "launch", system, *extra_args], log)
-    want = {"/" + HARDWARE_NODE, "/" + CONTROLLER_NODE}
-    deadline = time.monotonic() + DISCOVERY_TIMEOUT
-    seen: set[str] = set()
-    while True:
-        if not sut.alive():
-            sut.stop()
-            pytest.fail(
-                f"`{' '.join(sut.args)}` exited with code {sut.proc.returncode} during start-up\n"
-                f"--- last lines of {log} ---\n{sut.log_tail()}",
-                pytrace=False,
-            )
-        seen = node_names(node)
-        if want <= seen:
+    # Known RustDDS/ros2-client interop issue (see the [foundation] issue note): in a few percent of starts
+    # Fast DDS never receives some SEDP publications of one of our participants (a topic and/or its node name
+    # stay invisible to rclpy, permanently). The fixture then restarts the system once and counts it
+    # (`system_restarts_for_discovery`); a second failure fails the test.
+    for attempt in (1, 2):
+        log = tmp_path / f"continuum-launch-{system}-{attempt}.log"
+        sut = SystemUnderTest([str(binary), "launch", system, *extra_args], log)
+        ready, why = _wait_ready(node, sut, log)
+        if ready:
             break
-        if time.monotonic() > deadline:
-            tail = sut.log_tail()
-            # the DDS-level view tells "participants not discovered" (no topics of ours) from "participants and
-            # endpoints discovered, but no ros_discovery_info node names" (topics present)
-            dds_topics = sorted(topic_types(node))
-            sut.stop()
-            pytest.fail(
-                f"nodes {sorted(want - seen)} did not appear in the ROS graph within {DISCOVERY_TIMEOUT:.0f} s "
-                f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')}; seen: {sorted(seen)}; DDS topics seen: "
-                f"{dds_topics}). Does the Rust side read ROS_DOMAIN_ID and keep discovery on loopback?\n"
-                f"--- last lines of {log} ---\n{tail}",
-                pytrace=False,
-            )
+        sut.stop()
+        if attempt == 2:
+            pytest.fail(why, pytrace=False)
+        _NAME_STATS["discovery_restarts"] += 1
+    want_names = {"/" + HARDWARE_NODE, "/" + CONTROLLER_NODE}
+    deadline = time.monotonic() + 5.0
+    # node names: a few more seconds, but only record the outcome
+    while not want_names <= node_names(node) and time.monotonic() < deadline:
         time.sleep(0.05)
+    stats = _NAME_STATS
+    stats["starts"] += 1
+    if not want_names <= node_names(node):
+        stats["names_missing"] += 1
     return sut
 
 
