@@ -6,8 +6,8 @@
 //! `launch_scripts/plot_tunnel.py` turns into a PNG.
 
 use continuum_control::model::backbone::fit::{
-    truss_forward, truss_leg_lengths, truss_leg_lengths_parallel, truss_module_legs, truss_module_top_frame,
-    ChainFit, ChainFitOptions, FitError,
+    truss_forward, truss_leg_lengths, truss_leg_lengths_parallel, truss_module_legs,
+    truss_module_top_frame, ChainFit, ChainFitOptions, FitError,
 };
 use continuum_control::model::backbone::tunnel::{
     exterior_amplitude, Tunnel, TunnelConfig, TunnelError, TunnelShape,
@@ -56,7 +56,10 @@ fn truss_legs_of_a_straight_module() {
     let h0 = Isometry2::new(Vector2::new(0.3, 0.0), 0.0);
     let h1 = Isometry2::new(Vector2::new(0.3 + ell, 0.0), 0.0);
     let l = truss_module_legs(&h0, &h1, w);
-    assert!((l - Vector3::new(ell, ell, (ell * ell + w * w).sqrt())).norm() < 1e-15, "{l}");
+    assert!(
+        (l - Vector3::new(ell, ell, (ell * ell + w * w).sqrt())).norm() < 1e-15,
+        "{l}"
+    );
 }
 
 #[test]
@@ -98,7 +101,10 @@ fn truss_parallel_is_bitwise_identical_to_serial() {
         let mut par = vec![f64::NAN; 3 * n];
         truss_leg_lengths_parallel(&frames, w, &mut par, threads).unwrap();
         assert!(
-            serial.iter().zip(&par).all(|(a, b)| a.to_bits() == b.to_bits()),
+            serial
+                .iter()
+                .zip(&par)
+                .all(|(a, b)| a.to_bits() == b.to_bits()),
             "threads = {threads}"
         );
     }
@@ -125,7 +131,9 @@ fn truss_round_trip_frames_legs_frames() {
             worst = worst.max(frame_distance(a, b));
         }
     }
-    println!("truss FK(IK(frames)) over the figure's tunnel shapes, 40 modules: max error {worst:.2e}");
+    println!(
+        "truss FK(IK(frames)) over the figure's tunnel shapes, 40 modules: max error {worst:.2e}"
+    );
     assert!(worst < 1e-12);
 }
 
@@ -133,7 +141,10 @@ fn truss_round_trip_frames_legs_frames() {
 fn truss_refuses_unreachable_legs_and_bad_inputs() {
     let h0 = Isometry2::identity();
     let err = truss_module_top_frame(&h0, &Vector3::new(0.1, 0.1, 0.5), 0.05, 3).unwrap_err();
-    assert!(matches!(err, FitError::UnreachableLegs { module: 3, .. }), "{err}");
+    assert!(
+        matches!(err, FitError::UnreachableLegs { module: 3, .. }),
+        "{err}"
+    );
     println!("{err}");
     let err = truss_module_top_frame(&h0, &Vector3::new(0.1, 0.5, 0.1), 0.05, 1).unwrap_err();
     assert!(matches!(err, FitError::UnreachableLegs { .. }), "{err}");
@@ -144,7 +155,11 @@ fn truss_refuses_unreachable_legs_and_bad_inputs() {
     );
     assert!(matches!(
         truss_leg_lengths(&frames, 0.1, &mut [0.0; 5]),
-        Err(FitError::BufferSize { got: 5, expected: 6, .. })
+        Err(FitError::BufferSize {
+            got: 5,
+            expected: 6,
+            ..
+        })
     ));
 }
 
@@ -189,7 +204,12 @@ fn chain_on_arc_with_chord_links_is_exact() {
 }
 
 /// Joints recomputed independently from the joint angles (paper 001 Eq 26-28).
-fn joints_from_angles(base: Vector2<f64>, base_angle: f64, phi: &[f64], ell: f64) -> Vec<Vector2<f64>> {
+fn joints_from_angles(
+    base: Vector2<f64>,
+    base_angle: f64,
+    phi: &[f64],
+    ell: f64,
+) -> Vec<Vector2<f64>> {
     let mut cum = base_angle;
     let mut p = base;
     phi.iter()
@@ -225,7 +245,9 @@ fn chain_joints_lie_on_the_curve() {
         let shape = tunnel.shape(s1).unwrap();
         let n = 100;
         let mut fit = ChainFit::new(n).unwrap();
-        let rep = fit.fit(|s| shape.pose(s), &ChainFitOptions::default()).unwrap();
+        let rep = fit
+            .fit(|s| shape.pose(s), &ChainFitOptions::default())
+            .unwrap();
         assert!(rep.converged, "{rep:?}");
         assert!(rep.max_error <= rep.initial_max_error);
         let joints = joints_from_angles(Vector2::zeros(), 0.0, fit.joint_angles(), 1.0 / n as f64);
@@ -233,7 +255,11 @@ fn chain_joints_lie_on_the_curve() {
         for (i, p) in joints.iter().enumerate() {
             let s = (i + 1) as f64 / n as f64;
             let d_corr = (p - shape.point(s)).norm();
-            assert!(d_corr <= rep.max_error + 1e-15, "joint {i}: {d_corr} > {}", rep.max_error);
+            assert!(
+                d_corr <= rep.max_error + 1e-15,
+                "joint {i}: {d_corr} > {}",
+                rep.max_error
+            );
             let d_curve = distance_to_curve(&shape, *p, s, 2.0 / n as f64);
             worst_curve = worst_curve.max(d_curve);
         }
@@ -270,8 +296,14 @@ fn chain_fit_error_shrinks_as_one_over_n_squared() {
             );
             if let Some((rmax, rrms)) = rates {
                 if n >= 40 {
-                    assert!((1.8..2.2).contains(&rmax), "{name}: max-error rate {rmax} at n = {n}");
-                    assert!((1.8..2.2).contains(&rrms), "{name}: rms-error rate {rrms} at n = {n}");
+                    assert!(
+                        (1.8..2.2).contains(&rmax),
+                        "{name}: max-error rate {rmax} at n = {n}"
+                    );
+                    assert!(
+                        (1.8..2.2).contains(&rrms),
+                        "{name}: rms-error rate {rrms} at n = {n}"
+                    );
                 }
             }
             prev = Some((rep.max_error, rep.rms_error));
@@ -327,7 +359,10 @@ fn integrate_theta(shape: &TunnelShape<'_>, s: f64) -> Vector2<f64> {
         }
     }
     breaks.push(s);
-    let (xg, wg) = ([-(0.6f64).sqrt(), 0.0, (0.6f64).sqrt()], [5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0]);
+    let (xg, wg) = (
+        [-(0.6f64).sqrt(), 0.0, (0.6f64).sqrt()],
+        [5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0],
+    );
     let mut acc = Vector2::zeros();
     for w in breaks.windows(2) {
         let m = 400;
@@ -387,8 +422,12 @@ fn exterior_segment_is_the_quadrature_of_eq_25_and_ends_along_the_axis() {
         // end tangent from the points (one-sided, 4th order) along +x
         let d = 2e-4;
         let p = |k: f64| shape.point(s1 - k * d);
-        let t = (25.0 * p(0.0) - 48.0 * p(1.0) + 36.0 * p(2.0) - 16.0 * p(3.0) + 3.0 * p(4.0)) / (12.0 * d);
-        assert!((t - Vector2::new(1.0, 0.0)).norm() < 1e-9, "s1 = {s1}: tangent {t}");
+        let t = (25.0 * p(0.0) - 48.0 * p(1.0) + 36.0 * p(2.0) - 16.0 * p(3.0) + 3.0 * p(4.0))
+            / (12.0 * d);
+        assert!(
+            (t - Vector2::new(1.0, 0.0)).norm() < 1e-9,
+            "s1 = {s1}: tangent {t}"
+        );
         assert!(shape.theta(s1).abs() < 1e-12);
         // base: at the origin heading +x with curvature a
         assert!(shape.point(0.0).norm() == 0.0 && shape.theta(0.0) == 0.0);
@@ -405,8 +444,16 @@ fn amplitude_derivative_matches_finite_differences() {
         let a = |s: f64| tunnel.shape(s).unwrap().a();
         let fd_b = (b(s1 + d) - b(s1 - d)) / (2.0 * d);
         let fd_a = (a(s1 + d) - a(s1 - d)) / (2.0 * d);
-        assert!((fd_b - sh.db_ds1()).abs() < 1e-7 * sh.db_ds1().abs().max(1.0), "{fd_b} vs {}", sh.db_ds1());
-        assert!((fd_a - sh.da_ds1()).abs() < 1e-7 * sh.da_ds1().abs().max(1.0), "{fd_a} vs {}", sh.da_ds1());
+        assert!(
+            (fd_b - sh.db_ds1()).abs() < 1e-7 * sh.db_ds1().abs().max(1.0),
+            "{fd_b} vs {}",
+            sh.db_ds1()
+        );
+        assert!(
+            (fd_a - sh.da_ds1()).abs() < 1e-7 * sh.da_ds1().abs().max(1.0),
+            "{fd_a} vs {}",
+            sh.da_ds1()
+        );
     }
 }
 
@@ -432,7 +479,8 @@ fn backbone_velocity_matches_finite_differences_in_time() {
                 continue; // the window boundary: x(s, t) is C¹ but not C² in t there
             }
             let v = shape.velocity(s, st.s1_dot);
-            let fd = (-x_at(s, t + 2.0 * dt) + 8.0 * x_at(s, t + dt) - 8.0 * x_at(s, t - dt) + x_at(s, t - 2.0 * dt))
+            let fd = (-x_at(s, t + 2.0 * dt) + 8.0 * x_at(s, t + dt) - 8.0 * x_at(s, t - dt)
+                + x_at(s, t - 2.0 * dt))
                 / (12.0 * dt);
             worst = worst.max((v - fd).norm());
             scale = scale.max(v.norm());
@@ -440,7 +488,10 @@ fn backbone_velocity_matches_finite_differences_in_time() {
         }
         // Eq 14 at s = s1: the entrance is fixed, so ∂x/∂t(s1) = −ṡ1·(1, 0) — the exterior quadrature must agree
         let v1 = shape.velocity(st.s1, st.s1_dot);
-        assert!((v1 + st.s1_dot * Vector2::new(1.0, 0.0)).norm() < 1e-12, "{v1}");
+        assert!(
+            (v1 + st.s1_dot * Vector2::new(1.0, 0.0)).norm() < 1e-12,
+            "{v1}"
+        );
     }
     println!("velocity (Eq 14) vs 4th-order FD in time over {checked} points: max |Δv| = {worst:.2e} (max |v| = {scale:.2})");
     assert!(worst < 1e-8);
@@ -453,15 +504,30 @@ fn infeasible_requests_are_refused_with_h_and_s1() {
     assert_eq!(err, TunnelError::Infeasible { h: 0.4, s1: 0.38 });
     let msg = err.to_string();
     println!("{msg}");
-    assert!(msg.contains("h = 0.4") && msg.contains("s1 = 0.38"), "{msg}");
-    assert!(matches!(tunnel.shape(0.4), Err(TunnelError::Infeasible { .. })));
+    assert!(
+        msg.contains("h = 0.4") && msg.contains("s1 = 0.38"),
+        "{msg}"
+    );
+    assert!(matches!(
+        tunnel.shape(0.4),
+        Err(TunnelError::Infeasible { .. })
+    ));
     assert_eq!(
         exterior_amplitude(0.0, 0.5),
         Err(TunnelError::Infeasible { h: 0.0, s1: 0.5 })
     );
-    assert!(matches!(exterior_amplitude(-0.1, 0.5), Err(TunnelError::Infeasible { .. })));
-    assert!(matches!(tunnel.shape(1.2), Err(TunnelError::S1OutOfRange { .. })));
-    assert!(matches!(tunnel.shape(f64::NAN), Err(TunnelError::S1OutOfRange { .. })));
+    assert!(matches!(
+        exterior_amplitude(-0.1, 0.5),
+        Err(TunnelError::Infeasible { .. })
+    ));
+    assert!(matches!(
+        tunnel.shape(1.2),
+        Err(TunnelError::S1OutOfRange { .. })
+    ));
+    assert!(matches!(
+        tunnel.shape(f64::NAN),
+        Err(TunnelError::S1OutOfRange { .. })
+    ));
     assert!(matches!(
         Tunnel::new(&TunnelConfig::paper_example(0.0, L)),
         Err(TunnelError::BadEntrance { .. })
@@ -485,7 +551,12 @@ fn paper_figure() {
     let tunnel = paper_tunnel();
     let fig = tunnel.figure(&FIGURE_S1, 201).unwrap();
     for c in &fig.curves {
-        println!("s1 = {:.2}: a = {:.6}, J0⁻¹(h/s1) = {:.6}", c.s1, c.a, c.a * c.s1 / (2.0 * PI));
+        println!(
+            "s1 = {:.2}: a = {:.6}, J0⁻¹(h/s1) = {:.6}",
+            c.s1,
+            c.a,
+            c.a * c.s1 / (2.0 * PI)
+        );
         assert_eq!(c.points[0], [0.0, 0.0]);
         let tip = c.points.last().unwrap();
         assert!(tip.iter().all(|v| v.is_finite()));

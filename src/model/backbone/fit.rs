@@ -150,7 +150,11 @@ fn fill_legs(frames: &[Isometry2<f64>], w: f64, legs: &mut [f64]) {
 /// `frames[i]` is the backbone frame at s = i/n in the planar base frame; `legs` (length 3n, pre-sized by the
 /// caller) receives leg 3i−2, 3i−1, 3i of module i at indices 3(i−1), 3(i−1)+1, 3(i−1)+2 (metres). Each module is
 /// computed independently by [`truss_module_legs`]. No allocation.
-pub fn truss_leg_lengths(frames: &[Isometry2<f64>], w: f64, legs: &mut [f64]) -> Result<(), FitError> {
+pub fn truss_leg_lengths(
+    frames: &[Isometry2<f64>],
+    w: f64,
+    legs: &mut [f64],
+) -> Result<(), FitError> {
     check_legs_args(frames, w, legs)?;
     fill_legs(frames, w, legs);
     Ok(())
@@ -420,7 +424,11 @@ impl ChainFit {
     /// Fits the chain to `curve` (see the type's docs; paper 001 Eq 26-30) and reports the fit error.
     ///
     /// `curve(s)` returns (x(s), θ(s)) in the planar base frame; it is called 2n + 1 times. No allocation.
-    pub fn fit<C>(&mut self, curve: C, options: &ChainFitOptions) -> Result<ChainFitReport, FitError>
+    pub fn fit<C>(
+        &mut self,
+        curve: C,
+        options: &ChainFitOptions,
+    ) -> Result<ChainFitReport, FitError>
     where
         C: Fn(f64) -> (Vector2<f64>, f64),
     {
@@ -450,7 +458,13 @@ impl ChainFit {
             self.initial[j] = th - prev;
             prev = th;
         }
-        let mut g = Self::chain_points(base, ell, &self.link_angles, &self.targets, &mut self.joints);
+        let mut g = Self::chain_points(
+            base,
+            ell,
+            &self.link_angles,
+            &self.targets,
+            &mut self.joints,
+        );
         let initial_max_error = self.max_error();
         let mut iterations = 0;
         let mut converged = false;
@@ -469,7 +483,8 @@ impl ChainFit {
                 for j in 0..n {
                     self.trial[j] = self.link_angles[j] + alpha * self.step[j];
                 }
-                let gt = Self::chain_points(base, ell, &self.trial, &self.targets, &mut self.joints);
+                let gt =
+                    Self::chain_points(base, ell, &self.trial, &self.targets, &mut self.joints);
                 if gt <= g {
                     g = gt;
                     accepted = true;
@@ -479,7 +494,13 @@ impl ChainFit {
             }
             if !accepted {
                 // no descent possible at machine precision: stationary
-                Self::chain_points(base, ell, &self.link_angles, &self.targets, &mut self.joints);
+                Self::chain_points(
+                    base,
+                    ell,
+                    &self.link_angles,
+                    &self.targets,
+                    &mut self.joints,
+                );
                 converged = true;
                 break;
             }

@@ -47,7 +47,9 @@ pub enum TunnelError {
         s1: f64,
     },
     /// s1 must lie in (0, 1]: the backbone has unit length.
-    #[error("exterior length s1 = {s1} must be finite and lie in (0, 1] (the backbone has unit length)")]
+    #[error(
+        "exterior length s1 = {s1} must be finite and lie in (0, 1] (the backbone has unit length)"
+    )]
     S1OutOfRange {
         /// The rejected s1.
         s1: f64,
@@ -570,7 +572,11 @@ mod tests {
     fn gauss_legendre_is_exact_to_degree_15() {
         for deg in 0..=15 {
             let v = integrate(0.0, 1.0, 1.0, |x| Vector2::new(x.powi(deg), 0.0));
-            assert!((v.x - 1.0 / (deg as f64 + 1.0)).abs() < 1e-15, "degree {deg}: {}", v.x);
+            assert!(
+                (v.x - 1.0 / (deg as f64 + 1.0)).abs() < 1e-15,
+                "degree {deg}: {}",
+                v.x
+            );
         }
     }
 
