@@ -574,3 +574,35 @@ fn paper_figure() {
         println!("wrote {}", path.display());
     }
 }
+
+#[test]
+fn general_tunnel_from_yaml_config() {
+    // straight 0.1, quarter circle of radius 0.1 turning left (κ = +10, length π/20), straight 0.1
+    let yaml = "h: 0.5\nsegments:\n  - {length: 0.1, curvature: 0.0}\n  - {length: 0.15707963267948966, curvature: 10.0}\n  - {length: 0.1, curvature: 0.0}\n";
+    let cfg: TunnelConfig = serde_yaml::from_str(yaml).unwrap();
+    let tunnel = Tunnel::new(&cfg).unwrap();
+    let by_hand = [
+        (0.05, Vector2::new(0.55, 0.0), 0.0),
+        (0.1, Vector2::new(0.6, 0.0), 0.0),
+        (0.1 + PI / 20.0, Vector2::new(0.7, 0.1), PI / 2.0),
+        (0.2 + PI / 20.0, Vector2::new(0.7, 0.2), PI / 2.0),
+        (0.3 + PI / 20.0, Vector2::new(0.7, 0.3), PI / 2.0), // straight continuation
+    ];
+    for (u, p, psi) in by_hand {
+        let (x, a) = tunnel.centre_line(u);
+        assert!(
+            (x - p).norm() < 1e-15 && (a - psi).abs() < 1e-15,
+            "u = {u}: {x} {a}"
+        );
+    }
+    // a point of the quarter circle: distance 0.1 from its centre (0.6, 0.1)
+    let (x, _) = tunnel.centre_line(0.1 + 0.05);
+    assert!(((x - Vector2::new(0.6, 0.1)).norm() - 0.1).abs() < 1e-15);
+    // the backbone through it: entrance fixed, interior point on the quarter circle, velocity slides along
+    let shape = tunnel.shape(0.75).unwrap();
+    assert!((shape.point(0.75) - Vector2::new(0.5, 0.0)).norm() < 1e-14);
+    let x = shape.point(0.75 + 0.15);
+    assert!(((x - Vector2::new(0.6, 0.1)).norm() - 0.1).abs() < 1e-15);
+    let v = shape.velocity(0.75 + 0.1 + PI / 20.0 + 0.01, -0.2);
+    assert!((v - Vector2::new(0.0, 0.2)).norm() < 1e-15, "{v}");
+}

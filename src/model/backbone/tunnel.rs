@@ -586,7 +586,8 @@ mod tests {
         for &k in &[1e-3, 1e-5, 1e-7] {
             let (a, _) = along(p0, 0.7, k, 0.09);
             let (b, _) = along(p0, 0.7, k * (1.0 + 1e-9), 0.09);
-            assert!((a - b).norm() < 1e-15);
+            // |∂p/∂k| ≤ u²/2 = 4e-3, dk ≤ 1e-12
+            assert!((a - b).norm() < 1e-14, "{}", (a - b).norm());
         }
         // series branch (ku = 0.9e-4) against the closed form (absolute error ≈ 1e-16/k there)
         let (k, u) = (0.0009, 0.1);
