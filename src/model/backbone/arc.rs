@@ -10,8 +10,8 @@ use nalgebra::{SVector, Vector2};
 
 use super::jet::sinc_d2;
 use super::{
-    check_finite, check_target, jets_to_frame, module_count, BackboneError, Frame2, FrameJet, Jet2, Local,
-    PlanarBackbone, Quadrature, TipJacobian, Vec2,
+    check_finite, check_target, jets_to_frame, module_count, BackboneError, Frame2, FrameJet, Jet2,
+    Local, PlanarBackbone, Quadrature, TipJacobian, Vec2,
 };
 
 /// Arc coefficients (a1 = total bending angle, rad; a2 = constant stretch l, unitless; the length is a2).
@@ -40,7 +40,10 @@ impl Arc {
             return Err(BackboneError::ArcAtBase { distance: r });
         }
         if target.y == 0.0 && target.x < 0.0 {
-            return Err(BackboneError::ArcBehindBase { x: target.x, y: target.y });
+            return Err(BackboneError::ArcBehindBase {
+                x: target.x,
+                y: target.y,
+            });
         }
         let a1 = 2.0 * target.y.atan2(target.x);
         let a2 = r / sinc_d2(0.5 * a1).0;
@@ -61,7 +64,12 @@ fn arc_point_jet(s: f64, a1: Jet2, a2: Jet2) -> (Jet2, Jet2, Jet2) {
 
 impl PlanarBackbone<2> for Arc {
     fn local(&self, s: f64, a: &ArcCoeffs) -> Local<2> {
-        Local { theta: a[0] * s, ext: a[1], dtheta: Vector2::new(s, 0.0), dext: Vector2::new(0.0, 1.0) }
+        Local {
+            theta: a[0] * s,
+            ext: a[1],
+            dtheta: Vector2::new(s, 0.0),
+            dext: Vector2::new(0.0, 1.0),
+        }
     }
 
     fn quadrature(&self) -> &Quadrature {
@@ -71,7 +79,10 @@ impl PlanarBackbone<2> for Arc {
     fn validate(&self, a: &ArcCoeffs) -> Result<(), BackboneError> {
         check_finite(a)?;
         if !(a[1] > 0.0) {
-            return Err(BackboneError::NonPositiveExtension { s: 0.0, value: a[1] });
+            return Err(BackboneError::NonPositiveExtension {
+                s: 0.0,
+                value: a[1],
+            });
         }
         Ok(())
     }
@@ -102,14 +113,21 @@ impl PlanarBackbone<2> for Arc {
         let n = module_count(out.len())?;
         for (i, f) in out.iter_mut().enumerate() {
             let s = i as f64 / n as f64;
-            *f = Frame2 { position: self.point(s, a), theta: a[0] * s };
+            *f = Frame2 {
+                position: self.point(s, a),
+                theta: a[0] * s,
+            };
         }
         Ok(())
     }
 
     /// Closed form: the jets of a1, a2 pushed through the sinc expression of x(s).
     fn point_rates(&self, s: f64, a: &ArcCoeffs, ad: &ArcCoeffs, add: &ArcCoeffs) -> FrameJet {
-        let (x, y, th) = arc_point_jet(s, Jet2::new(a[0], ad[0], add[0]), Jet2::new(a[1], ad[1], add[1]));
+        let (x, y, th) = arc_point_jet(
+            s,
+            Jet2::new(a[0], ad[0], add[0]),
+            Jet2::new(a[1], ad[1], add[1]),
+        );
         jets_to_frame(x, y, th)
     }
 

@@ -40,11 +40,17 @@ impl Bessel {
     pub fn ik_tip(&self, target: &Vec2) -> Result<BesselCoeffs, BackboneError> {
         check_target(target.as_slice())?;
         let r = target.norm();
-        let rho = j0_inverse(r).ok_or(BackboneError::BeyondLength { distance: r, length: 1.0 })?;
+        let rho = j0_inverse(r).ok_or(BackboneError::BeyondLength {
+            distance: r,
+            length: 1.0,
+        })?;
         let a2 = target.y.atan2(target.x);
         let d = rho * rho - a2 * a2;
         if d < 0.0 {
-            return Err(BackboneError::BesselBranch { angle: a2.abs(), rho });
+            return Err(BackboneError::BesselBranch {
+                angle: a2.abs(),
+                rho,
+            });
         }
         Ok(Vector2::new(d.sqrt(), a2))
     }

@@ -31,7 +31,11 @@ impl Jet2 {
 
     /// f(u(t)) given f(u), f′(u), f″(u) at u = self.v: (f, f′u̇, f′ü + f″u̇²).
     pub fn compose(self, f: f64, f1: f64, f2: f64) -> Self {
-        Self { v: f, d: f1 * self.d, dd: f1 * self.dd + f2 * self.d * self.d }
+        Self {
+            v: f,
+            d: f1 * self.d,
+            dd: f1 * self.dd + f2 * self.d * self.d,
+        }
     }
 
     /// sin of a jet.
@@ -119,7 +123,11 @@ pub fn sinc_d2(u: f64) -> (f64, f64, f64) {
     } else {
         let (s, c) = u.sin_cos();
         let u2 = u * u;
-        (s / u, (u * c - s) / u2, ((2.0 - u2) * s - 2.0 * u * c) / (u2 * u))
+        (
+            s / u,
+            (u * c - s) / u2,
+            ((2.0 - u2) * s - 2.0 * u * c) / (u2 * u),
+        )
     }
 }
 
@@ -135,7 +143,10 @@ mod tests {
             assert!((f - s / u).abs() < 1e-15, "{u}");
             if u.abs() > 0.4 {
                 assert!((f1 - (u * c - s) / (u * u)).abs() < 1e-14, "{u}");
-                assert!((f2 - ((2.0 - u * u) * s - 2.0 * u * c) / u.powi(3)).abs() < 1e-13, "{u}");
+                assert!(
+                    (f2 - ((2.0 - u * u) * s - 2.0 * u * c) / u.powi(3)).abs() < 1e-13,
+                    "{u}"
+                );
             }
         }
         let (f, f1, f2) = sinc_d2(0.0);

@@ -147,7 +147,10 @@ pub trait PlanarBackbone<const K: usize> {
 
     /// H(s): x(s) and θ(s) (paper 000 Eq 8-13).
     fn frame(&self, s: f64, a: &SVector<f64, K>) -> Frame2 {
-        Frame2 { position: self.point(s, a), theta: self.theta(s, a) }
+        Frame2 {
+            position: self.point(s, a),
+            theta: self.theta(s, a),
+        }
     }
 
     /// x(1; a) (m, base frame).
@@ -173,11 +176,17 @@ pub trait PlanarBackbone<const K: usize> {
     fn module_frames(&self, a: &SVector<f64, K>, out: &mut [Frame2]) -> Result<(), BackboneError> {
         let n = module_count(out.len())?;
         let mut x = Vec2::zeros();
-        out[0] = Frame2 { position: x, theta: self.theta(0.0, a) };
+        out[0] = Frame2 {
+            position: x,
+            theta: self.theta(0.0, a),
+        };
         for i in 1..=n {
             let (s0, s1) = ((i - 1) as f64 / n as f64, i as f64 / n as f64);
             x += self.segment(s0, s1, a);
-            out[i] = Frame2 { position: x, theta: self.theta(s1, a) };
+            out[i] = Frame2 {
+                position: x,
+                theta: self.theta(s1, a),
+            };
         }
         Ok(())
     }
@@ -276,11 +285,19 @@ pub struct DlsOptions {
     pub damping: f64,
     /// Largest coefficient step per iteration (Euclidean norm); longer steps are scaled down.
     pub max_step: f64,
+    /// Residual (m) below which the pull toward the reference stops and plain damped Gauss–Newton polishes.
+    pub polish_below: f64,
 }
 
 impl Default for DlsOptions {
     fn default() -> Self {
-        Self { tolerance: 1e-12, max_iterations: 200, damping: 0.1, max_step: 2.0 }
+        Self {
+            tolerance: 1e-12,
+            max_iterations: 200,
+            damping: 0.1,
+            max_step: 0.5,
+            polish_below: 1e-4,
+        }
     }
 }
 

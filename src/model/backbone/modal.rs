@@ -10,7 +10,9 @@ use std::f64::consts::PI;
 use nalgebra::SVector;
 
 use super::ik::dls;
-use super::{check_target, BackboneError, DlsOptions, IkSolution, Local, PlanarBackbone, Quadrature, Vec2};
+use super::{
+    check_target, BackboneError, DlsOptions, IkSolution, Local, PlanarBackbone, Quadrature, Vec2,
+};
 
 /// A family of mode shapes on s ∈ [0, 1] (unitless functions of s).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -104,6 +106,7 @@ pub struct Modal<const K: usize> {
     extension: ModeFamily,
     n_curv: usize,
     quad: Quadrature,
+    ext_cost: f64,
 }
 
 impl<const K: usize> Modal<K> {
@@ -115,9 +118,33 @@ impl<const K: usize> Modal<K> {
         quad: Quadrature,
     ) -> Result<Self, BackboneError> {
         if n_curv == 0 || n_curv > K {
-            return Err(BackboneError::Config { field: "n_curv", value: n_curv as f64, allowed: "1..=K" });
+            return Err(BackboneError::Config {
+                field: "n_curv",
+                value: n_curv as f64,
+                allowed: "1..=K",
+            });
         }
-        Ok(Self { curvature, extension, n_curv, quad })
+        Ok(Self {
+            curvature,
+            extension,
+            n_curv,
+            quad,
+            ext_cost: 10.0,
+        })
+    }
+
+    /// Weight of the extension coefficients in the IK's distance to the reference (default 10: the curvature
+    /// coefficients weigh 1). Must be positive.
+    pub fn with_extension_cost(mut self, cost: f64) -> Result<Self, BackboneError> {
+        if !(cost > 0.0 && cost.is_finite()) {
+            return Err(BackboneError::Config {
+                field: "ext_cost",
+                value: cost,
+                allowed: "> 0, finite",
+            });
+        }
+        self.ext_cost = cost;
+        Ok(self)
     }
 
     /// Number of curvature modes (the rest of a are extension modes).
@@ -133,12 +160,13 @@ impl<const K: usize> Modal<K> {
     /// κ(s; a) (rad per unit s).
     pub fn curvature(&self, s: f64, a: &SVector<f64, K>) -> f64 {
         let mut v = SVector::<f64, K>::zeros();
-        self.curvature.values(s, &mut v.as_mut_slice()[..self.n_curv]);
+        self.curvature
+            .values(s, &mut v.as_mut_slice()[..self.n_curv]);
         v.dot(a)
     }
 
     /// Tip IK by damped least squares on the analytic Jacobian (paper 002 §2.1), toward `reference` (the solution
-    /// nearest it in coefficient space, locally), starting from `start`. Inextensible: |target| > 1 is refused at
+    /// nearest it, locally, in the metric |Δa_curv|² + ext_cost·|Δα|²), starting from `start`. Inextensible: |target| > 1 is refused at
     /// once ([`BackboneError::BeyondLength`]); l ≤ 0 steps are rejected; non-convergence is an error.
     pub fn ik_tip(
         &self,
@@ -150,11 +178,40 @@ impl<const K: usize> Modal<K> {
         check_target(target.as_slice())?;
         let r = target.norm();
         if self.inextensible() && r > 1.0 {
-            return Err(BackboneError::BeyondLength { distance: r, length: 1.0 });
+            return Err(BackboneError::BeyondLength {
+                distance: r,
+                length: 1.0,
+            });
         }
-        dls(target, start, reference, opts, |a| {
-            self.validate(a)?;
-            Ok((self.tip(a), self.tip_jacobian(a)))
+        // metric: extension modes cost `ext_cost` (stretching is stiff; it keeps the path away from l ≤ 0).
+        // Work in b = √w ⊙ a, so the Euclidean DLS on b is the weighted one on a.
+        let sw = SVector::<f64, K>::from_fn(|i, _| {
+            if i < self.n_curv {
+                1.0
+            } else {
+                self.ext_cost.sqrt()
+            }
+        });
+        let to_a = |b: &SVector<f64, K>| b.component_div(&sw);
+        let sol = dls(
+            target,
+            &start.component_mul(&sw),
+            &reference.component_mul(&sw),
+            opts,
+            |b| {
+                let a = to_a(b);
+                self.validate(&a)?;
+                let mut j = self.tip_jacobian(&a);
+                for c in 0..K {
+                    let s = sw[c];
+                    j.column_mut(c).unscale_mut(s);
+                }
+                Ok((self.tip(&a), j))
+            },
+        )?;
+        Ok(IkSolution {
+            coeffs: to_a(&sol.coeffs),
+            ..sol
         })
     }
 }
@@ -163,9 +220,16 @@ impl<const K: usize> PlanarBackbone<K> for Modal<K> {
     fn local(&self, s: f64, a: &SVector<f64, K>) -> Local<K> {
         let mut dtheta = SVector::<f64, K>::zeros();
         let mut dext = SVector::<f64, K>::zeros();
-        self.curvature.integrals(s, &mut dtheta.as_mut_slice()[..self.n_curv]);
-        self.extension.values(s, &mut dext.as_mut_slice()[self.n_curv..]);
-        Local { theta: dtheta.dot(a), ext: 1.0 + dext.dot(a), dtheta, dext }
+        self.curvature
+            .integrals(s, &mut dtheta.as_mut_slice()[..self.n_curv]);
+        self.extension
+            .values(s, &mut dext.as_mut_slice()[self.n_curv..]);
+        Local {
+            theta: dtheta.dot(a),
+            ext: 1.0 + dext.dot(a),
+            dtheta,
+            dext,
+        }
     }
 
     fn quadrature(&self) -> &Quadrature {
@@ -188,7 +252,11 @@ mod tests {
                 fam.integrals(s - h, &mut im);
                 for k in 0..7 {
                     let d = (ip[k] - im[k]) / (2.0 * h);
-                    assert!((d - v[k]).abs() < 1e-8, "{fam:?} k {k} s {s}: {d} vs {}", v[k]);
+                    assert!(
+                        (d - v[k]).abs() < 1e-8,
+                        "{fam:?} k {k} s {s}: {d} vs {}",
+                        v[k]
+                    );
                 }
             }
             fam.integrals(0.0, &mut ip);

@@ -21,10 +21,18 @@ impl Quadrature {
     /// A rule with `panels` ≥ 1 panels per unit s and 1 ≤ `points` ≤ [`MAX_GL_POINTS`] nodes per panel.
     pub fn new(panels: usize, points: usize) -> Result<Self, BackboneError> {
         if panels == 0 {
-            return Err(BackboneError::Config { field: "panels", value: 0.0, allowed: ">= 1" });
+            return Err(BackboneError::Config {
+                field: "panels",
+                value: 0.0,
+                allowed: ">= 1",
+            });
         }
         if points == 0 || points > MAX_GL_POINTS {
-            return Err(BackboneError::Config { field: "points", value: points as f64, allowed: "1..=16" });
+            return Err(BackboneError::Config {
+                field: "points",
+                value: points as f64,
+                allowed: "1..=16",
+            });
         }
         let mut nodes = [0.0; MAX_GL_POINTS];
         let mut weights = [0.0; MAX_GL_POINTS];
@@ -53,7 +61,12 @@ impl Quadrature {
             nodes[i] = 0.5 * (1.0 - x);
             weights[i] = 1.0 / ((1.0 - x * x) * dp * dp);
         }
-        Ok(Self { panels, points, nodes, weights })
+        Ok(Self {
+            panels,
+            points,
+            nodes,
+            weights,
+        })
     }
 
     /// Panels per unit of s.

@@ -37,23 +37,33 @@ impl Default for SpatialFrame {
 impl SpatialFrame {
     /// The base frame g(0).
     pub fn identity() -> Self {
-        Self { rotation: Mat3::identity(), position: Vec3::zeros() }
+        Self {
+            rotation: Mat3::identity(),
+            position: Vec3::zeros(),
+        }
     }
 
     /// g·h.
     pub fn compose(&self, h: &SpatialFrame) -> SpatialFrame {
-        SpatialFrame { rotation: self.rotation * h.rotation, position: self.position + self.rotation * h.position }
+        SpatialFrame {
+            rotation: self.rotation * h.rotation,
+            position: self.position + self.rotation * h.position,
+        }
     }
 
     /// g⁻¹ = (Rᵀ, −Rᵀx).
     pub fn inverse(&self) -> SpatialFrame {
         let rt = self.rotation.transpose();
-        SpatialFrame { rotation: rt, position: -(rt * self.position) }
+        SpatialFrame {
+            rotation: rt,
+            position: -(rt * self.position),
+        }
     }
 
     /// As an `Isometry3` (quaternion rotation).
     pub fn isometry(&self) -> Isometry3<f64> {
-        let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(self.rotation));
+        let q =
+            UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(self.rotation));
         Isometry3::from_parts(Translation3::from(self.position), q)
     }
 }
@@ -75,7 +85,11 @@ pub fn se3_exp(v: &Vec3, w: &Vec3) -> SpatialFrame {
         )
     } else {
         let s = t.sin();
-        (s / t, 2.0 * (0.5 * t).sin().powi(2) / t2, (t - s) / (t2 * t))
+        (
+            s / t,
+            2.0 * (0.5 * t).sin().powi(2) / t2,
+            (t - s) / (t2 * t),
+        )
     };
     let wh = hat(w);
     let w2 = wh * wh;
@@ -97,14 +111,32 @@ pub struct SpatialModal<const K: usize> {
 impl<const K: usize> SpatialModal<K> {
     /// `m` ≥ 1 modes of `omega` per axis (3m ≤ K), K − 3m extension modes of `ext`, `steps` ≥ 1 Magnus steps per
     /// unit s.
-    pub fn new(omega: ModeFamily, m: usize, ext: ModeFamily, steps: usize) -> Result<Self, BackboneError> {
+    pub fn new(
+        omega: ModeFamily,
+        m: usize,
+        ext: ModeFamily,
+        steps: usize,
+    ) -> Result<Self, BackboneError> {
         if m == 0 || 3 * m > K || m > MAX_SPATIAL_MODES || K - 3 * m > MAX_SPATIAL_MODES {
-            return Err(BackboneError::Config { field: "modes_per_axis", value: m as f64, allowed: "1 <= 3m <= K" });
+            return Err(BackboneError::Config {
+                field: "modes_per_axis",
+                value: m as f64,
+                allowed: "1 <= 3m <= K",
+            });
         }
         if steps == 0 {
-            return Err(BackboneError::Config { field: "steps", value: 0.0, allowed: ">= 1" });
+            return Err(BackboneError::Config {
+                field: "steps",
+                value: 0.0,
+                allowed: ">= 1",
+            });
         }
-        Ok(Self { omega, m, ext, steps })
+        Ok(Self {
+            omega,
+            m,
+            ext,
+            steps,
+        })
     }
 
     /// Number of extension modes.
@@ -150,7 +182,13 @@ impl<const K: usize> SpatialModal<K> {
     }
 
     /// g(s1) from g(s0) = `g` (⌈steps·(s1 − s0)⌉ equal Magnus steps).
-    pub fn transport(&self, g: &SpatialFrame, s0: f64, s1: f64, a: &SVector<f64, K>) -> SpatialFrame {
+    pub fn transport(
+        &self,
+        g: &SpatialFrame,
+        s0: f64,
+        s1: f64,
+        a: &SVector<f64, K>,
+    ) -> SpatialFrame {
         let n = self.n_steps(s1 - s0);
         let h = (s1 - s0) / n as f64;
         let mut g = *g;
@@ -171,11 +209,20 @@ impl<const K: usize> SpatialModal<K> {
     }
 
     /// Frames at the n + 1 module boundaries s = i/n into `out` (n = out.len() − 1), one cumulative pass.
-    pub fn module_frames(&self, a: &SVector<f64, K>, out: &mut [SpatialFrame]) -> Result<(), BackboneError> {
+    pub fn module_frames(
+        &self,
+        a: &SVector<f64, K>,
+        out: &mut [SpatialFrame],
+    ) -> Result<(), BackboneError> {
         let n = module_count(out.len())?;
         out[0] = SpatialFrame::identity();
         for i in 1..=n {
-            out[i] = self.transport(&out[i - 1], (i - 1) as f64 / n as f64, i as f64 / n as f64, a);
+            out[i] = self.transport(
+                &out[i - 1],
+                (i - 1) as f64 / n as f64,
+                i as f64 / n as f64,
+                a,
+            );
         }
         Ok(())
     }
@@ -218,7 +265,14 @@ impl<const K: usize> SpatialModal<K> {
         for c in 0..K {
             let av: Vec3 = am.column(c).into_owned();
             let bv: Vec3 = bm.column(c).into_owned();
-            j.set_column(c, &if c < 3 * self.m { av.cross(&tip) - bv } else { av });
+            j.set_column(
+                c,
+                &if c < 3 * self.m {
+                    av.cross(&tip) - bv
+                } else {
+                    av
+                },
+            );
         }
         (tip, j)
     }
@@ -270,7 +324,10 @@ impl<const K: usize> SpatialModal<K> {
         check_target(target.as_slice())?;
         let r = target.norm();
         if self.n_ext() == 0 && r > 1.0 {
-            return Err(BackboneError::BeyondLength { distance: r, length: 1.0 });
+            return Err(BackboneError::BeyondLength {
+                distance: r,
+                length: 1.0,
+            });
         }
         dls(target, start, reference, opts, |a| {
             self.validate(a)?;
@@ -281,7 +338,10 @@ impl<const K: usize> SpatialModal<K> {
 
 /// Relative module transforms g(s_i)⁻¹ g(s_{i+1}) (module i+1 in the frame of cut i) into `out`,
 /// out.len() = frames.len() − 1.
-pub fn relative_transforms(frames: &[SpatialFrame], out: &mut [SpatialFrame]) -> Result<(), BackboneError> {
+pub fn relative_transforms(
+    frames: &[SpatialFrame],
+    out: &mut [SpatialFrame],
+) -> Result<(), BackboneError> {
     if frames.len() < 2 || out.len() + 1 != frames.len() {
         return Err(BackboneError::Buffer { len: out.len() });
     }
