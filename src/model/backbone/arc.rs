@@ -78,7 +78,7 @@ impl PlanarBackbone<2> for Arc {
 
     fn validate(&self, a: &ArcCoeffs) -> Result<(), BackboneError> {
         check_finite(a)?;
-        if !(a[1] > 0.0) {
+        if a[1].is_nan() || a[1] <= 0.0 {
             return Err(BackboneError::NonPositiveExtension {
                 s: 0.0,
                 value: a[1],

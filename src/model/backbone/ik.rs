@@ -12,7 +12,7 @@ pub fn solve_small<const D: usize>(
 ) -> Option<SVector<f64, D>> {
     for c in 0..D {
         let p = (c..D).max_by(|&i, &j| m[(i, c)].abs().total_cmp(&m[(j, c)].abs()))?;
-        if !(m[(p, c)].abs() > 0.0) {
+        if m[(p, c)].is_nan() || m[(p, c)] == 0.0 {
             return None;
         }
         m.swap_rows(c, p);

@@ -109,7 +109,7 @@ pub trait PlanarBackbone<const K: usize> {
         let mut bad: Option<(f64, f64)> = None;
         self.quadrature().for_each(0.0, 1.0, |s, _| {
             let l = self.local(s, a).ext;
-            if bad.is_none() && !(l > 0.0) {
+            if bad.is_none() && (l.is_nan() || l <= 0.0) {
                 bad = Some((s, l));
             }
         });
@@ -173,6 +173,7 @@ pub trait PlanarBackbone<const K: usize> {
 
     /// Frames at the n + 1 module boundaries s = i/n, i = 0..n, written into `out` (n = out.len() − 1 ≥ 1); one
     /// cumulative pass, module by module.
+    #[allow(clippy::needless_range_loop)] // out[i] depends on the running sum over modules 1..=i
     fn module_frames(&self, a: &SVector<f64, K>, out: &mut [Frame2]) -> Result<(), BackboneError> {
         let n = module_count(out.len())?;
         let mut x = Vec2::zeros();
@@ -225,6 +226,7 @@ pub trait PlanarBackbone<const K: usize> {
     }
 
     /// [`point_rates`](Self::point_rates) at the n + 1 module boundaries s = i/n into `out` (n = out.len() − 1).
+    #[allow(clippy::needless_range_loop)] // out[i] depends on the running sum over modules 1..=i
     fn module_rates(
         &self,
         a: &SVector<f64, K>,

@@ -234,7 +234,7 @@ impl<const K: usize> SpatialModal<K> {
         for i in 0..=n {
             let s = i as f64 / n as f64;
             let l = self.twist(s, a).1;
-            if !(l > 0.0) {
+            if l.is_nan() || l <= 0.0 {
                 return Err(BackboneError::NonPositiveExtension { s, value: l });
             }
         }
@@ -277,6 +277,7 @@ impl<const K: usize> SpatialModal<K> {
         (tip, j)
     }
 
+    #[allow(clippy::needless_range_loop)] // indexes phi/psi, columns and rows together
     fn accumulate(
         &self,
         g: &SpatialFrame,
