@@ -699,3 +699,98 @@ fn spatial_jacobian_matches_finite_differences() {
         );
     }
 }
+
+// ---------------------------------------------------------------- no allocation in evaluation
+
+mod counting {
+    use std::alloc::{GlobalAlloc, Layout, System};
+    use std::cell::Cell;
+
+    pub struct Counting;
+    thread_local! {
+        pub static ON: Cell<bool> = const { Cell::new(false) };
+        pub static COUNT: Cell<u64> = const { Cell::new(0) };
+    }
+    fn note() {
+        let _ = ON.try_with(|on| {
+            if on.get() {
+                let _ = COUNT.try_with(|c| c.set(c.get() + 1));
+            }
+        });
+    }
+    // SAFETY: forwards to the system allocator; the bookkeeping uses const thread-locals without destructors.
+    unsafe impl GlobalAlloc for Counting {
+        unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+            note();
+            unsafe { System.alloc(l) }
+        }
+        unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+            unsafe { System.dealloc(p, l) }
+        }
+        unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+            note();
+            unsafe { System.realloc(p, l, n) }
+        }
+    }
+    /// Allocations made by `f` on this thread.
+    pub fn count(f: impl FnOnce()) -> u64 {
+        COUNT.with(|c| c.set(0));
+        ON.with(|o| o.set(true));
+        f();
+        ON.with(|o| o.set(false));
+        COUNT.with(|c| c.get())
+    }
+}
+
+#[global_allocator]
+static ALLOC: counting::Counting = counting::Counting;
+
+#[test]
+fn evaluation_allocates_nothing() {
+    let m = Modal::<5>::new(
+        ModeFamily::Legendre,
+        3,
+        ModeFamily::Fourier,
+        Quadrature::default(),
+    )
+    .unwrap();
+    let a = SVector::<f64, 5>::new(1.0, -2.0, 0.5, 0.1, 0.05);
+    let ad = SVector::<f64, 5>::new(0.3, 0.1, -0.2, 0.01, 0.0);
+    let mut frames = [Frame2::default(); 101];
+    let mut rates = [FrameJet::default(); 101];
+    let sp = SpatialModal::<7>::new(ModeFamily::Legendre, 2, ModeFamily::Legendre, 64).unwrap();
+    let asp = SVector::<f64, 7>::from_column_slice(&[1.0, -0.5, 2.0, 0.3, -1.0, 1.5, 0.1]);
+    let mut sframes = [SpatialFrame::identity(); 11];
+    let mut rel = [SpatialFrame::identity(); 10];
+    let arc = Arc::new();
+    let bes = Bessel::new();
+    let mut sink = 0.0;
+    let n = counting::count(|| {
+        m.module_frames(&a, &mut frames).unwrap();
+        m.module_rates(&a, &ad, &ad, &mut rates).unwrap();
+        sink += m.tip_jacobian(&a)[(0, 0)] + m.point_rates(0.4, &a, &ad, &ad).acceleration.x;
+        arc.module_rates(
+            &Vector2::new(1.0, 1.1),
+            &Vector2::new(0.2, 0.1),
+            &Vector2::zeros(),
+            &mut rates,
+        )
+        .unwrap();
+        bes.module_rates(
+            &Vector2::new(1.0, 0.3),
+            &Vector2::new(0.2, 0.1),
+            &Vector2::zeros(),
+            &mut rates,
+        )
+        .unwrap();
+        sink += arc.ik_tip(&Vector2::new(0.5, 0.3)).unwrap()[0]
+            + bes.ik_tip(&Vector2::new(0.5, 0.3)).unwrap()[0];
+        sp.module_frames(&asp, &mut sframes).unwrap();
+        relative_transforms(&sframes, &mut rel).unwrap();
+        sink += sp.tip_and_jacobian(&asp).1[(0, 0)];
+    });
+    assert!(sink.is_finite());
+    // the counter itself sees allocations
+    assert!(counting::count(|| drop(std::hint::black_box(vec![1u8; 8]))) >= 1);
+    assert_eq!(n, 0, "evaluation allocated {n} times");
+}

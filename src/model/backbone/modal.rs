@@ -245,7 +245,7 @@ mod tests {
     fn mode_integrals_differentiate_to_the_modes() {
         for fam in [ModeFamily::Legendre, ModeFamily::Fourier] {
             let (mut v, mut ip, mut im) = ([0.0; 7], [0.0; 7], [0.0; 7]);
-            let h = 1e-5;
+            let h = 1e-6;
             for &s in &[0.0, 0.13, 0.5, 0.77, 1.0] {
                 fam.values(s, &mut v);
                 fam.integrals(s + h, &mut ip);
