@@ -11,7 +11,7 @@ use continuum_control::model::backbone::spatial::{
     relative_transforms, SpatialFrame, SpatialModal,
 };
 use continuum_control::model::backbone::{
-    BackboneError, DlsOptions, Frame2, FrameJet, PlanarBackbone, Quadrature, Vec2,
+    from_paper_axes, BackboneError, DlsOptions, Frame2, FrameJet, PlanarBackbone, Quadrature, Vec2,
 };
 use nalgebra::{SVector, Vector2, Vector3};
 
@@ -72,6 +72,19 @@ fn arc_closed_form_tip_matches_quadrature() {
     }
     println!("arc closed form vs Simpson: worst {worst:e}");
     assert!(worst < 1e-12, "{worst:e}");
+}
+
+#[test]
+fn arc_matches_paper_000_tip_formula_in_its_axes() {
+    // paper 000 Eq 20-21: tip = a2/a1 (1 − cos a1, sin a1) in (x1, x2); a1 = 2 atan2(x1, x2)
+    let arc = Arc::new();
+    for &a1 in &[-2.0f64, 0.3, 1.0, 4.0] {
+        let a2 = 1.4;
+        let paper = Vector2::new(a2 / a1 * (1.0 - a1.cos()), a2 / a1 * a1.sin());
+        let ours = from_paper_axes(paper);
+        assert!((arc.tip(&Vector2::new(a1, a2)) - ours).norm() < 1e-14);
+        assert!((2.0 * paper.x.atan2(paper.y) - a1).abs() < 1e-14);
+    }
 }
 
 #[test]

@@ -321,3 +321,9 @@ pub fn check_target(t: &[f64]) -> Result<(), BackboneError> {
         None => Ok(()),
     }
 }
+
+/// The one conversion from papers 000/001's planar axes: their (x1, x2) with θ clockwise from x2 and tangent
+/// (sin θ, cos θ) is our (x, y) = (x2, x1) with the same θ, CCW from +x, tangent (cos θ, sin θ) (DESIGN.md).
+pub fn from_paper_axes(x1_x2: Vec2) -> Vec2 {
+    Vec2::new(x1_x2.y, x1_x2.x)
+}
