@@ -1,4 +1,5 @@
 //! The `continuum` command-line tool: launch supervisor and offline subcommands.
+pub mod backbone;
 pub mod launch;
 pub mod shoulder;
 
@@ -34,6 +35,12 @@ pub enum Command {
     /// Offline shoulder model: inverse/forward kinematics, Jacobian, leg forces.
     #[command(subcommand)]
     Shoulder(shoulder::ShoulderCommand),
+    /// Offline backbone curves: shape (points, module frames, truss legs) and inverse kinematics.
+    #[command(subcommand)]
+    Backbone(backbone::BackboneCommand),
+    /// Offline tunnel slithering (paper 001 §4): the backbone for a given exterior length.
+    #[command(subcommand)]
+    Tunnel(backbone::TunnelCommand),
 }
 
 /// Arguments of `continuum launch`.
@@ -125,5 +132,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<ExitCode> {
     match &cli.command {
         Command::Launch(args) => launch::run(args, cli.json),
         Command::Shoulder(cmd) => shoulder::run(cmd, cli.json).map(|()| ExitCode::SUCCESS),
+        Command::Backbone(cmd) => backbone::run(cmd, cli.json).map(|()| ExitCode::SUCCESS),
+        Command::Tunnel(cmd) => backbone::run_tunnel(cmd, cli.json).map(|()| ExitCode::SUCCESS),
     }
 }
