@@ -1,4 +1,5 @@
 //! Controllers as plain structs: `new(config)` → `update(t, dt, &input, &mut output)`. No I/O.
 
+pub mod damper;
 pub mod guard;
 pub mod shoulder;

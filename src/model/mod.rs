@@ -1,4 +1,5 @@
 //! The physics, pure: no I/O, no ROS.
 
+pub mod rod;
 pub mod shoulder;
 pub mod special;
