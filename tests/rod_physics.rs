@@ -2,7 +2,9 @@
 //!
 //! Every test prints its measured figures (`cargo test --release --test rod_physics -- --nocapture`).
 
-use continuum_control::control::damper::{DamperConfig, DamperController, DamperGains, EffectiveGains};
+use continuum_control::control::damper::{
+    DamperConfig, DamperController, DamperGains, EffectiveGains,
+};
 use continuum_control::model::rod::{DriveParams, RodParams};
 use continuum_control::sim::rod::{
     run_closed_loop, run_experiment, ExperimentConfig, RodSim, RodSimConfig, TipDrive,
@@ -91,7 +93,10 @@ fn energy_run(step: f64, duration: f64) -> (f64, f64, f64) {
         max_dev = max_dev.max((sim.energy().total() - e0).abs());
     }
     let e1 = sim.energy();
-    assert!(e1.drive_kinetic > 1e-3 * e0, "the motor must take part in the motion");
+    assert!(
+        e1.drive_kinetic > 1e-3 * e0,
+        "the motor must take part in the motion"
+    );
     (e0, max_dev / e0, (e1.total() - e0) / e0)
 }
 
@@ -107,7 +112,10 @@ fn energy_is_conserved_with_free_motor_and_no_damping() {
         "energy: E0 = {e0:.6e} J; max |E−E0|/E0 over 1 s (end value): Δt = 100 µs {dev1:.3e} ({end1:+.3e}), 50 µs {dev2:.3e} ({end2:+.3e}), 25 µs {dev3:.3e} ({end3:+.3e})"
     );
     assert!(dev1 < 1e-2, "energy deviation {dev1}");
-    assert!(dev2 < dev1 / 3.0 && dev3 < dev2 / 3.0, "not second order: {dev1} {dev2} {dev3}");
+    assert!(
+        dev2 < dev1 / 3.0 && dev3 < dev2 / 3.0,
+        "not second order: {dev1} {dev2} {dev3}"
+    );
 }
 
 #[test]
@@ -349,7 +357,15 @@ fn lyapunov_functional_decreases_at_the_rate_of_eq17() {
 fn paper_experiment_coupling_trades_angle_speed_for_tension_decay() {
     let d = DriveParams::default();
     let kp = DamperGains::default().kp;
-    let uncoupled = ExperimentConfig::paper(DamperGains { kp, kd: 0.0, kc: 0.0 }, 30, 3.0);
+    let uncoupled = ExperimentConfig::paper(
+        DamperGains {
+            kp,
+            kd: 0.0,
+            kc: 0.0,
+        },
+        30,
+        3.0,
+    );
     let coupled = ExperimentConfig::paper(
         continuum_control::sim::rod::paper_coupled_gains(kp, &d),
         30,

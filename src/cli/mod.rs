@@ -1,5 +1,6 @@
 //! The `continuum` command-line tool: launch supervisor and offline subcommands.
 pub mod launch;
+pub mod rod;
 pub mod shoulder;
 
 use std::ffi::OsString;
@@ -34,6 +35,9 @@ pub enum Command {
     /// Offline shoulder model: inverse/forward kinematics, Jacobian, leg forces.
     #[command(subcommand)]
     Shoulder(shoulder::ShoulderCommand),
+    /// Offline planar continuum backbone (paper 003): closed-loop rod simulation under the boundary damper.
+    #[command(subcommand)]
+    Rod(rod::RodCommand),
 }
 
 /// Arguments of `continuum launch`.
@@ -125,5 +129,6 @@ pub fn run(cli: &Cli) -> anyhow::Result<ExitCode> {
     match &cli.command {
         Command::Launch(args) => launch::run(args, cli.json),
         Command::Shoulder(cmd) => shoulder::run(cmd, cli.json).map(|()| ExitCode::SUCCESS),
+        Command::Rod(cmd) => rod::run(cmd, cli.json).map(|()| ExitCode::SUCCESS),
     }
 }

@@ -130,7 +130,8 @@ impl RodParams {
     }
     /// Shear stiffness GA = k_s E A / (2(1 + ν)) [N].
     pub fn ga(&self) -> f64 {
-        self.shear_coefficient * self.youngs_modulus * self.area / (2.0 * (1.0 + self.poisson_ratio))
+        self.shear_coefficient * self.youngs_modulus * self.area
+            / (2.0 * (1.0 + self.poisson_ratio))
     }
     /// Axial natural frequencies of the clamped–free bar, `ω_n = (2n+1) π/(2L) √(EA/ρm)` [rad/s].
     ///

@@ -305,7 +305,9 @@ impl RodSim {
                     d.ratio() * self.motor_torque,
                 )
             }
-            TipDrive::IdealDamper { gains, theta_d } => (gains.jeff, gains.kd_eff, gains.kp_eff, theta_d, 0.0),
+            TipDrive::IdealDamper { gains, theta_d } => {
+                (gains.jeff, gains.kd_eff, gains.kp_eff, theta_d, 0.0)
+            }
         }
     }
 
@@ -431,9 +433,9 @@ impl RodSim {
                 for a in l0..6 {
                     let ia = 3 * el + a - 3;
                     self.res[ia] += g[a];
-                    for b in l0..=a {
+                    for (b, hab) in hm[a].iter().enumerate().take(a + 1).skip(l0) {
                         let ib = 3 * el + b - 3;
-                        self.band[ia * (BAND + 1) + (ia - ib)] += 0.5 * hm[a][b];
+                        self.band[ia * (BAND + 1) + (ia - ib)] += 0.5 * hab;
                     }
                 }
             }
@@ -455,7 +457,7 @@ impl RodSim {
             }
         }
         self.newton_iters = iters;
-        if !(corr <= self.cfg.newton_tol) {
+        if corr.is_nan() || corr > self.cfg.newton_tol {
             return Err(RodError::NotConverged {
                 iterations: iters,
                 correction: corr,
@@ -485,7 +487,8 @@ impl RodSim {
                     - gains.kd_eff * self.tip_rate_mid
                     - gains.kp_eff * tt)
                     / self.cfg.drive.cable_offset;
-                self.applied_torque = -gains.kp * tt - gains.kd * self.tip_rate_mid - gains.kc * self.tension;
+                self.applied_torque =
+                    -gains.kp * tt - gains.kd * self.tip_rate_mid - gains.kc * self.tension;
             }
         }
         self.time += dt;
@@ -512,7 +515,7 @@ fn factor_band(band: &mut [f64], n: usize) -> Result<(), RodError> {
             let l = band[j * w + (j - k)];
             d -= l * l * band[k * w];
         }
-        if !(d.abs() > 0.0) || !d.is_finite() {
+        if d == 0.0 || !d.is_finite() {
             return Err(RodError::Singular { dof: j, pivot: d });
         }
         band[j * w] = d;
@@ -708,7 +711,9 @@ pub fn run_experiment(cfg: &ExperimentConfig) -> Result<ExperimentRun, RodError>
     })
     .map_err(|e| match e {
         crate::control::damper::DamperError::Config(r) => r,
-        crate::control::damper::DamperError::NonFiniteInput { field } => RodError::NonFinite { field },
+        crate::control::damper::DamperError::NonFiniteInput { field } => {
+            RodError::NonFinite { field }
+        }
     })?;
     let sp = cfg.setpoints;
     let hold = cfg.hold;
@@ -716,7 +721,8 @@ pub fn run_experiment(cfg: &ExperimentConfig) -> Result<ExperimentRun, RodError>
         let k = ((t / hold).floor() as usize).min(sp.len() - 1);
         sp[k]
     };
-    let mut samples = Vec::with_capacity((sp.len() as f64 * hold / cfg.control_period) as usize + 2);
+    let mut samples =
+        Vec::with_capacity((sp.len() as f64 * hold / cfg.control_period) as usize + 2);
     run_closed_loop(
         &mut sim,
         &mut ctrl,
@@ -744,7 +750,13 @@ pub fn run_experiment(cfg: &ExperimentConfig) -> Result<ExperimentRun, RodError>
         let last_big = flex.iter().rposition(|x| x.abs() > 0.1 * peak).unwrap_or(0);
         let a0 = win[0].tip_angle;
         let span = final_angle - a0;
-        let frac = |s: &Sample| if span.abs() > 0.0 { (s.tip_angle - a0) / span } else { 1.0 };
+        let frac = |s: &Sample| {
+            if span.abs() > 0.0 {
+                (s.tip_angle - a0) / span
+            } else {
+                1.0
+            }
+        };
         let t10 = win.iter().find(|s| frac(s) >= 0.1).map(|s| s.t);
         let t90 = win.iter().find(|s| frac(s) >= 0.9).map(|s| s.t);
         let band = 0.05 * (to - from).abs().max(1e-9);
