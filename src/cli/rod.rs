@@ -16,7 +16,7 @@ pub enum RodCommand {
         #[arg(long, allow_hyphen_values = true)]
         theta_d: f64,
         /// Simulated duration [s].
-        #[arg(long, default_value_t = 5.0)]
+        #[arg(long, default_value_t = 5.0, allow_hyphen_values = true)]
         duration: f64,
         /// kp [N·m/rad] (motor torque per rad of tip error).
         #[arg(long, default_value_t = 0.15)]
