@@ -3,7 +3,9 @@
 //! [`crate::control::damper`] sampled at 1 kHz, run in-process as fast as it can. SI units, radians.
 
 use crate::control::damper::{DamperConfig, DamperController, DamperGains};
-use crate::sim::rod::{run_closed_loop, RodSim, RodSimConfig};
+use crate::sim::rod::{
+    paper_coupled_gains, run_closed_loop, run_experiment, ExperimentConfig, RodSim, RodSimConfig,
+};
 use anyhow::Context;
 
 /// Rod subcommands.
@@ -34,19 +36,45 @@ pub enum RodCommand {
         #[arg(long, default_value_t = 0.0)]
         damping: f64,
     },
+    /// The paper's §IX staircase (4 × 22.5° up, 2 × 45° down), uncoupled (kc = kd = 0) and coupled
+    /// (see `sim::rod::paper_coupled_gains`) → `{"uncoupled": run, "coupled": run}` with the time series
+    /// (t, tip_angle, theta_d, tension, motor_torque) and per-step metrics; `--out FILE` writes it there
+    /// (for `launch_scripts/plot_rod.py`) and prints only the metrics.
+    Experiment {
+        /// Seconds each setpoint is held.
+        #[arg(long, default_value_t = 3.0)]
+        hold: f64,
+        /// kp [N·m/rad], the same in both runs.
+        #[arg(long, default_value_t = 0.15)]
+        kp: f64,
+        /// Number of rod elements N.
+        #[arg(long, default_value_t = 30)]
+        elements: usize,
+        /// Write the full JSON here.
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
+    },
 }
 
 /// Run a subcommand and return its JSON value (also used by [`run`]).
 pub fn evaluate(cmd: &RodCommand) -> anyhow::Result<serde_json::Value> {
-    let RodCommand::Simulate {
-        theta_d,
-        duration,
-        kp,
-        kd,
-        kc,
-        elements,
-        damping,
-    } = *cmd;
+    let (theta_d, duration, kp, kd, kc, elements, damping) = match cmd {
+        RodCommand::Simulate {
+            theta_d,
+            duration,
+            kp,
+            kd,
+            kc,
+            elements,
+            damping,
+        } => (*theta_d, *duration, *kp, *kd, *kc, *elements, *damping),
+        RodCommand::Experiment {
+            hold,
+            kp,
+            elements,
+            out,
+        } => return experiment(*hold, *kp, *elements, out.as_deref()),
+    };
     if !theta_d.is_finite() {
         return Err(super::UsageError::new("--theta-d", "must be finite").into());
     }
@@ -83,10 +111,46 @@ pub fn evaluate(cmd: &RodCommand) -> anyhow::Result<serde_json::Value> {
     }))
 }
 
+fn experiment(
+    hold: f64,
+    kp: f64,
+    elements: usize,
+    out: Option<&std::path::Path>,
+) -> anyhow::Result<serde_json::Value> {
+    if !(hold.is_finite() && hold > 0.0 && hold <= 100.0) {
+        return Err(super::UsageError::new("--hold", "must be in (0, 100] s").into());
+    }
+    let d = RodSimConfig::default().drive;
+    let un = ExperimentConfig::paper(
+        DamperGains {
+            kp,
+            kd: 0.0,
+            kc: 0.0,
+        },
+        elements,
+        hold,
+    );
+    let co = ExperimentConfig::paper(paper_coupled_gains(kp, &d), elements, hold);
+    let a = run_experiment(&un).context("uncoupled run")?;
+    let b = run_experiment(&co).context("coupled run")?;
+    let full = serde_json::json!({"uncoupled": a, "coupled": b});
+    if let Some(path) = out {
+        std::fs::write(path, full.to_string())
+            .with_context(|| format!("writing {}", path.display()))?;
+        Ok(serde_json::json!({
+            "uncoupled": {"gains": a.gains, "steps": a.steps},
+            "coupled": {"gains": b.gains, "steps": b.steps},
+            "out": path.display().to_string(),
+        }))
+    } else {
+        Ok(full)
+    }
+}
+
 /// Run a subcommand, printing JSON (`json = true`) or human-readable text.
 pub fn run(cmd: &RodCommand, json: bool) -> anyhow::Result<()> {
     let v = evaluate(cmd)?;
-    if json {
+    if json || matches!(cmd, RodCommand::Experiment { .. }) {
         println!("{v}");
         return Ok(());
     }
