@@ -13,9 +13,13 @@
 //! system is solved by Newton's method on `Δq = q⁺ − q` with the exact element Hessians; the iteration
 //! matrix `2M/Δt² + C/Δt + ½K(q̄)` is banded (half-bandwidth 5 with the node-wise DOF order
 //! `x_i, y_i, θ_i`) and factored by an in-place banded LDLᵀ. All buffers are allocated once in
-//! [`RodSim::new`]; a step does not allocate. The step is accuracy-limited, not stability-limited: the
+//! [`RodSim::new`]; a step does not allocate (except on the rare sub-stepping retry of [`RodSim::step`],
+//! which saves the state). The step is accuracy-limited, not stability-limited: the
 //! default 0.1 ms resolves the bending modes that matter to control (ω1 ≈ 10.7 rad/s) while the kHz axial
-//! modes are carried with phase error but no growth.
+//! modes are carried with phase error but no growth. Measured energy error (free motor, no damping, released
+//! from a 90° arc, N = 50): max |ΔE|/E over 1 s is 7.2e-4 at 100 µs, 1.5e-4 at 50 µs, 3.5e-5 at 25 µs
+//! (second order); at 100 µs it creeps to 3e-3 after 2 s and 5e-3 after 4 s, so it is not a clean bound in
+//! this stiff regime — use a smaller step for long conservative runs.
 //!
 //! # Boundary at the tip
 //! - [`TipDrive::Motor`] (default): the motor of Eq 9-11 rigidly coupled through the cable, commanded by
