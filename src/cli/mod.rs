@@ -1,6 +1,7 @@
 //! The `continuum` command-line tool: launch supervisor and offline subcommands.
 pub mod backbone;
 pub mod launch;
+pub mod rod;
 pub mod shoulder;
 
 use std::ffi::OsString;
@@ -41,6 +42,9 @@ pub enum Command {
     /// Offline tunnel slithering (paper 001 §4): the backbone for a given exterior length.
     #[command(subcommand)]
     Tunnel(backbone::TunnelCommand),
+    /// Offline planar continuum backbone (paper 003): closed-loop rod simulation under the boundary damper.
+    #[command(subcommand)]
+    Rod(rod::RodCommand),
 }
 
 /// Arguments of `continuum launch`.
@@ -134,5 +138,6 @@ pub fn run(cli: &Cli) -> anyhow::Result<ExitCode> {
         Command::Shoulder(cmd) => shoulder::run(cmd, cli.json).map(|()| ExitCode::SUCCESS),
         Command::Backbone(cmd) => backbone::run(cmd, cli.json).map(|()| ExitCode::SUCCESS),
         Command::Tunnel(cmd) => backbone::run_tunnel(cmd, cli.json).map(|()| ExitCode::SUCCESS),
+        Command::Rod(cmd) => rod::run(cmd, cli.json).map(|()| ExitCode::SUCCESS),
     }
 }

@@ -1,5 +1,6 @@
 //! The physics, pure: no I/O, no ROS.
 
 pub mod backbone;
+pub mod rod;
 pub mod shoulder;
 pub mod special;
