@@ -249,6 +249,7 @@ fn standard(name: &str) -> Option<&'static str> {
             "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n"
         }
         "diagnostic_msgs/KeyValue" => "string key\nstring value\n",
+        "std_msgs/Float64" => "float64 data\n",
         "diagnostic_msgs/DiagnosticStatus" => {
             "byte level\nstring name\nstring message\nstring hardware_id\ndiagnostic_msgs/KeyValue[] values\n"
         }
@@ -398,6 +399,29 @@ fn shoulder_controller_state_matches_msg() {
     );
 }
 
+#[test]
+fn rod_controller_state_and_float64_match() {
+    check(
+        &RodControllerState {
+            header: header(),
+            ..Default::default()
+        },
+        "continuum_msgs/RodControllerState",
+    );
+    check(&Float64 { data: 1.0 }, "std_msgs/Float64");
+    let text = msg_text("continuum_msgs/RodControllerState");
+    for (n, v) in [
+        ("MODE_DISABLED", rod_mode::DISABLED),
+        ("MODE_ACTIVE", rod_mode::ACTIVE),
+        ("MODE_SAFE", rod_mode::SAFE),
+    ] {
+        assert!(
+            text.contains(&format!("uint8 {n}={v}")),
+            "{n} = {v} not in RodControllerState.msg"
+        );
+    }
+}
+
 /// The mode constants in Rust equal the constants declared in the .msg.
 #[test]
 fn shoulder_mode_constants_match_msg() {
@@ -431,7 +455,11 @@ fn shoulder_mode_constants_match_msg() {
 /// Every .msg file in msg/ has a Rust mirror checked above.
 #[test]
 fn every_msg_file_is_mirrored() {
-    let mirrored = ["ShoulderSetpoint", "ShoulderControllerState"];
+    let mirrored = [
+        "ShoulderSetpoint",
+        "ShoulderControllerState",
+        "RodControllerState",
+    ];
     let dir = format!("{}/msg/msg", env!("CARGO_MANIFEST_DIR"));
     for e in std::fs::read_dir(dir).unwrap() {
         let p = e.unwrap().path();

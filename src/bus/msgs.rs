@@ -199,3 +199,63 @@ pub mod shoulder_mode {
     /// Stale or missing state input: safe command.
     pub const SAFE: u8 = 3;
 }
+
+/// `std_msgs/msg/Float64`.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, Default, PartialEq)]
+pub struct Float64 {
+    /// The value.
+    pub data: f64,
+}
+ros_message!(Float64, "std_msgs", "Float64");
+
+/// `continuum_msgs/msg/RodControllerState` (msg/msg/RodControllerState.msg): the boundary damper of paper 003.
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct RodControllerState {
+    /// Stamp.
+    pub header: Header,
+    /// θ(L), rad.
+    pub tip_angle: f64,
+    /// θ̇(L), rad/s.
+    pub tip_rate: f64,
+    /// θd, rad.
+    pub setpoint: f64,
+    /// θ(L) − θd, rad.
+    pub error: f64,
+    /// Cable tension F, N.
+    pub tension: f64,
+    /// τm, N·m.
+    pub motor_torque: f64,
+    /// kp, N·m/rad.
+    pub kp: f64,
+    /// kd, N·m·s/rad.
+    pub kd: f64,
+    /// kc, m.
+    pub kc: f64,
+    /// Kp (Eq 14), N·m/rad.
+    pub kp_eff: f64,
+    /// Kd (Eq 14), N·m·s/rad.
+    pub kd_eff: f64,
+    /// Jeff (Eq 14), kg·m².
+    pub jeff: f64,
+    /// ½Kp θ̃² + ½Jeff θ̇², J.
+    pub lyapunov_lumped: f64,
+    /// Eq 26 steady-state tip angle, rad.
+    pub predicted_tip_angle: f64,
+    /// One of [`rod_mode`].
+    pub mode: u8,
+    /// Mode as text.
+    pub mode_name: String,
+    /// `internal` or `external`.
+    pub setpoint_source: String,
+}
+ros_message!(RodControllerState, "continuum_msgs", "RodControllerState");
+
+/// Constants of `RodControllerState.mode`.
+pub mod rod_mode {
+    /// Disabled: safe command.
+    pub const DISABLED: u8 = 0;
+    /// Eq 12 running.
+    pub const ACTIVE: u8 = 1;
+    /// Stale input: safe command.
+    pub const SAFE: u8 = 3;
+}

@@ -1,6 +1,7 @@
 //! Node `fake_hardware`: simulated actuators that close the loop over ROS 2 topics, like ros2_control's
-//! `mock_components`, but with real dynamics. Which plant it simulates comes from the `plant` parameter
-//! (this release: `shoulder`, the hydraulic shoulder of paper 004).
+//! `mock_components`, but with real dynamics. Which plant it simulates comes from the `plant` parameter:
+//! `shoulder` (the hydraulic shoulder of paper 004, below) or `rod` (the cable-driven spring-steel rod of
+//! paper 003, [`crate::bus::nodes::rod_hardware`]).
 //!
 //! Shoulder plant: subscribes `shoulder/actuator_commands` (JointState leg1..leg4, effort = commanded leg
 //! forces N), integrates the true dynamics (its own mass properties, `mass_scale` mismatch, hydraulic force
@@ -30,7 +31,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::string(
             "plant",
             "shoulder",
-            &["shoulder"],
+            &["shoulder", "rod"],
             "which plant to simulate",
         )
         .read_only(),
@@ -126,6 +127,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ),
     ];
     p.extend(model_params("plant"));
+    p.extend(crate::bus::nodes::rod_hardware::param_specs());
     p
 }
 
@@ -155,6 +157,12 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         check: None,
     };
     let mut node = RosNode::start(spec, argv)?;
+    if node
+        .params
+        .read(|t| t.get_str("plant").map(|p| p == "rod"))?
+    {
+        return crate::bus::nodes::rod_hardware::run(node);
+    }
     let cfg = node.params.read(plant_config)?;
     let mut plant = ShoulderPlant::new(cfg).map_err(|e| anyhow::anyhow!("plant: {e}"))?;
     let rate_hz = node.params.read(|t| t.get_f64("rate_hz"))?;

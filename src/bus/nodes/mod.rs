@@ -1,12 +1,32 @@
 //! The nodes: wiring of a controller or plant to its topics, parameters and the loop runner.
 //! Each `src/bin/*.rs` main calls one `run(argv)` here.
 
+pub mod boundary_damper;
 pub mod fake_hardware;
+pub mod rod_hardware;
 pub mod shoulder_common;
 pub mod shoulder_controller;
 
 /// Actuator names of the hydraulic shoulder (`sensor_msgs/JointState.name`).
 pub const SHOULDER_LEGS: [&str; 4] = ["leg1", "leg2", "leg3", "leg4"];
+
+/// Actuator names of the rod's cable drive in its state messages: the motor (encoder angle, rate, torque) and the
+/// load cell (differential cable tension in `effort`).
+pub const ROD_STATE_JOINTS: [&str; 2] = ["motor", "cable_tension"];
+/// Actuator names of the rod's commands (`effort` = motor torque N·m).
+pub const ROD_COMMAND_JOINTS: [&str; 1] = ["motor"];
+
+/// Topics of the rod system (paper 003), relative like the shoulder's.
+pub mod rod_topics {
+    /// `sensor_msgs/JointState`, fake hardware → damper: `motor` (θm rad, θ̇m rad/s, τm N·m), `cable_tension` (F N).
+    pub const ACTUATOR_STATES: &str = "rod/actuator_states";
+    /// `sensor_msgs/JointState`, damper → hardware: `motor` effort = τm N·m.
+    pub const ACTUATOR_COMMANDS: &str = "rod/actuator_commands";
+    /// `std_msgs/Float64`: tip-angle setpoint θd rad from outside (the damper's step sequence otherwise).
+    pub const SETPOINT: &str = "rod/setpoint";
+    /// `continuum_msgs/RodControllerState`.
+    pub const CONTROLLER_STATE: &str = "rod/controller_state";
+}
 
 /// Topics of the shoulder system (relative: `-r __ns:=/x` moves them under `/x`).
 pub mod shoulder_topics {

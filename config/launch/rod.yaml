@@ -1,0 +1,24 @@
+# Launch file for the rod system (paper 003): `continuum launch rod`. Format: see config/launch/shoulder.yaml.
+sigterm_timeout: 5.0
+sigkill_timeout: 2.0
+
+nodes:
+  - name: rod_hardware
+    executable: fake_hardware
+    args: ["--ros-args", "-r", "__node:=rod_hardware", "--params-file", "{config}/rod.yaml"]
+    env: {RUST_LOG: info}
+    restart: on-failure
+    max_restarts: 10
+    backoff: {initial: 0.5, max: 10.0, reset_after: 30.0}
+    startup_grace: 2.0
+    required: true
+
+  - name: boundary_damper
+    executable: boundary_damper
+    args: ["--ros-args", "-r", "__node:=boundary_damper", "--params-file", "{config}/rod.yaml"]
+    env: {RUST_LOG: info}
+    restart: on-failure
+    max_restarts: 10
+    backoff: {initial: 0.5, max: 10.0, reset_after: 30.0}
+    startup_grace: 2.0
+    required: true

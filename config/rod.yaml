@@ -1,0 +1,28 @@
+# Planar continuum backbone with the tension-coupled boundary damper (paper 003): parameters of the controller and
+# of the fake hardware (`plant: rod`). ROS 2 parameter YAML (`--params-file`). SI units, radians.
+
+/**:
+  ros__parameters:
+    rate_hz: 1000.0
+
+boundary_damper:
+  ros__parameters:
+    enabled: true
+    # Eq 12 gains. Defaults = the coupled run of the §IX reproduction: kd = 0.025 N·m·s/rad at the tip (÷ g = 25.4),
+    # kc·r/b = 2 (the paper's 6 is unstable when sampled at 1 kHz), 5 Hz tension low-pass. Uncoupled: kc: 0.0, kd: 0.0
+    kp: 0.15
+    kd: 0.000984252
+    kc: 0.001
+    torque_limit: 0.1
+    tension_filter_hz: 5.0
+    state_timeout: 0.02
+    step_hold: 5.0
+
+rod_hardware:
+  ros__parameters:
+    plant: rod
+    rod.elements: 50
+    rod.step: 0.0001
+    rod.structural_damping: 0.0
+    command_timeout: 0.05
+    simulate_disconnect: false

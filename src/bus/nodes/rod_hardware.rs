@@ -1,0 +1,184 @@
+//! The `rod` plant of `fake_hardware` (`plant: rod`): the cable-driven spring-steel rod of paper 003 simulated in
+//! real time ([`RodSim`]: large-deflection Cosserat rod, implicit midpoint, the motor reflected at the tip).
+//!
+//! - subscribes `rod/actuator_commands` (JointState, name `motor`, `effort` = motor torque τm N·m); a command older
+//!   than `command_timeout` is replaced by zero torque;
+//! - advances the rod by one control period per loop cycle (`rod.step` sub-steps) and publishes
+//!   `rod/actuator_states` (JointState at the control rate): `motor` — position θm rad (encoder), velocity θ̇m
+//!   rad/s, effort τm N·m applied; `cable_tension` — effort F N (the load cell's differential tension), position and
+//!   velocity 0.
+//! - `simulate_disconnect` stops publishing (the controller must go to its safe state).
+
+use crate::bus::diagnostics::{self, Extra, NodeCounters};
+use crate::bus::msgs::{diag_level, Header, JointState};
+use crate::bus::node::RosNode;
+use crate::bus::nodes::{
+    rod_topics as topics, spawn_joint_input, ROD_COMMAND_JOINTS, ROD_STATE_JOINTS,
+};
+use crate::bus::params::{ParamSpec, ParamTable};
+use crate::bus::rt::{spawn_loop, Latest, LoopConfig};
+use crate::bus::validate::{Fields, JointArrays};
+use crate::sim::rod::{RodSim, RodSimConfig};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Rod-plant parameters of `fake_hardware` (prefix `rod.`; the drive and material are the paper's testbed and the
+/// documented motor of `model::rod::DriveParams::default`).
+pub fn param_specs() -> Vec<ParamSpec> {
+    let d = RodSimConfig::default();
+    vec![
+        ParamSpec::int("rod.elements", d.elements as i64, 2..=400, "rod elements N").read_only(),
+        ParamSpec::double(
+            "rod.step",
+            d.step,
+            1e-6..=1e-3,
+            "implicit-midpoint step, s (divides the period)",
+        )
+        .read_only(),
+        ParamSpec::double(
+            "rod.structural_damping",
+            d.structural_damping,
+            0.0..=1e3,
+            "mass-proportional damping α, 1/s",
+        )
+        .read_only(),
+    ]
+}
+
+fn sim_config(t: &ParamTable) -> anyhow::Result<RodSimConfig> {
+    Ok(RodSimConfig {
+        elements: t.get_i64("rod.elements")? as usize,
+        step: t.get_f64("rod.step")?,
+        structural_damping: t.get_f64("rod.structural_damping")?,
+        ..RodSimConfig::default()
+    })
+}
+
+/// Run the rod plant until SIGINT/SIGTERM (called by `fake_hardware` when `plant = rod`).
+pub fn run(mut node: RosNode) -> anyhow::Result<()> {
+    let cfg = node.params.read(sim_config)?;
+    let rate_hz = node.params.read(|t| t.get_f64("rate_hz"))?;
+    let period = 1.0 / rate_hz;
+    let substeps = (period / cfg.step).round().max(1.0) as usize;
+    if ((substeps as f64) * cfg.step - period).abs() > 1e-9 {
+        anyhow::bail!(
+            "parameter `rod.step` = {} must divide the control period 1/rate_hz = {period} s",
+            cfg.step
+        );
+    }
+    let mut sim = RodSim::new(cfg).map_err(|e| anyhow::anyhow!("rod plant: {e}"))?;
+    let counters = Arc::new(NodeCounters::default());
+    let cmd_slot = Arc::new(Latest::<JointArrays<1>>::new());
+    let state_pub = node.publisher::<JointState>(topics::ACTUATOR_STATES)?;
+    spawn_joint_input(
+        &mut node,
+        topics::ACTUATOR_COMMANDS,
+        ROD_COMMAND_JOINTS,
+        Fields::EFFORT,
+        cmd_slot.clone(),
+        counters.clone(),
+    )?;
+    let params = node.params.clone();
+    let loop_stop = Arc::new(AtomicBool::new(false));
+    let integration_errors = Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let errs = integration_errors.clone();
+    let handle = spawn_loop(
+        LoopConfig {
+            name: "rod_hw".into(),
+            rate_hz,
+        },
+        loop_stop.clone(),
+        {
+            let counters = counters.clone();
+            let mut gen = u64::MAX;
+            let mut timeout = Duration::from_millis(50);
+            let mut disconnect = false;
+            let names: Vec<String> = ROD_STATE_JOINTS.iter().map(|s| s.to_string()).collect();
+            let g = sim.config().drive.ratio();
+            move |tick| {
+                let gnow = params.generation();
+                if gnow != gen {
+                    let read =
+                        |t: &ParamTable| -> Result<(f64, bool), crate::bus::params::ParamError> {
+                            Ok((
+                                t.get_f64("command_timeout")?,
+                                t.get_bool("simulate_disconnect")?,
+                            ))
+                        };
+                    if let Some(Ok((to, dc))) = params.try_read(read) {
+                        timeout = Duration::from_secs_f64(to);
+                        disconnect = dc;
+                        gen = gnow;
+                    }
+                }
+                let tau = match cmd_slot.load() {
+                    Some(c) if tick.now.saturating_duration_since(c.stamp) <= timeout => {
+                        c.value.effort[0]
+                    }
+                    _ => 0.0,
+                };
+                counters.mode.store(u8::from(disconnect), Ordering::Relaxed);
+                if sim.set_motor_torque(tau).is_err() || sim.advance(substeps).is_err() {
+                    errs.fetch_add(1, Ordering::Relaxed);
+                }
+                if disconnect {
+                    return;
+                }
+                let tip = sim.tip();
+                let msg = JointState {
+                    header: Header::now("rod_base"),
+                    name: names.clone(),
+                    position: vec![g * tip.angle, 0.0],
+                    velocity: vec![g * tip.rate, 0.0],
+                    effort: vec![tip.motor_torque, tip.tension],
+                };
+                if state_pub.publish(msg).is_ok() {
+                    counters.published.fetch_add(1, Ordering::Relaxed);
+                } else {
+                    counters.publish_failures.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+        },
+    )?;
+    {
+        let counters = counters.clone();
+        diagnostics::spawn(
+            &mut node,
+            handle.stats.clone(),
+            counters.clone(),
+            move || {
+                let disconnected = counters.mode.load(Ordering::Relaxed) == 1;
+                let e = integration_errors.load(Ordering::Relaxed);
+                Extra {
+                    level: if disconnected || e > 0 {
+                        diag_level::WARN
+                    } else {
+                        diag_level::OK
+                    },
+                    message: if disconnected {
+                        "simulating a disconnect".into()
+                    } else {
+                        "running".into()
+                    },
+                    mode: if disconnected {
+                        "disconnected".into()
+                    } else {
+                        "running".into()
+                    },
+                    values: vec![
+                        ("plant".into(), "rod".into()),
+                        ("integration_errors".into(), e.to_string()),
+                    ],
+                }
+            },
+        )?;
+    }
+    while !node.shutdown.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    loop_stop.store(true, Ordering::SeqCst);
+    let _ = handle.join();
+    drop(node);
+    Ok(())
+}

@@ -1,0 +1,104 @@
+//! The rod system over real DDS on loopback (paper 003): `fake_hardware` with `plant: rod` and `boundary_damper` as
+//! separate processes. After the first step of the §IX staircase (22.5°) the tip angle settles at the Eq 26
+//! steady state θd·(Kp L/EI)/(1 + Kp L/EI); a stopped plant puts the damper in its safe state (zero torque).
+
+mod common;
+use common::*;
+use continuum_control::bus::msgs::{rod_mode, RodControllerState};
+use std::time::Duration;
+
+const HW: &str = env!("CARGO_BIN_EXE_fake_hardware");
+const DAMPER: &str = env!("CARGO_BIN_EXE_boundary_damper");
+
+#[test]
+fn rod_settles_at_the_eq26_steady_state_and_goes_safe_without_state() {
+    let domain = private_domain();
+    let mut procs = Procs::new(domain);
+    let cfg = config("rod.yaml");
+    procs.spawn(
+        "rod_hardware",
+        HW,
+        &[
+            "--ros-args",
+            "-r",
+            "__node:=rod_hardware",
+            "--params-file",
+            &cfg,
+        ],
+    );
+    procs.spawn(
+        "boundary_damper",
+        DAMPER,
+        &["--ros-args", "--params-file", &cfg, "-p", "step_hold:=6.0"],
+    );
+    let mut node = test_node(domain, "rod_test");
+    let sub = subscribe::<RodControllerState>(&mut node, "/rod/controller_state");
+    assert!(
+        take_until(&sub, Duration::from_secs(30), |m| m.mode
+            == rod_mode::ACTIVE),
+        "damper never became active"
+    );
+    procs.assert_alive();
+    // follow the first step for 5 s (stamps), then compare the mean of the last 0.5 s with Eq 26
+    let (mut t0, mut last) = (None, vec![]);
+    let mut predicted = f64::NAN;
+    let mut theta_d = f64::NAN;
+    let mut trips = 0;
+    take_until(&sub, Duration::from_secs(60), |m| {
+        let t = m.header.stamp.as_secs_f64();
+        let start = *t0.get_or_insert(t);
+        assert!(
+            m.motor_torque.is_finite() && m.motor_torque.abs() <= 0.1 + 1e-12,
+            "torque {}",
+            m.motor_torque
+        );
+        if m.mode != rod_mode::ACTIVE {
+            trips += 1;
+        }
+        if t - start > 4.5 {
+            last.push(m.tip_angle);
+            predicted = m.predicted_tip_angle;
+            theta_d = m.setpoint;
+        }
+        t - start >= 5.0
+    });
+    procs.assert_alive();
+    assert!(
+        last.len() > 200,
+        "too few samples in the last 0.5 s: {}",
+        last.len()
+    );
+    let mean = last.iter().sum::<f64>() / last.len() as f64;
+    let rel = (mean - predicted).abs() / theta_d.abs();
+    println!(
+        "rod over DDS: θd {:.4} rad, tip {:.5} rad (mean of last 0.5 s), Eq 26 {:.5} rad, |error|/θd = {:.2e}; \
+         samples not active: {trips}",
+        theta_d, mean, predicted, rel
+    );
+    assert!(
+        (theta_d - 22.5f64.to_radians()).abs() < 1e-12,
+        "first step of the staircase: {theta_d}"
+    );
+    // the rod still rings a little after 5 s at 1 kHz sampling; Eq 26 itself is checked to 2e-7 in-process
+    assert!(rel < 0.03, "tip angle {mean} vs Eq 26 {predicted}");
+    // stop the plant: safe state within the state timeout (+ delivery), with zero torque
+    procs.interrupt("rod_hardware");
+    let mut safe_torque = None;
+    assert!(
+        take_until(&sub, Duration::from_secs(5), |m| {
+            if m.mode == rod_mode::SAFE {
+                safe_torque = Some(m.motor_torque);
+                true
+            } else {
+                false
+            }
+        }),
+        "damper did not go safe when the plant stopped"
+    );
+    assert_eq!(safe_torque, Some(0.0), "safe command is zero torque");
+    assert_eq!(
+        procs.interrupt("boundary_damper"),
+        Some(0),
+        "damper did not exit cleanly on SIGINT"
+    );
+}
