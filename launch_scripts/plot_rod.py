@@ -1,50 +1,107 @@
 #!/usr/bin/env python3
 """Figs. 9-10-like plots (paper 003 §IX) from `continuum rod experiment --out run.json`.
 
-Usage: plot_rod.py run.json [out_prefix]   -> out_prefix_fig9.png (tip-angle error, both runs),
-                                              out_prefix_fig10.png (tension during the last step).
+Produce the data, then the PNGs:
+
+    cargo build --release --bin continuum
+    target/release/continuum rod experiment --out target/plots/rod.json
+    python3 launch_scripts/plot_rod.py target/plots/rod.json [out_prefix] [--dpi 100]
+
+writes out_prefix_fig9.png  (tip angle θ(L) against time with the setpoint staircase θd, both runs) and
+       out_prefix_fig10.png (cable tension F against time, both runs);
+out_prefix defaults to the JSON path without its extension.
+
+JSON: {"uncoupled": run, "coupled": run}, run = {"gains": {"kp", "kd", "kc", ...}, "steps": [...],
+"samples": [{"t", "tip_angle", "theta_d", "tension", "motor_torque"}, ...]} in SI units (s, rad, N, N·m).
+Panel (a) is the uncoupled run (kd = kc = 0), panel (b) the coupled one (tension feedback kc, tip damping kd).
+
+Needs: Python 3 and matplotlib (Agg backend, no display).
 """
+import argparse
 import json
+import math
 import sys
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+RUNS = [("uncoupled", "(a) uncoupled", "tab:blue"), ("coupled", "(b) coupled", "tab:orange")]
 
 
 def series(run, key):
     return [s[key] for s in run["samples"]]
 
 
-def main():
-    path = sys.argv[1]
-    prefix = sys.argv[2] if len(sys.argv) > 2 else path.rsplit(".", 1)[0]
-    data = json.load(open(path))
-    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
-    for ax, (name, title) in zip(axes, [("uncoupled", "(a) kc = 0, kd = 0"), ("coupled", "(b) with coupling")]):
+def gains_text(g):
+    return f"kp = {g['kp']:.3g} N·m/rad, kd = {g['kd']:.3g} N·m·s/rad, kc = {g['kc']:.3g} m"
+
+
+def rms(xs):
+    return math.sqrt(sum(x * x for x in xs) / len(xs)) if xs else float("nan")
+
+
+def step_lines(ax, run):
+    for st in run["steps"][1:]:
+        ax.axvline(st["t_step"], color="0.75", lw=0.6, ls=":", zorder=0)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("json", help="output of `continuum rod experiment --out FILE`")
+    ap.add_argument("prefix", nargs="?", default=None, help="PNG path prefix (default: the JSON path without .json)")
+    ap.add_argument("--dpi", type=float, default=100, help="PNG resolution (default: %(default)s)")
+    args = ap.parse_args()
+
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("plot_rod.py needs matplotlib (pip install matplotlib)", file=sys.stderr)
+        return 2
+
+    with open(args.json) as f:
+        data = json.load(f)
+    prefix = args.prefix or args.json.rsplit(".", 1)[0]
+    deg = 180.0 / math.pi
+
+    # Fig. 9: tip angle and setpoint staircase, one panel per run.
+    fig, axes = plt.subplots(2, 1, sharex=True, sharey=True, figsize=(8, 6))
+    for ax, (name, label, color) in zip(axes, RUNS):
         run = data[name]
         t = series(run, "t")
-        err = [a - d for a, d in zip(series(run, "tip_angle"), series(run, "theta_d"))]
-        ax.plot(t, [e * 180 / 3.141592653589793 for e in err], lw=0.8)
-        ax.set_ylabel("θ(L) − θd [deg]")
-        ax.set_title(title)
+        ax.plot(t, [v * deg for v in series(run, "theta_d")], color="k", lw=1.0, ls="--", drawstyle="steps-post",
+                label="setpoint θd")
+        ax.plot(t, [v * deg for v in series(run, "tip_angle")], color=color, lw=0.9, label="tip angle θ(L)")
+        step_lines(ax, run)
+        ax.set_ylabel("angle [deg]")
+        ax.set_title(f"{label}: {gains_text(run['gains'])}", fontsize=9)
+        ax.grid(True, lw=0.3)
+        ax.legend(fontsize=8, loc="upper right")
     axes[-1].set_xlabel("t [s]")
+    fig.suptitle("Tip angle, §IX staircase (4 × 22.5° up, 2 × 45° down) — cf. paper 003 Fig. 9", fontsize=11)
     fig.tight_layout()
-    fig.savefig(prefix + "_fig9.png", dpi=120)
+    fig.savefig(prefix + "_fig9.png", dpi=args.dpi)
+    print(f"wrote {prefix}_fig9.png")
 
-    fig, ax = plt.subplots(figsize=(7, 3.5))
-    for name, lw in [("uncoupled", 0.6), ("coupled", 1.6)]:
+    # Fig. 10: cable tension, one panel per run, same scale.
+    fig, axes = plt.subplots(2, 1, sharex=True, sharey=True, figsize=(8, 6))
+    for ax, (name, label, color) in zip(axes, RUNS):
         run = data[name]
-        t0 = run["steps"][-1]["t_step"]
-        pts = [(s["t"] - t0, s["tension"]) for s in run["samples"] if s["t"] >= t0]
-        ax.plot([p[0] for p in pts], [p[1] for p in pts], lw=lw, label=name)
-    ax.set_xlabel("t − t_step [s] (last step, 45° → 0°)")
-    ax.set_ylabel("F [N]")
-    ax.legend()
+        t = series(run, "t")
+        f = series(run, "tension")
+        ax.plot(t, f, color=color, lw=0.6, label=f"cable tension F (RMS {rms(f):.2f} N)")
+        ax.axhline(0.0, color="k", lw=0.5)
+        step_lines(ax, run)
+        ax.set_ylabel("F [N]")
+        ax.set_title(f"{label}: {gains_text(run['gains'])}", fontsize=9)
+        ax.grid(True, lw=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+    axes[-1].set_xlabel("t [s]   (dotted: setpoint steps)")
+    fig.suptitle("Cable tension, §IX staircase — cf. paper 003 Fig. 10", fontsize=11)
     fig.tight_layout()
-    fig.savefig(prefix + "_fig10.png", dpi=120)
+    fig.savefig(prefix + "_fig10.png", dpi=args.dpi)
+    print(f"wrote {prefix}_fig10.png")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Sets up the ROS 2 Python environment that the rclpy tests and users' scripts need, idempotently:
 #   1. a venv with rclpy + Fast DDS RMW + message packages + the colcon build set, from the ROS 2 Kilted
-#      wheels, at the versions pinned in requirements-ros.txt
+#      wheels, plus matplotlib for the plot scripts, at the versions pinned in requirements-ros.txt
 #      (at ${CONTINUUM_ROS_VENV:-$HOME/.cache/continuum_control/ros-venv}, shared by every clone);
 #   2. the wheels' hard-coded CMake paths rewritten to this machine's interpreter and numpy;
 #   3. our interface package msg/ (continuum_msgs) built by colcon into
@@ -147,6 +147,7 @@ from rcl_interfaces.srv import GetParameters, SetParameters, ListParameters
 from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
 import pytest, rosbags, numpy
+import matplotlib; matplotlib.use("Agg"); import matplotlib.pyplot  # the plot scripts (README "Plots")
 ' || die "the ROS 2 Python packages do not import in $VENV"
   echo "$VENV_STAMP_WANT" >"$VENV_STAMP_FILE"
   say "venv ready in $(($(date +%s) - T0)) s"
