@@ -24,7 +24,7 @@ import sys
 
 def main() -> int:
     here = os.path.dirname(os.path.abspath(__file__))
-    target = os.environ.get("CARGO_TARGET_DIR", os.path.join(here, "..", "target"))
+    target = os.environ.get("CARGO_TARGET_DIR", os.path.normpath(os.path.join(here, "..", "target")))
     default_json = os.path.join(target, "plots", "tunnel.json")
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("json", nargs="?", default=default_json, help="figure data (default: %(default)s)")
