@@ -21,7 +21,7 @@ set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${CONTINUUM_ROS_VENV:-$HOME/.cache/continuum_control/ros-venv}"
 BUILD="${CONTINUUM_BUILD_DIR:-$REPO/target/ros}"
-REQ="$REPO/requirements-ros.txt"
+REQ="$REPO/launch_scripts/requirements-ros.txt"
 MSG_DIR="$REPO/msg"
 SELF="$REPO/launch_scripts/setup_ros_env.sh"
 # Bump when the venv recipe below changes in a way the requirement list does not show.
