@@ -25,6 +25,15 @@ pub struct NodeCounters {
 }
 
 impl NodeCounters {
+    /// Count one publish from the loop thread: sent, or failed (never blocks).
+    pub fn record_publish(&self, ok: bool) {
+        if ok {
+            self.published.fetch_add(1, Ordering::Relaxed);
+        } else {
+            self.publish_failures.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
     /// Count one dropped input.
     pub fn drop_input(&self) {
         self.inputs_dropped.fetch_add(1, Ordering::Relaxed);
@@ -139,4 +148,33 @@ pub fn spawn(
         }
     });
     Ok(())
+}
+
+/// The status of a fake-hardware plant: `counters.mode` is 1 while a disconnect is simulated.
+pub fn hardware_status(
+    counters: &NodeCounters,
+    plant: &str,
+    mut values: Vec<(String, String)>,
+    degraded: bool,
+) -> Extra {
+    let disconnected = counters.mode.load(Ordering::Relaxed) == 1;
+    values.insert(0, ("plant".into(), plant.into()));
+    Extra {
+        level: if disconnected || degraded {
+            diag_level::WARN
+        } else {
+            diag_level::OK
+        },
+        message: if disconnected {
+            "simulating a disconnect".into()
+        } else {
+            "running".into()
+        },
+        mode: if disconnected {
+            "disconnected".into()
+        } else {
+            "running".into()
+        },
+        values,
+    }
 }

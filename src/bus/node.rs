@@ -248,6 +248,13 @@ impl RosNode {
         })
     }
 
+    /// Block the calling (main) thread until SIGINT/SIGTERM has been received.
+    pub fn wait_for_shutdown(&self) {
+        while !self.shutdown.load(Ordering::Relaxed) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
     /// The tokio runtime of the node.
     pub fn rt(&self) -> &tokio::runtime::Runtime {
         self.runtime.as_ref().expect("runtime present until drop")

@@ -10,8 +10,8 @@
 //! Fault switches: `simulate_disconnect` stops publishing (the controller must go to its safe state);
 //! `lvdt_offset` adds a per-leg offset to the measured lengths (the controller must flag the FK residual).
 
-use crate::bus::diagnostics::{self, Extra, NodeCounters};
-use crate::bus::msgs::{diag_level, Header, JointState};
+use crate::bus::diagnostics::{self, NodeCounters};
+use crate::bus::msgs::{Header, JointState};
 use crate::bus::node::{NodeSpec, RosNode};
 use crate::bus::nodes::shoulder_common::{model_from_params, model_params};
 use crate::bus::nodes::{shoulder_topics as topics, spawn_joint_input, SHOULDER_LEGS};
@@ -228,11 +228,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                     velocity: m.rates.as_slice().to_vec(),
                     effort: m.forces.as_slice().to_vec(),
                 };
-                if state_pub.publish(msg).is_ok() {
-                    counters.published.fetch_add(1, Ordering::Relaxed);
-                } else {
-                    counters.publish_failures.fetch_add(1, Ordering::Relaxed);
-                }
+                counters.record_publish(state_pub.publish(msg).is_ok());
             }
         },
     )?;
@@ -242,32 +238,10 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             &mut node,
             handle.stats.clone(),
             counters.clone(),
-            move || {
-                let disconnected = counters.mode.load(Ordering::Relaxed) == 1;
-                Extra {
-                    level: if disconnected {
-                        diag_level::WARN
-                    } else {
-                        diag_level::OK
-                    },
-                    message: if disconnected {
-                        "simulating a disconnect".into()
-                    } else {
-                        "running".into()
-                    },
-                    mode: if disconnected {
-                        "disconnected".into()
-                    } else {
-                        "running".into()
-                    },
-                    values: vec![("plant".into(), "shoulder".into())],
-                }
-            },
+            move || diagnostics::hardware_status(&counters, "shoulder", vec![], false),
         )?;
     }
-    while !node.shutdown.load(Ordering::Relaxed) {
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    node.wait_for_shutdown();
     loop_stop.store(true, Ordering::SeqCst);
     let _ = handle.join();
     drop(node);

@@ -9,8 +9,8 @@
 //!   velocity 0.
 //! - `simulate_disconnect` stops publishing (the controller must go to its safe state).
 
-use crate::bus::diagnostics::{self, Extra, NodeCounters};
-use crate::bus::msgs::{diag_level, Header, JointState};
+use crate::bus::diagnostics::{self, NodeCounters};
+use crate::bus::msgs::{Header, JointState};
 use crate::bus::node::RosNode;
 use crate::bus::nodes::{
     rod_topics as topics, spawn_joint_input, ROD_COMMAND_JOINTS, ROD_STATE_JOINTS,
@@ -133,11 +133,7 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
                     velocity: vec![g * tip.rate, 0.0],
                     effort: vec![tip.motor_torque, tip.tension],
                 };
-                if state_pub.publish(msg).is_ok() {
-                    counters.published.fetch_add(1, Ordering::Relaxed);
-                } else {
-                    counters.publish_failures.fetch_add(1, Ordering::Relaxed);
-                }
+                counters.record_publish(state_pub.publish(msg).is_ok());
             }
         },
     )?;
@@ -148,35 +144,17 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
             handle.stats.clone(),
             counters.clone(),
             move || {
-                let disconnected = counters.mode.load(Ordering::Relaxed) == 1;
                 let e = integration_errors.load(Ordering::Relaxed);
-                Extra {
-                    level: if disconnected || e > 0 {
-                        diag_level::WARN
-                    } else {
-                        diag_level::OK
-                    },
-                    message: if disconnected {
-                        "simulating a disconnect".into()
-                    } else {
-                        "running".into()
-                    },
-                    mode: if disconnected {
-                        "disconnected".into()
-                    } else {
-                        "running".into()
-                    },
-                    values: vec![
-                        ("plant".into(), "rod".into()),
-                        ("integration_errors".into(), e.to_string()),
-                    ],
-                }
+                diagnostics::hardware_status(
+                    &counters,
+                    "rod",
+                    vec![("integration_errors".into(), e.to_string())],
+                    e > 0,
+                )
             },
         )?;
     }
-    while !node.shutdown.load(Ordering::Relaxed) {
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    node.wait_for_shutdown();
     loop_stop.store(true, Ordering::SeqCst);
     let _ = handle.join();
     drop(node);

@@ -413,9 +413,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         )?;
     }
 
-    while !node.shutdown.load(Ordering::Relaxed) {
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    node.wait_for_shutdown();
     let _ = handle.join();
     log::info!("safe command sent, leaving the DDS domain");
     drop(node);
