@@ -250,6 +250,23 @@ fn standard(name: &str) -> Option<&'static str> {
         }
         "diagnostic_msgs/KeyValue" => "string key\nstring value\n",
         "std_msgs/Float64" => "float64 data\n",
+        // visualization_msgs/Marker as shipped in the ROS 2 Kilted wheels (constants dropped)
+        "visualization_msgs/Marker" => {
+            "std_msgs/Header header\nstring ns\nint32 id\nint32 type\nint32 action\ngeometry_msgs/Pose pose\n\
+             geometry_msgs/Vector3 scale\nstd_msgs/ColorRGBA color\nbuiltin_interfaces/Duration lifetime\n\
+             bool frame_locked\ngeometry_msgs/Point[] points\nstd_msgs/ColorRGBA[] colors\nstring texture_resource\n\
+             sensor_msgs/CompressedImage texture\nUVCoordinate[] uv_coordinates\nstring text\nstring mesh_resource\n\
+             MeshFile mesh_file\nbool mesh_use_embedded_materials\n"
+        }
+        "visualization_msgs/UVCoordinate" => "float32 u\nfloat32 v\n",
+        "visualization_msgs/MeshFile" => "string filename\nuint8[] data\n",
+        "sensor_msgs/CompressedImage" => "std_msgs/Header header\nstring format\nuint8[] data\n",
+        "geometry_msgs/Pose" => "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n",
+        "geometry_msgs/Point" => "float64 x\nfloat64 y\nfloat64 z\n",
+        "geometry_msgs/Quaternion" => "float64 x\nfloat64 y\nfloat64 z\nfloat64 w\n",
+        "geometry_msgs/Vector3" => "float64 x\nfloat64 y\nfloat64 z\n",
+        "std_msgs/ColorRGBA" => "float32 r\nfloat32 g\nfloat32 b\nfloat32 a\n",
+        "builtin_interfaces/Duration" => "int32 sec\nuint32 nanosec\n",
         "diagnostic_msgs/DiagnosticStatus" => {
             "byte level\nstring name\nstring message\nstring hardware_id\ndiagnostic_msgs/KeyValue[] values\n"
         }
@@ -397,6 +414,27 @@ fn shoulder_controller_state_matches_msg() {
         },
         "continuum_msgs/ShoulderControllerState",
     );
+}
+
+#[test]
+fn marker_matches_visualization_msgs() {
+    let m = Marker {
+        header: header(),
+        points: vec![Point::default()],
+        colors: vec![ColorRGBA::default()],
+        texture: CompressedImage {
+            header: header(),
+            format: "png".into(),
+            data: vec![0],
+        },
+        uv_coordinates: vec![UVCoordinate::default()],
+        mesh_file: MeshFile {
+            filename: "f".into(),
+            data: vec![0],
+        },
+        ..Default::default()
+    };
+    check(&m, "visualization_msgs/Marker");
 }
 
 #[test]

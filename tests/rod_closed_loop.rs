@@ -4,7 +4,7 @@
 
 mod common;
 use common::*;
-use continuum_control::bus::msgs::{rod_mode, RodControllerState};
+use continuum_control::bus::msgs::{rod_mode, Marker, RodControllerState};
 use std::time::Duration;
 
 const HW: &str = env!("CARGO_BIN_EXE_fake_hardware");
@@ -33,6 +33,7 @@ fn rod_settles_at_the_eq26_steady_state_and_goes_safe_without_state() {
     );
     let mut node = test_node(domain, "rod_test");
     let sub = subscribe::<RodControllerState>(&mut node, "/rod/controller_state");
+    let shape = subscribe::<Marker>(&mut node, "/rod/shape_marker");
     assert!(
         take_until(&sub, Duration::from_secs(30), |m| m.mode
             == rod_mode::ACTIVE),
@@ -81,6 +82,29 @@ fn rod_settles_at_the_eq26_steady_state_and_goes_safe_without_state() {
     );
     // the rod still rings a little after 5 s at 1 kHz sampling; Eq 26 itself is checked to 2e-7 in-process
     assert!(rel < 0.03, "tip angle {mean} vs Eq 26 {predicted}");
+    // the rod shape for RViz: a line strip through the base and the 50 nodes, ~30 Hz, ending at the tip angle's
+    // chord direction (the tip lies in the upper half-plane for a positive tip angle)
+    let mut stamps = vec![];
+    let mut last_marker = None;
+    take_until(&shape, Duration::from_secs(5), |m| {
+        stamps.push(m.header.stamp.as_secs_f64());
+        last_marker = Some(m);
+        stamps.len() >= 31
+    });
+    let m = last_marker.expect("no shape marker received");
+    assert_eq!(m.points.len(), 51, "base + 50 nodes");
+    assert_eq!((m.points[0].x, m.points[0].y), (0.0, 0.0));
+    let tip = m.points[50];
+    assert!(
+        tip.y > 0.0 && (tip.x.powi(2) + tip.y.powi(2)).sqrt() < 0.64 + 1e-3,
+        "tip {tip:?}"
+    );
+    let rate = (stamps.len() - 1) as f64 / (stamps[stamps.len() - 1] - stamps[0]);
+    println!(
+        "shape marker: {rate:.1} Hz, tip at ({:.4}, {:.4}) m",
+        tip.x, tip.y
+    );
+    assert!((25.0..=36.0).contains(&rate), "marker rate {rate:.1} Hz");
     // stop the plant: safe state within the state timeout (+ delivery), with zero torque
     procs.interrupt("rod_hardware");
     let mut safe_torque = None;

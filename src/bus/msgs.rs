@@ -259,3 +259,162 @@ pub mod rod_mode {
     /// Stale input: safe command.
     pub const SAFE: u8 = 3;
 }
+
+/// `geometry_msgs/msg/Point`.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, Default, PartialEq)]
+pub struct Point {
+    /// x, m.
+    pub x: f64,
+    /// y, m.
+    pub y: f64,
+    /// z, m.
+    pub z: f64,
+}
+
+/// `geometry_msgs/msg/Quaternion`.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub struct Quaternion {
+    /// x.
+    pub x: f64,
+    /// y.
+    pub y: f64,
+    /// z.
+    pub z: f64,
+    /// w.
+    pub w: f64,
+}
+
+impl Default for Quaternion {
+    fn default() -> Self {
+        Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        }
+    }
+}
+
+/// `geometry_msgs/msg/Pose`.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, Default, PartialEq)]
+pub struct Pose {
+    /// Position.
+    pub position: Point,
+    /// Orientation.
+    pub orientation: Quaternion,
+}
+
+/// `geometry_msgs/msg/Vector3`.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, Default, PartialEq)]
+pub struct Vector3 {
+    /// x.
+    pub x: f64,
+    /// y.
+    pub y: f64,
+    /// z.
+    pub z: f64,
+}
+
+/// `std_msgs/msg/ColorRGBA`.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, Default, PartialEq)]
+pub struct ColorRGBA {
+    /// Red 0..1.
+    pub r: f32,
+    /// Green 0..1.
+    pub g: f32,
+    /// Blue 0..1.
+    pub b: f32,
+    /// Alpha 0..1.
+    pub a: f32,
+}
+
+/// `builtin_interfaces/msg/Duration`.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, Default, PartialEq)]
+pub struct Duration {
+    /// Seconds.
+    pub sec: i32,
+    /// Nanoseconds.
+    pub nanosec: u32,
+}
+
+/// `sensor_msgs/msg/CompressedImage` (only as the empty `texture` of a Marker).
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct CompressedImage {
+    /// Stamp.
+    pub header: Header,
+    /// Format.
+    pub format: String,
+    /// Compressed bytes.
+    pub data: Vec<u8>,
+}
+
+/// `visualization_msgs/msg/UVCoordinate`.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, Default, PartialEq)]
+pub struct UVCoordinate {
+    /// u.
+    pub u: f32,
+    /// v.
+    pub v: f32,
+}
+
+/// `visualization_msgs/msg/MeshFile`.
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct MeshFile {
+    /// File name.
+    pub filename: String,
+    /// File bytes.
+    pub data: Vec<u8>,
+}
+
+/// `visualization_msgs/msg/Marker` (ROS 2 Jazzy/Kilted layout): we publish `LINE_STRIP` shapes for RViz.
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct Marker {
+    /// Stamp and frame.
+    pub header: Header,
+    /// Namespace.
+    pub ns: String,
+    /// Id within the namespace.
+    pub id: i32,
+    /// Shape, e.g. [`marker::LINE_STRIP`].
+    #[serde(rename = "type")]
+    pub kind: i32,
+    /// [`marker::ADD`] etc.
+    pub action: i32,
+    /// Pose of the marker frame.
+    pub pose: Pose,
+    /// Scale (line strips: `x` = line width, m).
+    pub scale: Vector3,
+    /// Colour.
+    pub color: ColorRGBA,
+    /// 0 = forever.
+    pub lifetime: Duration,
+    /// Re-transform every frame.
+    pub frame_locked: bool,
+    /// Points of the strip, m.
+    pub points: Vec<Point>,
+    /// Per-point colours (empty = `color`).
+    pub colors: Vec<ColorRGBA>,
+    /// Unused.
+    pub texture_resource: String,
+    /// Unused.
+    pub texture: CompressedImage,
+    /// Unused.
+    pub uv_coordinates: Vec<UVCoordinate>,
+    /// Text markers only.
+    pub text: String,
+    /// Mesh markers only.
+    pub mesh_resource: String,
+    /// Mesh markers only.
+    pub mesh_file: MeshFile,
+    /// Mesh markers only.
+    pub mesh_use_embedded_materials: bool,
+}
+ros_message!(Marker, "visualization_msgs", "Marker");
+
+/// Constants of `Marker.type` / `Marker.action` that we use.
+pub mod marker {
+    /// A connected line through `points`.
+    pub const LINE_STRIP: i32 = 4;
+    /// Add or modify.
+    pub const ADD: i32 = 0;
+}

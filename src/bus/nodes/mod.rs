@@ -26,6 +26,8 @@ pub mod rod_topics {
     pub const SETPOINT: &str = "rod/setpoint";
     /// `continuum_msgs/RodControllerState`.
     pub const CONTROLLER_STATE: &str = "rod/controller_state";
+    /// `visualization_msgs/Marker`: the rod shape (LINE_STRIP), ~30 Hz.
+    pub const SHAPE_MARKER: &str = "rod/shape_marker";
 }
 
 /// Topics of the shoulder system (relative: `-r __ns:=/x` moves them under `/x`).

@@ -7,10 +7,12 @@
 //!   `rod/actuator_states` (JointState at the control rate): `motor` — position θm rad (encoder), velocity θ̇m
 //!   rad/s, effort τm N·m applied; `cable_tension` — effort F N (the load cell's differential tension), position and
 //!   velocity 0.
+//! - publishes the rod shape as `rod/shape_marker` (`visualization_msgs/Marker`, LINE_STRIP through the nodes, frame
+//!   `rod_base`, m) at ~30 Hz for RViz;
 //! - `simulate_disconnect` stops publishing (the controller must go to its safe state).
 
 use crate::bus::diagnostics::{self, NodeCounters};
-use crate::bus::msgs::{Header, JointState};
+use crate::bus::msgs::{marker, ColorRGBA, Header, JointState, Marker, Point, Vector3};
 use crate::bus::node::RosNode;
 use crate::bus::nodes::{
     rod_topics as topics, spawn_joint_input, ROD_COMMAND_JOINTS, ROD_STATE_JOINTS,
@@ -71,6 +73,8 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
     let counters = Arc::new(NodeCounters::default());
     let cmd_slot = Arc::new(Latest::<JointArrays<1>>::new());
     let state_pub = node.publisher::<JointState>(topics::ACTUATOR_STATES)?;
+    let marker_pub = node.publisher::<Marker>(topics::SHAPE_MARKER)?;
+    let marker_every = (rate_hz / 30.0).round().max(1.0) as u64;
     spawn_joint_input(
         &mut node,
         topics::ACTUATOR_COMMANDS,
@@ -126,6 +130,37 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
                     return;
                 }
                 let tip = sim.tip();
+                if tick.index % marker_every == 0 {
+                    // the rod shape for RViz at ~30 Hz: the clamped base, then x, y of every nodal triple
+                    let q = sim.positions();
+                    let mut points = Vec::with_capacity(q.len() / 3 + 1);
+                    points.push(Point::default());
+                    points.extend(q.chunks_exact(3).map(|n| Point {
+                        x: n[0],
+                        y: n[1],
+                        z: 0.0,
+                    }));
+                    let m = Marker {
+                        header: Header::now("rod_base"),
+                        ns: "rod".into(),
+                        kind: marker::LINE_STRIP,
+                        action: marker::ADD,
+                        scale: Vector3 {
+                            x: 0.004,
+                            y: 0.0,
+                            z: 0.0,
+                        },
+                        color: ColorRGBA {
+                            r: 0.2,
+                            g: 0.5,
+                            b: 0.9,
+                            a: 1.0,
+                        },
+                        points,
+                        ..Marker::default()
+                    };
+                    counters.record_publish(marker_pub.publish(m).is_ok());
+                }
                 let msg = JointState {
                     header: Header::now("rod_base"),
                     name: names.clone(),
