@@ -51,14 +51,19 @@ fn reference_update(
     f.map(|x| x.clamp(cfg.force_min, cfg.force_max))
 }
 
-fn bench(c: &mut Criterion) {
-    let cfg = ShoulderControllerConfig::default();
-    let model = ShoulderModel::default();
+/// The benchmarked input: the default trajectory at t = 2.3 s, a measurement slightly off it (a typical
+/// tracking error, noise-free), as two consecutive 1 ms samples alternated so FK is warm-started one period back
+/// as in the loop.
+fn scenario(
+    cfg: &ShoulderControllerConfig,
+    model: &ShoulderModel,
+) -> (
+    continuum_control::control::shoulder::ShoulderSetpoint,
+    [ShoulderMeasurement; 2],
+) {
     let sp = cfg.trajectory.setpoint(2.3);
-    // Measurement slightly off the setpoint (a typical tracking error), noise-free.
-    // Two consecutive 1 ms samples, alternated, so FK is warm-started one period back as in the loop.
     let meas_at = |th: Vec3| {
-        let (l, j) = lengths_and_jacobian(&model, &th);
+        let (l, j) = lengths_and_jacobian(model, &th);
         ShoulderMeasurement {
             lengths: l,
             rates: j * sp.rates,
@@ -66,7 +71,13 @@ fn bench(c: &mut Criterion) {
         }
     };
     let th = sp.angles + Vec3::new(1e-3, -2e-3, 1.5e-3);
-    let meas = [meas_at(th), meas_at(th + sp.rates * 1e-3)];
+    (sp, [meas_at(th), meas_at(th + sp.rates * 1e-3)])
+}
+
+fn bench(c: &mut Criterion) {
+    let cfg = ShoulderControllerConfig::default();
+    let model = ShoulderModel::default();
+    let (sp, meas) = scenario(&cfg, &model);
     for (name, mode) in [
         ("shoulder_update_ct", ShoulderMode::ComputedTorque),
         ("shoulder_update_pd", ShoulderMode::Pd),
@@ -88,17 +99,7 @@ fn bench(c: &mut Criterion) {
 fn bench_reference(c: &mut Criterion) {
     let cfg = ShoulderControllerConfig::default();
     let model = ShoulderModel::default();
-    let sp = cfg.trajectory.setpoint(2.3);
-    let meas_at = |th: Vec3| {
-        let (l, j) = lengths_and_jacobian(&model, &th);
-        ShoulderMeasurement {
-            lengths: l,
-            rates: j * sp.rates,
-            forces: Default::default(),
-        }
-    };
-    let th = sp.angles + Vec3::new(1e-3, -2e-3, 1.5e-3);
-    let meas = [meas_at(th), meas_at(th + sp.rates * 1e-3)];
+    let (sp, meas) = scenario(&cfg, &model);
     // same answer as ours first
     let mut ctl = ShoulderController::new(cfg).unwrap();
     let mut out = ShoulderOutput::default();

@@ -222,3 +222,35 @@ fn shoulder_controller_update_does_not_allocate() {
         let _ = Vec3::zeros();
     }
 }
+
+/// The boundary damper's `update()` (Eq 12 with the tension low-pass) allocates nothing either.
+#[test]
+fn damper_update_does_not_allocate() {
+    use continuum_control::control::damper::{
+        DamperConfig, DamperController, DamperInput, DamperOutput,
+    };
+    let mut ctl = DamperController::new(DamperConfig {
+        tension_filter_hz: 5.0,
+        ..DamperConfig::default()
+    })
+    .unwrap();
+    let mut out = DamperOutput::default();
+    let inputs: Vec<DamperInput> = (0..200)
+        .map(|k| DamperInput {
+            motor_angle: 0.01 * k as f64,
+            motor_rate: 0.1,
+            tension: 3.0 + (k as f64).sin(),
+            theta_d: 0.4,
+        })
+        .collect();
+    ctl.update(&inputs[0], &mut out).unwrap(); // warm-up
+    let ok = assert_no_alloc(|| {
+        inputs
+            .iter()
+            .filter(|i| ctl.update(i, &mut out).is_ok())
+            .count()
+    })
+    .unwrap();
+    assert_eq!(ok, inputs.len());
+    assert!(out.motor_torque.is_finite());
+}

@@ -70,7 +70,18 @@ fn rod_settles_at_the_eq26_steady_state_and_goes_safe_without_state() {
         last.len()
     );
     let mean = last.iter().sum::<f64>() / last.len() as f64;
-    let rel = (mean - predicted).abs() / theta_d.abs();
+    // Eq 26 written out from the paper's testbed numbers (papers README) and config/rod.yaml, not from our code:
+    // Kp = a·kp/(kc + b/r) (Eq 14), θ(L) = θd·(Kp L/EI)/(1 + Kp L/EI)
+    let (l, e, i, a) = (0.64, 2e11, 6.05e-13, 0.0127);
+    let (b, r, kp, kc) = (0.01, 20.0, 0.15, 0.001); // documented drive (model::rod::DriveParams) and gains
+    let kp_tip = a * kp / (kc + b / r);
+    let x = kp_tip * l / (e * i);
+    let eq26 = theta_d * x / (1.0 + x);
+    assert!(
+        (predicted - eq26).abs() < 1e-12,
+        "node's Eq 26 {predicted} vs the paper's formula {eq26}"
+    );
+    let rel = (mean - eq26).abs() / theta_d.abs();
     println!(
         "rod over DDS: θd {:.4} rad, tip {:.5} rad (mean of last 0.5 s), Eq 26 {:.5} rad, |error|/θd = {:.2e}; \
          samples not active: {trips}",
@@ -81,7 +92,7 @@ fn rod_settles_at_the_eq26_steady_state_and_goes_safe_without_state() {
         "first step of the staircase: {theta_d}"
     );
     // the rod still rings a little after 5 s at 1 kHz sampling; Eq 26 itself is checked to 2e-7 in-process
-    assert!(rel < 0.03, "tip angle {mean} vs Eq 26 {predicted}");
+    assert!(rel < 0.03, "tip angle {mean} vs Eq 26 {eq26}");
     // the rod shape for RViz: a line strip through the base and the 50 nodes, ~30 Hz, ending at the tip angle's
     // chord direction (the tip lies in the upper half-plane for a positive tip angle)
     let mut stamps = vec![];

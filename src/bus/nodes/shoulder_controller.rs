@@ -304,8 +304,11 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             }
         };
         was_active = matches!(mode, shoulder_mode::COMPUTED_TORQUE | shoulder_mode::PD);
-        // the last check before the write: non-finite → safe command; saturate to the limits
-        controller.safe_command(&mut safe);
+        // the last check before the write: non-finite → safe command; saturate to the limits. The safe command
+        // (a Jacobian, its normal inverse and gravity) is only computed when it is needed, not every cycle.
+        if out.forces.iter().any(|f| !f.is_finite()) {
+            controller.safe_command(&mut safe);
+        }
         guard.finalize(
             &mut out.forces,
             &safe.forces,
