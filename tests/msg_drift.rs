@@ -262,6 +262,7 @@ fn standard(name: &str) -> Option<&'static str> {
         "visualization_msgs/MeshFile" => "string filename\nuint8[] data\n",
         "sensor_msgs/CompressedImage" => "std_msgs/Header header\nstring format\nuint8[] data\n",
         "geometry_msgs/Pose" => "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n",
+        "geometry_msgs/PointStamped" => "std_msgs/Header header\ngeometry_msgs/Point point\n",
         "geometry_msgs/Point" => "float64 x\nfloat64 y\nfloat64 z\n",
         "geometry_msgs/Quaternion" => "float64 x\nfloat64 y\nfloat64 z\nfloat64 w\n",
         "geometry_msgs/Vector3" => "float64 x\nfloat64 y\nfloat64 z\n",
@@ -497,6 +498,7 @@ fn every_msg_file_is_mirrored() {
         "ShoulderSetpoint",
         "ShoulderControllerState",
         "RodControllerState",
+        "BackboneSetpoint",
     ];
     let dir = format!("{}/msg/msg", env!("CARGO_MANIFEST_DIR"));
     for e in std::fs::read_dir(dir).unwrap() {
@@ -536,4 +538,49 @@ fn recorder_sees_order_sizes_and_types() {
     assert_ne!(a, rec(&B { y: 0, x: [0.0; 3] }));
     assert_ne!(a, rec(&C { x: [0.0; 4], y: 0 }));
     assert_ne!(a, rec(&D { x: [0.0; 3], y: 0 }));
+}
+
+#[test]
+fn backbone_setpoint_and_point_stamped_match() {
+    use continuum_control::model::backbone::trajectory::{param_code, source_code};
+    check(
+        &BackboneSetpoint {
+            header: header(),
+            coefficients: vec![1.0],
+            rates: vec![1.0],
+            accelerations: vec![1.0],
+            frame_x: vec![1.0],
+            frame_y: vec![1.0],
+            frame_theta: vec![1.0],
+            leg_lengths: vec![1.0],
+            tunnel_segment_lengths: vec![1.0],
+            tunnel_segment_curvatures: vec![1.0],
+            ..Default::default()
+        },
+        "continuum_msgs/BackboneSetpoint",
+    );
+    check(
+        &PointStamped {
+            header: header(),
+            ..Default::default()
+        },
+        "geometry_msgs/PointStamped",
+    );
+    let text = msg_text("continuum_msgs/BackboneSetpoint");
+    for (n, v) in [
+        ("PARAM_ARC", param_code::ARC),
+        ("PARAM_BESSEL", param_code::BESSEL),
+        ("PARAM_TUNNEL", param_code::TUNNEL),
+        ("SOURCE_STATIC", source_code::STATIC),
+        ("SOURCE_TIP_PATH", source_code::TIP_PATH),
+        ("SOURCE_TUNNEL", source_code::TUNNEL),
+        ("SOURCE_GOAL", source_code::GOAL),
+        ("STATUS_OK", backbone_status::OK),
+        ("STATUS_HOLDING", backbone_status::HOLDING),
+    ] {
+        assert!(
+            text.contains(&format!("uint8 {n}={v}\n")),
+            "{n} = {v} not in BackboneSetpoint.msg"
+        );
+    }
 }

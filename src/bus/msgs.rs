@@ -260,6 +260,83 @@ pub mod rod_mode {
     pub const SAFE: u8 = 3;
 }
 
+/// `continuum_msgs/msg/BackboneSetpoint` (msg/msg/BackboneSetpoint.msg): the planar backbone setpoint of
+/// `backbone_setpoints` — parametrization, coefficients with exact rates and accelerations, module frames, legs.
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct BackboneSetpoint {
+    /// Stamp.
+    pub header: Header,
+    /// One of [`crate::model::backbone::trajectory::param_code`].
+    pub parametrization: u8,
+    /// `arc`, `bessel`, `tunnel`.
+    pub parametrization_name: String,
+    /// a.
+    pub coefficients: Vec<f64>,
+    /// ȧ, 1/s.
+    pub rates: Vec<f64>,
+    /// ä, 1/s².
+    pub accelerations: Vec<f64>,
+    /// One of [`crate::model::backbone::trajectory::source_code`].
+    pub source: u8,
+    /// Source as text.
+    pub source_name: String,
+    /// Time since the source started, s.
+    pub trajectory_time: f64,
+    /// [`backbone_status`].
+    pub status: u8,
+    /// Why the setpoint is held (empty when OK).
+    pub status_message: String,
+    /// Control periods spent holding since start.
+    pub holding_count: u64,
+    /// Tip goals accepted since start.
+    pub goals_accepted: u64,
+    /// Tip goals rejected since start.
+    pub goals_rejected: u64,
+    /// x(1), m.
+    pub tip: [f64; 2],
+    /// ẋ(1), m/s.
+    pub tip_velocity: [f64; 2],
+    /// ẍ(1), m/s².
+    pub tip_acceleration: [f64; 2],
+    /// n.
+    pub module_count: u32,
+    /// Face width w, m.
+    pub module_width: f64,
+    /// x of the n + 1 boundary frames, m.
+    pub frame_x: Vec<f64>,
+    /// y of the n + 1 boundary frames, m.
+    pub frame_y: Vec<f64>,
+    /// θ of the n + 1 boundary frames, rad.
+    pub frame_theta: Vec<f64>,
+    /// 3n leg lengths, m.
+    pub leg_lengths: Vec<f64>,
+    /// Tunnel entrance distance h (tunnel only), m.
+    pub tunnel_h: f64,
+    /// Tunnel centre-line piece lengths, m.
+    pub tunnel_segment_lengths: Vec<f64>,
+    /// Tunnel centre-line piece curvatures, 1/m.
+    pub tunnel_segment_curvatures: Vec<f64>,
+}
+ros_message!(BackboneSetpoint, "continuum_msgs", "BackboneSetpoint");
+
+/// Constants of `BackboneSetpoint.status`.
+pub mod backbone_status {
+    /// The source's setpoint.
+    pub const OK: u8 = 0;
+    /// Holding the last feasible setpoint.
+    pub const HOLDING: u8 = 1;
+}
+
+/// `geometry_msgs/msg/PointStamped`.
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct PointStamped {
+    /// Stamp and frame.
+    pub header: Header,
+    /// The point, m.
+    pub point: Point,
+}
+ros_message!(PointStamped, "geometry_msgs", "PointStamped");
+
 /// `geometry_msgs/msg/Point`.
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, Default, PartialEq)]
 pub struct Point {

@@ -158,14 +158,29 @@ def _bin_path() -> Path:
 _NAME_STATS = {"starts": 0, "names_missing": 0, "discovery_restarts": 0}
 
 
-def _wait_ready(node, sut, log):
-    """Wait until the endpoints the tests use are discovered: both nodes' parameter services and their topics.
-    Node *names* (`ros_discovery_info`) are not waited for here, only recorded by the caller."""
-    from harness import CONTROLLER_NODE, DISCOVERY_TIMEOUT, HARDWARE_NODE, node_names, topic_types
+# What each system starts: its node names, the topics the tests use, and the executables it needs.
+SYSTEMS = {
+    "shoulder": (
+        ("shoulder_hardware", "shoulder_controller"),
+        ("/shoulder/actuator_states", "/shoulder/actuator_commands", "/shoulder/controller_state"),
+        ("fake_hardware", "shoulder_controller"),
+    ),
+    "snake": (
+        ("backbone_setpoints",),
+        ("/snake/backbone_setpoint", "/snake/backbone_marker"),
+        ("backbone_setpoints",),
+    ),
+}
 
-    want_services = {f"/{n}/{srv}" for n in (HARDWARE_NODE, CONTROLLER_NODE)
+
+def _wait_ready(node, sut, log, nodes, topics):
+    """Wait until the endpoints the tests use are discovered: the nodes' parameter services and their topics.
+    Node *names* (`ros_discovery_info`) are not waited for here, only recorded by the caller."""
+    from harness import DISCOVERY_TIMEOUT, node_names, topic_types
+
+    want_services = {f"/{n}/{srv}" for n in nodes
                      for srv in ("list_parameters", "get_parameters", "set_parameters")}
-    want_topics = {"/shoulder/actuator_states", "/shoulder/actuator_commands", "/shoulder/controller_state"}
+    want_topics = set(topics)
     deadline = time.monotonic() + DISCOVERY_TIMEOUT
     while True:
         if not sut.alive():
@@ -190,12 +205,14 @@ def _wait_ready(node, sut, log):
         time.sleep(0.05)
 
 
-def launch_system(node, tmp_path, system: str = "shoulder", extra_args=()):
-    """Start `continuum launch <system>`; wait until its endpoints are discovered. Returns SystemUnderTest."""
-    from harness import CONTROLLER_NODE, DISCOVERY_TIMEOUT, HARDWARE_NODE, SystemUnderTest, node_names, topic_types
+def launch_system(node, tmp_path, system: str = "shoulder", extra_args=(), command=None):
+    """Start `continuum launch <system>` (or `command`, a list starting with one of our executables' names, with
+    the system's node names and topics); wait until its endpoints are discovered. Returns SystemUnderTest."""
+    from harness import SystemUnderTest, node_names
 
+    nodes, topics, exes = SYSTEMS[system]
     binary = _bin_path()
-    missing = [str(p) for p in (binary, binary.with_name("fake_hardware"), binary.with_name("shoulder_controller")) if not p.is_file()]
+    missing = [str(p) for p in (binary, *(binary.with_name(e) for e in exes)) if not p.is_file()]
     if missing:
         pytest.fail(
             "the system under test is not built: missing " + ", ".join(missing) + "\n"
@@ -208,15 +225,17 @@ def launch_system(node, tmp_path, system: str = "shoulder", extra_args=()):
     # (`system_restarts_for_discovery`); a second failure fails the test.
     for attempt in (1, 2):
         log = tmp_path / f"continuum-launch-{system}-{attempt}.log"
-        sut = SystemUnderTest([str(binary), "launch", system, *extra_args], log)
-        ready, why = _wait_ready(node, sut, log)
+        args = [str(binary), "launch", system, *extra_args] if command is None else [
+            str(binary.with_name(command[0])), *command[1:]]
+        sut = SystemUnderTest(args, log)
+        ready, why = _wait_ready(node, sut, log, nodes, topics)
         if ready:
             break
         sut.stop()
         if attempt == 2:
             pytest.fail(why, pytrace=False)
         _NAME_STATS["discovery_restarts"] += 1
-    want_names = {"/" + HARDWARE_NODE, "/" + CONTROLLER_NODE}
+    want_names = {"/" + n for n in nodes}
     deadline = time.monotonic() + 5.0
     # node names: a few more seconds, but only record the outcome
     while not want_names <= node_names(node) and time.monotonic() < deadline:

@@ -1,6 +1,7 @@
 //! The nodes: wiring of a controller or plant to its topics, parameters and the loop runner.
 //! Each `src/bin/*.rs` main calls one `run(argv)` here.
 
+pub mod backbone_setpoints;
 pub mod boundary_damper;
 pub mod fake_hardware;
 pub mod rod_hardware;
@@ -28,6 +29,16 @@ pub mod rod_topics {
     pub const CONTROLLER_STATE: &str = "rod/controller_state";
     /// `visualization_msgs/Marker`: the rod shape (LINE_STRIP), ~30 Hz.
     pub const SHAPE_MARKER: &str = "rod/shape_marker";
+}
+
+/// Topics of the snake (truss / continuum backbone) system, relative like the others.
+pub mod snake_topics {
+    /// `continuum_msgs/BackboneSetpoint`, backbone_setpoints → torques: the setpoint every control period.
+    pub const BACKBONE_SETPOINT: &str = "snake/backbone_setpoint";
+    /// `visualization_msgs/Marker`: the setpoint curve (LINE_STRIP), ~30 Hz.
+    pub const BACKBONE_MARKER: &str = "snake/backbone_marker";
+    /// `geometry_msgs/PointStamped`: an external tip goal (x, y m; z ignored).
+    pub const TIP_GOAL: &str = "snake/tip_goal";
 }
 
 /// Topics of the shoulder system (relative: `-r __ns:=/x` moves them under `/x`).

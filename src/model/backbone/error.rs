@@ -78,6 +78,15 @@ pub enum BackboneError {
         /// Allowed range, in words.
         allowed: &'static str,
     },
+    /// A tunnel-manoeuvre coefficient is infeasible for its tunnel ([`super::slither::Slither`]).
+    #[error(transparent)]
+    Tunnel(#[from] super::tunnel::TunnelError),
+    /// The tip Jacobian is singular: tip rates cannot be mapped to coefficient rates here.
+    #[error("tip Jacobian is singular (|det| = {det:e}): the tip cannot move in every direction at this shape")]
+    SingularJacobian {
+        /// |det J| (m² per unit coefficient²).
+        det: f64,
+    },
     /// Module frame buffer too short.
     #[error("module buffer length {len}: need n + 1 >= 2 entries for n modules")]
     Buffer {

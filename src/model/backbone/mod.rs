@@ -23,7 +23,9 @@ pub mod ik;
 pub mod jet;
 pub mod modal;
 pub mod quadrature;
+pub mod slither;
 pub mod spatial;
+pub mod trajectory;
 pub mod tunnel;
 
 pub use error::BackboneError;

@@ -1,0 +1,38 @@
+# Snake system (planar truss / continuum backbone; papers 000, 001, 002): parameters of the setpoint node.
+# ROS 2 parameter YAML (`--params-file`). SI units, radians; backbone of unit length (1 m).
+
+/**:
+  ros__parameters:
+    rate_hz: 1000.0
+
+backbone_setpoints:
+  ros__parameters:
+    # arc (paper 000 Eq 20-21) | bessel (paper 002 §2.1) | tunnel (paper 001 §3-4, coefficient s1)
+    parametrization: arc
+    # static | line | circle | waypoints (tip paths: arc, bessel) | tunnel (parametrization tunnel)
+    source: circle
+    modules: 10
+    module_width: 0.1
+    static_coeffs: [1.0, 1.0]
+    line_from: [0.8, 0.3]
+    line_to: [0.6, -0.3]
+    line_duration: 3.0
+    circle_centre: [0.7, 0.0]
+    circle_radius: 0.15
+    circle_period: 2.0
+    circle_phase: 0.0
+    circle_ramp: 1.0
+    waypoints_x: [0.8, 0.6, 0.6, 0.8]
+    waypoints_y: [0.0, 0.3, -0.3, 0.0]
+    waypoints_times: [0.0, 1.5, 3.5, 5.0]
+    waypoints_repeat: true
+    # the paper's tunnel: entrance at h = 0.4, three semicircles of length L = 0.2 (radius L/π)
+    tunnel_h: 0.4
+    tunnel_segment_lengths: [0.2, 0.2, 0.2]
+    tunnel_segment_curvatures: [-15.707963267948966, 15.707963267948966, -15.707963267948966]
+    tunnel_times: [0.0, 6.0, 8.0, 14.0]
+    tunnel_s1: [1.0, 0.44, 0.44, 1.0]
+    goal_speed: 0.2
+    goal_min_time: 0.5
+    marker_rate_hz: 30.0
+    marker_samples: 101

@@ -1,0 +1,8 @@
+//! Node `backbone_setpoints`: see [`continuum_control::bus::nodes::backbone_setpoints`].
+fn main() {
+    let argv: Vec<String> = std::env::args().skip(1).collect();
+    if let Err(e) = continuum_control::bus::nodes::backbone_setpoints::run(argv) {
+        eprintln!("backbone_setpoints: {e:#}");
+        std::process::exit(1);
+    }
+}
