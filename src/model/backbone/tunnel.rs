@@ -30,6 +30,7 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::{PI, TAU};
 use thiserror::Error;
 
+use super::quadrature::Quadrature;
 use crate::model::special::{j0_inverse, j1};
 
 /// Errors of the tunnel model; each names the fields, their values and the allowed range.
@@ -251,6 +252,8 @@ impl Tunnel {
             s1,
             b,
             db_ds1: self.h / (s1 * s1 * j1(b)),
+            quad: Quadrature::new((PANELS_PER_PERIOD / s1).ceil() as usize, 8)
+                .expect("panels >= 32, 8 points"),
         })
     }
 
@@ -280,37 +283,20 @@ pub fn exterior_amplitude(h: f64, s1: f64) -> Result<f64, TunnelError> {
     j0_inverse(h / s1).ok_or(TunnelError::Infeasible { h, s1 })
 }
 
-/// 8-point Gauss–Legendre nodes (positive half) and weights on [−1, 1].
-const GL_X: [f64; 4] = [
-    0.183_434_642_495_649_8,
-    0.525_532_409_916_329,
-    0.796_666_477_413_626_7,
-    0.960_289_856_497_536_3,
-];
-const GL_W: [f64; 4] = [
-    0.362_683_783_378_362,
-    0.313_706_645_877_887_3,
-    0.222_381_034_453_374_5,
-    0.101_228_536_290_376_3,
-];
-/// Panels per exterior period s1.
-const PANELS: f64 = 32.0;
+/// Panels per exterior period s1 (8-point Gauss–Legendre on each, [`Quadrature`]).
+const PANELS_PER_PERIOD: f64 = 32.0;
 
-/// ∫_lo^hi f with composite 8-point Gauss–Legendre on panels of width ≤ `width`.
+/// ∫_lo^hi f with `quad` (composite Gauss–Legendre).
 #[inline]
-fn integrate<F: Fn(f64) -> Vector2<f64>>(lo: f64, hi: f64, width: f64, f: F) -> Vector2<f64> {
-    if hi <= lo {
-        return Vector2::zeros();
-    }
-    let m = ((hi - lo) / width).ceil().max(1.0);
-    let dw = (hi - lo) / m;
-    let half = 0.5 * dw;
+fn integrate<F: Fn(f64) -> Vector2<f64>>(
+    quad: &Quadrature,
+    lo: f64,
+    hi: f64,
+    f: F,
+) -> Vector2<f64> {
     let mut acc = Vector2::zeros();
-    for k in 0..m as usize {
-        let mid = lo + (k as f64 + 0.5) * dw;
-        for (x, w) in GL_X.iter().zip(GL_W.iter()) {
-            acc += *w * half * (f(mid - half * x) + f(mid + half * x));
-        }
+    if hi > lo {
+        quad.for_each(lo, hi, |s, w| acc += f(s) * w);
     }
     acc
 }
@@ -323,6 +309,7 @@ pub struct TunnelShape<'a> {
     s1: f64,
     b: f64,
     db_ds1: f64,
+    quad: Quadrature,
 }
 
 impl TunnelShape<'_> {
@@ -374,7 +361,7 @@ impl TunnelShape<'_> {
     pub fn pose(&self, s: f64) -> (Vector2<f64>, f64) {
         if s <= self.s1 {
             let (b, w) = (self.b, TAU / self.s1);
-            let x = integrate(0.0, s.max(0.0), self.s1 / PANELS, |sig| {
+            let x = integrate(&self.quad, 0.0, s.max(0.0), |sig| {
                 let (sn, cs) = (b * (w * sig).sin()).sin_cos();
                 Vector2::new(cs, sn)
             });
@@ -395,7 +382,7 @@ impl TunnelShape<'_> {
         if s <= self.s1 {
             let (b, db, s1) = (self.b, self.db_ds1, self.s1);
             let w = TAU / s1;
-            let v = integrate(0.0, s.max(0.0), s1 / PANELS, |sig| {
+            let v = integrate(&self.quad, 0.0, s.max(0.0), |sig| {
                 let (sp, cp) = (w * sig).sin_cos();
                 let dtheta = db * sp - b * (w * sig / s1) * cp; // ∂θ/∂s1
                 let (sn, cs) = (b * sp).sin_cos();
@@ -567,18 +554,6 @@ impl Tunnel {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn gauss_legendre_is_exact_to_degree_15() {
-        for deg in 0..=15 {
-            let v = integrate(0.0, 1.0, 1.0, |x| Vector2::new(x.powi(deg), 0.0));
-            assert!(
-                (v.x - 1.0 / (deg as f64 + 1.0)).abs() < 1e-15,
-                "degree {deg}: {}",
-                v.x
-            );
-        }
-    }
 
     #[test]
     fn straight_limit_of_arc_piece_is_continuous() {
