@@ -73,7 +73,9 @@ fn peak_frequency(x: &[f64], dt: f64, w_lo: f64, w_hi: f64) -> f64 {
     0.5 * (a + b)
 }
 
-fn energy_run(step: f64, duration: f64) -> (f64, f64, f64) {
+/// Free motor (τm = 0), no friction, no structural damping, released at rest from a 90° arc; returns
+/// (E0, max |E − E0|/E0 over the run).
+fn energy_run(step: f64, duration: f64) -> (f64, f64) {
     let cfg = RodSimConfig {
         drive: DriveParams {
             friction: 0.0,
@@ -88,34 +90,29 @@ fn energy_run(step: f64, duration: f64) -> (f64, f64, f64) {
     let e0 = sim.energy().total();
     let mut max_dev = 0.0f64;
     let steps = (duration / step).round() as usize;
+    let mut motor_ke = 0.0f64;
     for _ in 0..steps {
         sim.step().unwrap();
-        max_dev = max_dev.max((sim.energy().total() - e0).abs());
+        let e = sim.energy();
+        motor_ke = motor_ke.max(e.drive_kinetic);
+        max_dev = max_dev.max((e.total() - e0).abs());
     }
-    let e1 = sim.energy();
     assert!(
-        e1.drive_kinetic > 1e-3 * e0,
+        motor_ke > 1e-2 * e0,
         "the motor must take part in the motion"
     );
-    (e0, max_dev / e0, (e1.total() - e0) / e0)
+    (e0, max_dev / e0)
 }
 
 #[test]
 fn energy_is_conserved_with_free_motor_and_no_damping() {
-    // Motor free (τm = 0), no friction, no structural damping: the rod released from a large 90° arc
-    // swings with the motor inertia at its tip. Total energy = rod KE + PE + motor KE. The implicit
-    // midpoint rule has a bounded, second-order energy error (no drift): halving Δt must cut it ≈ 4×.
-    let (e0, dev1, end1) = energy_run(1e-4, 1.0);
-    let (_, dev2, end2) = energy_run(5e-5, 1.0);
-    let (_, dev3, end3) = energy_run(2.5e-5, 1.0);
-    eprintln!(
-        "energy: E0 = {e0:.6e} J; max |E−E0|/E0 over 1 s (end value): Δt = 100 µs {dev1:.3e} ({end1:+.3e}), 50 µs {dev2:.3e} ({end2:+.3e}), 25 µs {dev3:.3e} ({end3:+.3e})"
-    );
-    assert!(dev1 < 1e-2, "energy deviation {dev1}");
-    assert!(
-        dev2 < dev1 / 3.0 && dev3 < dev2 / 3.0,
-        "not second order: {dev1} {dev2} {dev3}"
-    );
+    // Total energy = rod KE + PE + motor KE. The integrator's discrete gradient makes ΔE = ∇̄U·Δq + ΔKE = 0
+    // per step exactly (Gonzalez), so over a long run at the default 100 µs step the energy must stay at its
+    // initial value to the Newton tolerance — no creep (plain implicit midpoint drifted to 5.1e-3 after 4 s).
+    let (e0, dev) = energy_run(1e-4, 4.0);
+    eprintln!("energy: E0 = {e0:.6e} J; max |E−E0|/E0 over 4 s at Δt = 100 µs: {dev:.3e}");
+    assert!(dev < 1e-9, "energy deviation {dev} over 4 s");
+    // Accuracy (as opposed to conservation) is checked by the frequency and equilibrium oracles below.
 }
 
 #[test]

@@ -289,6 +289,40 @@ pub fn element_energy(
     energy
 }
 
+/// `U(q + dq) − U(q)` of one element (see [`element_energy`]), computed from the strain *differences* so that
+/// it carries no cancellation error when `dq` is small (the discrete gradient of [`crate::sim::rod`] divides
+/// this by |dq|²). Same DOF order and stiffness tuple as [`element_energy`].
+#[inline]
+pub fn element_energy_difference(
+    q: &[f64; 6],
+    dq: &[f64; 6],
+    h: f64,
+    stiff: (f64, f64, f64),
+) -> f64 {
+    let (ea, ga, ei) = stiff;
+    let dx = (q[3] - q[0]) / h;
+    let dy = (q[4] - q[1]) / h;
+    let ddx = (dq[3] - dq[0]) / h;
+    let ddy = (dq[4] - dq[1]) / h;
+    let phi = 0.5 * (q[2] + q[5]);
+    let dphi = 0.5 * (dq[2] + dq[5]);
+    let (s, c) = phi.sin_cos();
+    let (sm, cm) = (phi + 0.5 * dphi).sin_cos();
+    let sh = (0.5 * dphi).sin();
+    // cos(φ+Δφ) − cos φ and sin(φ+Δφ) − sin φ without cancellation
+    let dc = -2.0 * sm * sh;
+    let ds = 2.0 * cm * sh;
+    let (c1, s1) = (c + dc, s + ds);
+    let g1 = dx * c + dy * s - 1.0;
+    let g2 = -dx * s + dy * c;
+    let dg1 = ddx * c1 + dx * dc + ddy * s1 + dy * ds;
+    let dg2 = -ddx * s1 - dx * ds + ddy * c1 + dy * dc;
+    let kappa = (q[5] - q[2]) / h;
+    let dkappa = (dq[5] - dq[2]) / h;
+    0.5 * h * (ea * dg1 * (2.0 * g1 + dg1) + ga * dg2 * (2.0 * g2 + dg2))
+        + 0.5 * ei * h * dkappa * (2.0 * kappa + dkappa)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -311,6 +345,38 @@ mod tests {
         };
         let e = p.validate().unwrap_err().to_string();
         assert!(e.contains("rod.poisson_ratio") && e.contains("0.7"), "{e}");
+    }
+
+    #[test]
+    fn energy_difference_equals_the_difference_of_energies() {
+        // Two independent computations of U(q + dq) − U(q): from the strain differences, and by subtracting two
+        // element_energy values (large dq, where the subtraction loses nothing noticeable).
+        let stiff = (2.1e6, 8.1e5, 0.121);
+        let h = 0.0128;
+        let q = [0.1, 0.02, 0.3, 0.1 + 0.0125, 0.02 + 0.004, 0.45];
+        let dq = [1e-3, -2e-3, 0.05, 3e-3, 1e-3, -0.02];
+        let mut g = [0.0; 6];
+        let mut q1 = q;
+        for (a, d) in q1.iter_mut().zip(&dq) {
+            *a += d;
+        }
+        let direct = element_energy(&q1, h, stiff, &mut g, None)
+            - element_energy(&q, h, stiff, &mut g, None);
+        let diff = element_energy_difference(&q, &dq, h, stiff);
+        assert!(
+            (diff - direct).abs() <= 1e-12 * direct.abs().max(1.0),
+            "{diff} vs {direct}"
+        );
+        // and for a tiny dq it matches the gradient (first order), which the subtraction cannot resolve
+        let eps = 1e-9;
+        let dq_small = dq.map(|d| d * eps);
+        element_energy(&q, h, stiff, &mut g, None);
+        let lin: f64 = g.iter().zip(&dq_small).map(|(a, d)| a * d).sum();
+        let d_small = element_energy_difference(&q, &dq_small, h, stiff);
+        assert!(
+            (d_small - lin).abs() <= 1e-6 * lin.abs(),
+            "{d_small} vs {lin}"
+        );
     }
 
     #[test]

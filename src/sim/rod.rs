@@ -16,10 +16,20 @@
 //! [`RodSim::new`]; a step does not allocate (except on the rare sub-stepping retry of [`RodSim::step`],
 //! which saves the state). The step is accuracy-limited, not stability-limited: the
 //! default 0.1 ms resolves the bending modes that matter to control (ω1 ≈ 10.7 rad/s) while the kHz axial
-//! modes are carried with phase error but no growth. Measured energy error (free motor, no damping, released
-//! from a 90° arc, N = 50): max |ΔE|/E over 1 s is 7.2e-4 at 100 µs, 1.5e-4 at 50 µs, 3.5e-5 at 25 µs
-//! (second order); at 100 µs it creeps to 3e-3 after 2 s and 5e-3 after 4 s, so it is not a clean bound in
-//! this stiff regime — use a smaller step for long conservative runs.
+//! modes are carried with phase error but no growth.
+//!
+//! **Energy-exact elastic force (discrete gradient).** The plain midpoint gradient `∇U(q̄)` conserves only
+//! quadratic energies; with the rod's nonlinear strains and its ~10⁵–10⁷ rad/s stiff modes (hΔt ≫ 1 for
+//! them, where backward error analysis gives no bound) the free rod's energy crept: max |ΔE|/E 7.2e-4 after
+//! 1 s, 3.0e-3 after 2 s, 5.1e-3 after 4 s at 100 µs, identical with Newton tolerance 1e-11 and 1e-14 — the
+//! scheme, not the solver. The elastic force is therefore Gonzalez's discrete gradient per element,
+//! `∇̄U = ∇U(q̄) + [(U(q⁺) − U(q) − ∇U(q̄)·Δq)/|Δq|²] Δq`, with the energy difference taken from strain
+//! differences ([`element_energy_difference`], no cancellation). Then `∇̄U·Δq = U(q⁺) − U(q)` exactly and each
+//! step obeys the discrete power balance `ΔE = −Δt v̄ᵀC v̄ + f·Δq` to the Newton tolerance: measured max
+//! |ΔE|/E over 4 s at 100 µs 5.6e-13 (was 5.1e-3), and the Eq 17 balance per step 6e-15·V0 (was ≤ 1e-6).
+//! Accuracy is unchanged (the frequency and arc oracles give the same figures). Cost: Newton needs ≈ 5.8 instead of 4.0
+//! iterations per step (the matrix keeps ½K(q̄)), and the correction leaves a rounding floor of a few 1e-12
+//! in the Newton correction, so an iteration that stalls within 10× the tolerance is accepted.
 //!
 //! # Boundary at the tip
 //! - [`TipDrive::Motor`] (default): the motor of Eq 9-11 rigidly coupled through the cable, commanded by
@@ -37,11 +47,16 @@
 use crate::control::damper::{
     DamperConfig, DamperController, DamperGains, DamperInput, DamperOutput, EffectiveGains,
 };
-use crate::model::rod::{element_energy, DriveParams, RodError, RodParams};
+use crate::model::rod::{
+    element_energy, element_energy_difference, DriveParams, RodError, RodParams,
+};
 use crate::model::shoulder::check_range;
 
 /// Half-bandwidth of the iteration matrix (two nodes × 3 DOFs − 1).
 const BAND: usize = 5;
+/// Below this squared element increment [m², rad²] the discrete gradient is the midpoint gradient (the
+/// correction's quotient would be rounding noise).
+const DG_MIN_NORM2: f64 = 1e-30;
 
 /// What acts on the tip angle θ(L).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -404,8 +419,10 @@ impl RodSim {
         }
         let mut iters = 0;
         let mut corr = f64::INFINITY;
+        let mut accept = self.cfg.newton_tol;
         while iters < self.cfg.newton_max_iter {
             iters += 1;
+            let prev = corr;
             for i in 0..n {
                 self.qm[i] = self.q[i] + 0.5 * self.dq[i];
             }
@@ -432,6 +449,20 @@ impl RodSim {
             for el in 0..self.cfg.elements {
                 let qe = self.element_dofs(&self.qm, el);
                 element_energy(&qe, self.h, self.stiff, &mut g, Some(&mut hm));
+                // Discrete gradient (Gonzalez 1996): ∇̄U = ∇U(q̄) + [(U(q⁺) − U(q) − ∇U(q̄)·Δq)/|Δq|²] Δq, so
+                // that ∇̄U·Δq = U(q⁺) − U(q) exactly. The correction is O(|Δq|²); the Newton matrix keeps
+                // ½K(q̄) (the correction's derivative is left out: linear, fast convergence).
+                let dqe = self.element_dofs(&self.dq, el);
+                let norm2: f64 = dqe.iter().map(|d| d * d).sum();
+                if norm2 > DG_MIN_NORM2 {
+                    let q0 = self.element_dofs(&self.q, el);
+                    let du = element_energy_difference(&q0, &dqe, self.h, self.stiff);
+                    let lin: f64 = g.iter().zip(&dqe).map(|(a, d)| a * d).sum();
+                    let c = (du - lin) / norm2;
+                    for (a, d) in g.iter_mut().zip(&dqe) {
+                        *a += c * d;
+                    }
+                }
                 // global DOF of local DOF a (0..6) is 3·el + a − 3; node 0 (el = 0, a < 3) is clamped
                 let l0 = if el == 0 { 3 } else { 0 };
                 for a in l0..6 {
@@ -459,9 +490,15 @@ impl RodSim {
             if corr <= self.cfg.newton_tol {
                 break;
             }
+            // Rounding floor: the iteration stopped contracting within 10× the tolerance (the discrete
+            // gradient's quotient leaves a noise floor of a few 1e-12 at the paper's stiffness).
+            if corr <= 10.0 * self.cfg.newton_tol && corr > 0.5 * prev {
+                accept = 10.0 * self.cfg.newton_tol;
+                break;
+            }
         }
         self.newton_iters = iters;
-        if corr.is_nan() || corr > self.cfg.newton_tol {
+        if corr.is_nan() || corr > accept {
             return Err(RodError::NotConverged {
                 iterations: iters,
                 correction: corr,

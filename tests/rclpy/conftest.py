@@ -158,14 +158,25 @@ def _bin_path() -> Path:
 _NAME_STATS = {"starts": 0, "names_missing": 0, "discovery_restarts": 0}
 
 
-def _wait_ready(node, sut, log):
+def _system_endpoints(system: str):
+    """(hardware node, controller node, topics waited for) of a system started by `continuum launch <system>`."""
+    from harness import CONTROLLER_NODE, HARDWARE_NODE, ROD_CONTROLLER_NODE, ROD_HARDWARE_NODE
+
+    if system == "rod":
+        return ROD_HARDWARE_NODE, ROD_CONTROLLER_NODE, {"/rod/actuator_states", "/rod/actuator_commands",
+                                                        "/rod/controller_state", "/rod/shape_marker"}
+    return HARDWARE_NODE, CONTROLLER_NODE, {"/shoulder/actuator_states", "/shoulder/actuator_commands",
+                                            "/shoulder/controller_state"}
+
+
+def _wait_ready(node, sut, log, system: str = "shoulder"):
     """Wait until the endpoints the tests use are discovered: both nodes' parameter services and their topics.
     Node *names* (`ros_discovery_info`) are not waited for here, only recorded by the caller."""
-    from harness import CONTROLLER_NODE, DISCOVERY_TIMEOUT, HARDWARE_NODE, node_names, topic_types
+    from harness import DISCOVERY_TIMEOUT, node_names, topic_types
 
-    want_services = {f"/{n}/{srv}" for n in (HARDWARE_NODE, CONTROLLER_NODE)
+    hw, ctl, want_topics = _system_endpoints(system)
+    want_services = {f"/{n}/{srv}" for n in (hw, ctl)
                      for srv in ("list_parameters", "get_parameters", "set_parameters")}
-    want_topics = {"/shoulder/actuator_states", "/shoulder/actuator_commands", "/shoulder/controller_state"}
     deadline = time.monotonic() + DISCOVERY_TIMEOUT
     while True:
         if not sut.alive():
@@ -192,10 +203,11 @@ def _wait_ready(node, sut, log):
 
 def launch_system(node, tmp_path, system: str = "shoulder", extra_args=()):
     """Start `continuum launch <system>`; wait until its endpoints are discovered. Returns SystemUnderTest."""
-    from harness import CONTROLLER_NODE, DISCOVERY_TIMEOUT, HARDWARE_NODE, SystemUnderTest, node_names, topic_types
+    from harness import SystemUnderTest, node_names
 
     binary = _bin_path()
-    missing = [str(p) for p in (binary, binary.with_name("fake_hardware"), binary.with_name("shoulder_controller")) if not p.is_file()]
+    controller_exe = "boundary_damper" if system == "rod" else "shoulder_controller"
+    missing = [str(p) for p in (binary, binary.with_name("fake_hardware"), binary.with_name(controller_exe)) if not p.is_file()]
     if missing:
         pytest.fail(
             "the system under test is not built: missing " + ", ".join(missing) + "\n"
@@ -209,14 +221,15 @@ def launch_system(node, tmp_path, system: str = "shoulder", extra_args=()):
     for attempt in (1, 2):
         log = tmp_path / f"continuum-launch-{system}-{attempt}.log"
         sut = SystemUnderTest([str(binary), "launch", system, *extra_args], log)
-        ready, why = _wait_ready(node, sut, log)
+        ready, why = _wait_ready(node, sut, log, system)
         if ready:
             break
         sut.stop()
         if attempt == 2:
             pytest.fail(why, pytrace=False)
         _NAME_STATS["discovery_restarts"] += 1
-    want_names = {"/" + HARDWARE_NODE, "/" + CONTROLLER_NODE}
+    hw, ctl, _ = _system_endpoints(system)
+    want_names = {"/" + hw, "/" + ctl}
     deadline = time.monotonic() + 5.0
     # node names: a few more seconds, but only record the outcome
     while not want_names <= node_names(node) and time.monotonic() < deadline:
@@ -241,6 +254,31 @@ def shoulder(node, tmp_path):
             f"--- last lines of {sut.log_path} ---\n{sut.log_tail()}",
             pytrace=False,
         )
+
+
+@pytest.fixture
+def rod(node, tmp_path):
+    """`continuum launch rod` (paper 003 rod plant + boundary damper) for this test only; stopped at teardown."""
+    sut = launch_system(node, tmp_path, "rod")
+    yield sut
+    died = not sut.alive()
+    code = sut.stop()
+    if died:
+        pytest.fail(
+            f"the system under test died during the test (exit code {code})\n"
+            f"--- last lines of {sut.log_path} ---\n{sut.log_tail()}",
+            pytrace=False,
+        )
+
+
+@pytest.fixture
+def rod_hardware_params(node, rod):
+    from harness import ROD_HARDWARE_NODE, ParamClient
+
+    c = ParamClient(node, ROD_HARDWARE_NODE)
+    c.wait_ready()
+    yield c
+    c.destroy()
 
 
 @pytest.fixture

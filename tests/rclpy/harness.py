@@ -46,6 +46,9 @@ SERVICE_TIMEOUT = env_float("CONTINUUM_TEST_SERVICE_TIMEOUT", 15.0)
 
 HARDWARE_NODE = "shoulder_hardware"
 CONTROLLER_NODE = "shoulder_controller"
+# the rod system (paper 003): `continuum launch rod`
+ROD_HARDWARE_NODE = "rod_hardware"
+ROD_CONTROLLER_NODE = "boundary_damper"
 LEGS = ["leg1", "leg2", "leg3", "leg4"]
 
 T_ACTUATOR_STATES = "/shoulder/actuator_states"
