@@ -391,3 +391,46 @@ fn paper_experiment_coupling_trades_angle_speed_for_tension_decay() {
     assert!(last_b.tension_rms < last_a.tension_rms);
     assert!(last_b.rise_time > last_a.rise_time);
 }
+
+#[test]
+fn paper_claim_with_the_paper_gain_kc6_in_continuous_time() {
+    // The paper's coupled run (kc·r/b = 6, kd tip 0.025) with the continuous-time damper of Eq 13-15 (the
+    // closed loop its Lyapunov proof covers), against the uncoupled PD (kc = kd = 0): coupling must damp the
+    // tension oscillation faster (lower flexural RMS after each step) at the cost of a slower angle transient.
+    use continuum_control::sim::rod::run_experiment_ideal;
+    let d = DriveParams::default();
+    let kp = DamperGains::default().kp;
+    let un = ExperimentConfig::paper(
+        DamperGains {
+            kp,
+            kd: 0.0,
+            kc: 0.0,
+        },
+        30,
+        3.0,
+    );
+    let co = ExperimentConfig::paper(
+        DamperGains {
+            kp,
+            kd: 0.025 / d.ratio(),
+            kc: 6.0 * d.pulley_radius / d.gear_ratio,
+        },
+        30,
+        3.0,
+    );
+    let a = run_experiment_ideal(&un).unwrap();
+    let b = run_experiment_ideal(&co).unwrap();
+    for (sa, sb) in a.steps.iter().zip(&b.steps) {
+        eprintln!(
+            "kc·r/b = 6 (continuous) vs uncoupled, step {:5.1}°→{:5.1}°: F_flex rms {:.3} vs {:.3} N, rise {:.3} vs {:.3} s",
+            sa.from.to_degrees(),
+            sa.to.to_degrees(),
+            sb.tension_rms,
+            sa.tension_rms,
+            sb.rise_time,
+            sa.rise_time
+        );
+        assert!(sb.tension_rms < 0.6 * sa.tension_rms);
+        assert!(sb.rise_time > 1.5 * sa.rise_time);
+    }
+}

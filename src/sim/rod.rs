@@ -772,6 +772,18 @@ pub fn run_experiment(cfg: &ExperimentConfig) -> Result<ExperimentRun, RodError>
         setpoint,
         |s| samples.push(*s),
     )?;
+    let steps = step_metrics(cfg, &samples);
+    Ok(ExperimentRun {
+        gains: ctrl.effective_gains(),
+        samples,
+        steps,
+    })
+}
+
+/// Per-step metrics of a staircase run (see [`StepMetrics`]).
+fn step_metrics(cfg: &ExperimentConfig, samples: &[Sample]) -> Vec<StepMetrics> {
+    let sp = cfg.setpoints;
+    let hold = cfg.hold;
     let qs = cfg.sim.rod.ei() / (cfg.sim.rod.length * cfg.sim.drive.cable_offset);
     let mut steps = Vec::with_capacity(sp.len());
     for (k, &to) in sp.iter().enumerate() {
@@ -821,8 +833,37 @@ pub fn run_experiment(cfg: &ExperimentConfig) -> Result<ExperimentRun, RodError>
             settling_time: last_out,
         });
     }
+    steps
+}
+
+/// The §IX staircase with the **continuous-time** damper ([`TipDrive::IdealDamper`]: Eq 13-15, no sampling,
+/// no tension filter) and the same metrics; samples every `control_period`, `motor_torque` is the Eq 12 value
+/// the ideal controller applies. This is the paper's closed loop as analysed (Eq 16-17), so it runs with the
+/// paper's coupling ratio kc·r/b = 6, which the sampled loop cannot (see [`paper_coupled_gains`]).
+pub fn run_experiment_ideal(cfg: &ExperimentConfig) -> Result<ExperimentRun, RodError> {
+    let mut sim = RodSim::new(cfg.sim)?;
+    let gains = EffectiveGains::new(&cfg.gains, &cfg.sim.drive);
+    let sp = cfg.setpoints;
+    let sub = ((cfg.control_period / cfg.sim.step).round() as usize).max(1);
+    let per_hold = (cfg.hold / (sub as f64 * cfg.sim.step)).round() as usize;
+    let mut samples = Vec::with_capacity(sp.len() * per_hold + 1);
+    for &theta_d in sp.iter() {
+        sim.set_drive(TipDrive::IdealDamper { gains, theta_d });
+        for _ in 0..per_hold {
+            let t = sim.tip();
+            samples.push(Sample {
+                t: sim.time(),
+                tip_angle: t.angle,
+                theta_d,
+                tension: t.tension,
+                motor_torque: t.motor_torque,
+            });
+            sim.advance(sub)?;
+        }
+    }
+    let steps = step_metrics(cfg, &samples);
     Ok(ExperimentRun {
-        gains: ctrl.effective_gains(),
+        gains,
         samples,
         steps,
     })
@@ -837,11 +878,23 @@ pub fn run_experiment(cfg: &ExperimentConfig) -> Result<ExperimentRun, RodError>
 /// tip-level damping it adds, `g kd = 0.025 N·m·s/rad`, i.e. `kd = 0.025/g`. `kp` is the same in both runs
 /// (not given in the paper).
 ///
-/// Deviation, measured: with the controller sampled at 1 kHz, the coupling term is a delayed positive
-/// feedback of the rod's tip moment, and in this plant `kc r/b = 6` diverged within seconds (with no
-/// tension filter, and with 20 Hz or 50 Hz filters; a 5 Hz filter survived a 0.4 → 1.57 → 0 rad run but
-/// not the full staircase). The experiment therefore uses [`PAPER_COUPLING_RATIO`] = 2 with the 5 Hz
-/// tension low-pass of [`ExperimentConfig::paper`].
+/// **kc decision, measured** (N = 30, kp = 0.15, g·kd = 0.025, 0.8 rad step held 3 s then 0; "ratio" = RMS
+/// of the flexural tension over [5.5, 6] s ÷ over [3, 3.5] s, > 1 = growing):
+/// - continuous time ([`run_experiment_ideal`], Eq 13-15): kc·r/b = 6 is stable (Eq 17) and reproduces the
+///   paper: flexural-tension RMS per staircase step 2.0–4.9 N vs 4.9–12.2 N uncoupled, rise 0.046–0.053 s vs
+///   0.022 s (tested: `paper_claim_with_the_paper_gain_kc6_in_continuous_time`);
+/// - sampled, no tension filter: 1 kHz diverges at 6 (ratio 0.75 at 3); 2 kHz grows at 6 (1.39), decays at
+///   4 (0.42); 4 kHz decays at 6 (0.33). The cause is the sampling delay of the kc·F term (ZOH + load-cell
+///   averaging ≈ one period), a *positive* feedback of the tip moment with loop gain kc·r/b: where the
+///   delayed term's phase passes −90°…−270° (f ≳ 0.3/T) it becomes negative damping of the high bending
+///   modes, and above gain ≈ 2 the motor friction no longer covers it — the threshold scales with the rate;
+/// - sampled with the 5 Hz tension low-pass: 6 survives a 6 s run at 1 kHz (0.61) and 2 kHz (0.57) but not
+///   the full staircase at 1 kHz, while 2–4 decay best (0.17–0.20 at both rates).
+///
+/// A different reading of the paper's units cannot be checked (its I/O gains are not given); kc = 6 m in SI
+/// would be kc·r/b = 12 000. So: the paper's gain is reproduced where it is valid (continuous time), and the
+/// sampled default is [`PAPER_COUPLING_RATIO`] = 2 with the 5 Hz tension low-pass of [`ExperimentConfig::paper`]
+/// (6 needs ≈ 4 kHz without the filter).
 pub fn paper_coupled_gains(kp: f64, drive: &DriveParams) -> DamperGains {
     DamperGains {
         kp,
@@ -850,7 +903,8 @@ pub fn paper_coupled_gains(kp: f64, drive: &DriveParams) -> DamperGains {
     }
 }
 
-/// The coupling ratio kc·r/b [-] used for the paper's coupled run: 2, not 6 (see [`paper_coupled_gains`]).
+/// The coupling ratio kc·r/b [-] used for the paper's coupled run with the sampled controller: 2, not 6 (see
+/// [`paper_coupled_gains`]; 6 is used in continuous time by the tests).
 pub const PAPER_COUPLING_RATIO: f64 = 2.0;
 /// The paper's kd = 0.025 read as the tip-level damping g·kd [N·m·s/rad] (see [`paper_coupled_gains`]).
 pub const PAPER_KD_TIP: f64 = 0.025;
