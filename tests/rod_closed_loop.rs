@@ -137,3 +137,70 @@ fn rod_settles_at_the_eq26_steady_state_and_goes_safe_without_state() {
         "damper did not exit cleanly on SIGINT"
     );
 }
+
+#[test]
+fn rod_runs_at_2khz_by_stamps() {
+    // rate_hz 2000 with rod.step 5e-5 (10 sub-steps per period): the damper's state stamps advance at 2 kHz
+    // (median period: tolerant of a loaded machine) and the loop stays active and within the torque limit.
+    let domain = private_domain();
+    let mut procs = Procs::new(domain);
+    let cfg = config("rod.yaml");
+    let fast = ["-p", "rate_hz:=2000.0"];
+    procs.spawn(
+        "rod_hardware",
+        HW,
+        &[
+            "--ros-args",
+            "-r",
+            "__node:=rod_hardware",
+            "--params-file",
+            &cfg,
+            fast[0],
+            fast[1],
+            "-p",
+            "rod.step:=0.00005",
+        ],
+    );
+    procs.spawn(
+        "boundary_damper",
+        DAMPER,
+        &["--ros-args", "--params-file", &cfg, fast[0], fast[1]],
+    );
+    let mut node = test_node(domain, "rod_test_2k");
+    let sub = subscribe::<RodControllerState>(&mut node, "/rod/controller_state");
+    assert!(
+        take_until(&sub, Duration::from_secs(30), |m| m.mode
+            == rod_mode::ACTIVE),
+        "damper never became active at 2 kHz"
+    );
+    let mut stamps = vec![];
+    let mut active = 0usize;
+    take_until(&sub, Duration::from_secs(30), |m| {
+        stamps.push(m.header.stamp.as_secs_f64());
+        active += usize::from(m.mode == rod_mode::ACTIVE);
+        assert!(m.motor_torque.is_finite() && m.motor_torque.abs() <= 0.1 + 1e-12);
+        stamps.len() >= 4000
+    });
+    procs.assert_alive();
+    let mut steps: Vec<f64> = stamps.windows(2).map(|w| w[1] - w[0]).collect();
+    steps.sort_by(f64::total_cmp);
+    let median = steps[steps.len() / 2];
+    println!(
+        "rod at 2 kHz: median stamp period {:.1} µs ({:.0} Hz), {active} of {} samples active",
+        median * 1e6,
+        1.0 / median,
+        stamps.len()
+    );
+    assert!(
+        (1600.0..=2400.0).contains(&(1.0 / median)),
+        "median rate {:.0} Hz",
+        1.0 / median
+    );
+    assert!(
+        active * 10 >= stamps.len() * 9,
+        "active {active} of {}",
+        stamps.len()
+    );
+    procs.interrupt("boundary_damper");
+    procs.interrupt("rod_hardware");
+}
