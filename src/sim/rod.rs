@@ -16,10 +16,20 @@
 //! [`RodSim::new`]; a step does not allocate (except on the rare sub-stepping retry of [`RodSim::step`],
 //! which saves the state). The step is accuracy-limited, not stability-limited: the
 //! default 0.1 ms resolves the bending modes that matter to control (ω1 ≈ 10.7 rad/s) while the kHz axial
-//! modes are carried with phase error but no growth. Measured energy error (free motor, no damping, released
-//! from a 90° arc, N = 50): max |ΔE|/E over 1 s is 7.2e-4 at 100 µs, 1.5e-4 at 50 µs, 3.5e-5 at 25 µs
-//! (second order); at 100 µs it creeps to 3e-3 after 2 s and 5e-3 after 4 s, so it is not a clean bound in
-//! this stiff regime — use a smaller step for long conservative runs.
+//! modes are carried with phase error but no growth.
+//!
+//! **Energy-exact elastic force (discrete gradient).** The plain midpoint gradient `∇U(q̄)` conserves only
+//! quadratic energies; with the rod's nonlinear strains and its ~10⁵–10⁷ rad/s stiff modes (hΔt ≫ 1 for
+//! them, where backward error analysis gives no bound) the free rod's energy crept: max |ΔE|/E 7.2e-4 after
+//! 1 s, 3.0e-3 after 2 s, 5.1e-3 after 4 s at 100 µs, identical with Newton tolerance 1e-11 and 1e-14 — the
+//! scheme, not the solver. The elastic force is therefore Gonzalez's discrete gradient per element,
+//! `∇̄U = ∇U(q̄) + [(U(q⁺) − U(q) − ∇U(q̄)·Δq)/|Δq|²] Δq`, with the energy difference taken from strain
+//! differences ([`element_energy_difference`], no cancellation). Then `∇̄U·Δq = U(q⁺) − U(q)` exactly and each
+//! step obeys the discrete power balance `ΔE = −Δt v̄ᵀC v̄ + f·Δq` to the Newton tolerance: measured max
+//! |ΔE|/E over 4 s at 100 µs 5.6e-13 (was 5.1e-3), and the Eq 17 balance per step 6e-15·V0 (was ≤ 1e-6).
+//! Accuracy is unchanged (the frequency and arc oracles give the same figures). Cost: Newton needs ≈ 5.8 instead of 4.0
+//! iterations per step (the matrix keeps ½K(q̄)), and the correction leaves a rounding floor of a few 1e-12
+//! in the Newton correction, so an iteration that stalls within 10× the tolerance is accepted.
 //!
 //! # Boundary at the tip
 //! - [`TipDrive::Motor`] (default): the motor of Eq 9-11 rigidly coupled through the cable, commanded by
@@ -37,11 +47,16 @@
 use crate::control::damper::{
     DamperConfig, DamperController, DamperGains, DamperInput, DamperOutput, EffectiveGains,
 };
-use crate::model::rod::{element_energy, DriveParams, RodError, RodParams};
+use crate::model::rod::{
+    element_energy, element_energy_difference, DriveParams, RodError, RodParams,
+};
 use crate::model::shoulder::check_range;
 
 /// Half-bandwidth of the iteration matrix (two nodes × 3 DOFs − 1).
 const BAND: usize = 5;
+/// Below this squared element increment [m², rad²] the discrete gradient is the midpoint gradient (the
+/// correction's quotient would be rounding noise).
+const DG_MIN_NORM2: f64 = 1e-30;
 
 /// What acts on the tip angle θ(L).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -404,8 +419,10 @@ impl RodSim {
         }
         let mut iters = 0;
         let mut corr = f64::INFINITY;
+        let mut accept = self.cfg.newton_tol;
         while iters < self.cfg.newton_max_iter {
             iters += 1;
+            let prev = corr;
             for i in 0..n {
                 self.qm[i] = self.q[i] + 0.5 * self.dq[i];
             }
@@ -432,6 +449,20 @@ impl RodSim {
             for el in 0..self.cfg.elements {
                 let qe = self.element_dofs(&self.qm, el);
                 element_energy(&qe, self.h, self.stiff, &mut g, Some(&mut hm));
+                // Discrete gradient (Gonzalez 1996): ∇̄U = ∇U(q̄) + [(U(q⁺) − U(q) − ∇U(q̄)·Δq)/|Δq|²] Δq, so
+                // that ∇̄U·Δq = U(q⁺) − U(q) exactly. The correction is O(|Δq|²); the Newton matrix keeps
+                // ½K(q̄) (the correction's derivative is left out: linear, fast convergence).
+                let dqe = self.element_dofs(&self.dq, el);
+                let norm2: f64 = dqe.iter().map(|d| d * d).sum();
+                if norm2 > DG_MIN_NORM2 {
+                    let q0 = self.element_dofs(&self.q, el);
+                    let du = element_energy_difference(&q0, &dqe, self.h, self.stiff);
+                    let lin: f64 = g.iter().zip(&dqe).map(|(a, d)| a * d).sum();
+                    let c = (du - lin) / norm2;
+                    for (a, d) in g.iter_mut().zip(&dqe) {
+                        *a += c * d;
+                    }
+                }
                 // global DOF of local DOF a (0..6) is 3·el + a − 3; node 0 (el = 0, a < 3) is clamped
                 let l0 = if el == 0 { 3 } else { 0 };
                 for a in l0..6 {
@@ -459,9 +490,15 @@ impl RodSim {
             if corr <= self.cfg.newton_tol {
                 break;
             }
+            // Rounding floor: the iteration stopped contracting within 10× the tolerance (the discrete
+            // gradient's quotient leaves a noise floor of a few 1e-12 at the paper's stiffness).
+            if corr <= 10.0 * self.cfg.newton_tol && corr > 0.5 * prev {
+                accept = 10.0 * self.cfg.newton_tol;
+                break;
+            }
         }
         self.newton_iters = iters;
-        if corr.is_nan() || corr > self.cfg.newton_tol {
+        if corr.is_nan() || corr > accept {
             return Err(RodError::NotConverged {
                 iterations: iters,
                 correction: corr,
@@ -735,6 +772,18 @@ pub fn run_experiment(cfg: &ExperimentConfig) -> Result<ExperimentRun, RodError>
         setpoint,
         |s| samples.push(*s),
     )?;
+    let steps = step_metrics(cfg, &samples);
+    Ok(ExperimentRun {
+        gains: ctrl.effective_gains(),
+        samples,
+        steps,
+    })
+}
+
+/// Per-step metrics of a staircase run (see [`StepMetrics`]).
+fn step_metrics(cfg: &ExperimentConfig, samples: &[Sample]) -> Vec<StepMetrics> {
+    let sp = cfg.setpoints;
+    let hold = cfg.hold;
     let qs = cfg.sim.rod.ei() / (cfg.sim.rod.length * cfg.sim.drive.cable_offset);
     let mut steps = Vec::with_capacity(sp.len());
     for (k, &to) in sp.iter().enumerate() {
@@ -784,8 +833,37 @@ pub fn run_experiment(cfg: &ExperimentConfig) -> Result<ExperimentRun, RodError>
             settling_time: last_out,
         });
     }
+    steps
+}
+
+/// The §IX staircase with the **continuous-time** damper ([`TipDrive::IdealDamper`]: Eq 13-15, no sampling,
+/// no tension filter) and the same metrics; samples every `control_period`, `motor_torque` is the Eq 12 value
+/// the ideal controller applies. This is the paper's closed loop as analysed (Eq 16-17), so it runs with the
+/// paper's coupling ratio kc·r/b = 6, which the sampled loop cannot (see [`paper_coupled_gains`]).
+pub fn run_experiment_ideal(cfg: &ExperimentConfig) -> Result<ExperimentRun, RodError> {
+    let mut sim = RodSim::new(cfg.sim)?;
+    let gains = EffectiveGains::new(&cfg.gains, &cfg.sim.drive);
+    let sp = cfg.setpoints;
+    let sub = ((cfg.control_period / cfg.sim.step).round() as usize).max(1);
+    let per_hold = (cfg.hold / (sub as f64 * cfg.sim.step)).round() as usize;
+    let mut samples = Vec::with_capacity(sp.len() * per_hold + 1);
+    for &theta_d in sp.iter() {
+        sim.set_drive(TipDrive::IdealDamper { gains, theta_d });
+        for _ in 0..per_hold {
+            let t = sim.tip();
+            samples.push(Sample {
+                t: sim.time(),
+                tip_angle: t.angle,
+                theta_d,
+                tension: t.tension,
+                motor_torque: t.motor_torque,
+            });
+            sim.advance(sub)?;
+        }
+    }
+    let steps = step_metrics(cfg, &samples);
     Ok(ExperimentRun {
-        gains: ctrl.effective_gains(),
+        gains,
         samples,
         steps,
     })
@@ -800,11 +878,23 @@ pub fn run_experiment(cfg: &ExperimentConfig) -> Result<ExperimentRun, RodError>
 /// tip-level damping it adds, `g kd = 0.025 N·m·s/rad`, i.e. `kd = 0.025/g`. `kp` is the same in both runs
 /// (not given in the paper).
 ///
-/// Deviation, measured: with the controller sampled at 1 kHz, the coupling term is a delayed positive
-/// feedback of the rod's tip moment, and in this plant `kc r/b = 6` diverged within seconds (with no
-/// tension filter, and with 20 Hz or 50 Hz filters; a 5 Hz filter survived a 0.4 → 1.57 → 0 rad run but
-/// not the full staircase). The experiment therefore uses [`PAPER_COUPLING_RATIO`] = 2 with the 5 Hz
-/// tension low-pass of [`ExperimentConfig::paper`].
+/// **kc decision, measured** (N = 30, kp = 0.15, g·kd = 0.025, 0.8 rad step held 3 s then 0; "ratio" = RMS
+/// of the flexural tension over [5.5, 6] s ÷ over [3, 3.5] s, > 1 = growing):
+/// - continuous time ([`run_experiment_ideal`], Eq 13-15): kc·r/b = 6 is stable (Eq 17) and reproduces the
+///   paper: flexural-tension RMS per staircase step 2.0–4.9 N vs 4.9–12.2 N uncoupled, rise 0.046–0.053 s vs
+///   0.022 s (tested: `paper_claim_with_the_paper_gain_kc6_in_continuous_time`);
+/// - sampled, no tension filter: 1 kHz diverges at 6 (ratio 0.75 at 3); 2 kHz grows at 6 (1.39), decays at
+///   4 (0.42); 4 kHz decays at 6 (0.33). The cause is the sampling delay of the kc·F term (ZOH + load-cell
+///   averaging ≈ one period), a *positive* feedback of the tip moment with loop gain kc·r/b: where the
+///   delayed term's phase passes −90°…−270° (f ≳ 0.3/T) it becomes negative damping of the high bending
+///   modes, and above gain ≈ 2 the motor friction no longer covers it — the threshold scales with the rate;
+/// - sampled with the 5 Hz tension low-pass: 6 survives a 6 s run at 1 kHz (0.61) and 2 kHz (0.57) but not
+///   the full staircase at 1 kHz, while 2–4 decay best (0.17–0.20 at both rates).
+///
+/// A different reading of the paper's units cannot be checked (its I/O gains are not given); kc = 6 m in SI
+/// would be kc·r/b = 12 000. So: the paper's gain is reproduced where it is valid (continuous time), and the
+/// sampled default is [`PAPER_COUPLING_RATIO`] = 2 with the 5 Hz tension low-pass of [`ExperimentConfig::paper`]
+/// (6 needs ≈ 4 kHz without the filter).
 pub fn paper_coupled_gains(kp: f64, drive: &DriveParams) -> DamperGains {
     DamperGains {
         kp,
@@ -813,7 +903,8 @@ pub fn paper_coupled_gains(kp: f64, drive: &DriveParams) -> DamperGains {
     }
 }
 
-/// The coupling ratio kc·r/b [-] used for the paper's coupled run: 2, not 6 (see [`paper_coupled_gains`]).
+/// The coupling ratio kc·r/b [-] used for the paper's coupled run with the sampled controller: 2, not 6 (see
+/// [`paper_coupled_gains`]; 6 is used in continuous time by the tests).
 pub const PAPER_COUPLING_RATIO: f64 = 2.0;
 /// The paper's kd = 0.025 read as the tip-level damping g·kd [N·m·s/rad] (see [`paper_coupled_gains`]).
 pub const PAPER_KD_TIP: f64 = 0.025;

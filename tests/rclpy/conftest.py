@@ -165,6 +165,11 @@ SYSTEMS = {
         ("/shoulder/actuator_states", "/shoulder/actuator_commands", "/shoulder/controller_state"),
         ("fake_hardware", "shoulder_controller"),
     ),
+    "rod": (
+        ("rod_hardware", "boundary_damper"),
+        ("/rod/actuator_states", "/rod/actuator_commands", "/rod/controller_state", "/rod/shape_marker"),
+        ("fake_hardware", "boundary_damper"),
+    ),
     "snake": (
         ("backbone_setpoints",),
         ("/snake/backbone_setpoint", "/snake/backbone_marker"),
@@ -260,6 +265,31 @@ def shoulder(node, tmp_path):
             f"--- last lines of {sut.log_path} ---\n{sut.log_tail()}",
             pytrace=False,
         )
+
+
+@pytest.fixture
+def rod(node, tmp_path):
+    """`continuum launch rod` (paper 003 rod plant + boundary damper) for this test only; stopped at teardown."""
+    sut = launch_system(node, tmp_path, "rod")
+    yield sut
+    died = not sut.alive()
+    code = sut.stop()
+    if died:
+        pytest.fail(
+            f"the system under test died during the test (exit code {code})\n"
+            f"--- last lines of {sut.log_path} ---\n{sut.log_tail()}",
+            pytrace=False,
+        )
+
+
+@pytest.fixture
+def rod_hardware_params(node, rod):
+    from harness import ROD_HARDWARE_NODE, ParamClient
+
+    c = ParamClient(node, ROD_HARDWARE_NODE)
+    c.wait_ready()
+    yield c
+    c.destroy()
 
 
 @pytest.fixture
