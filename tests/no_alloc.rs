@@ -254,3 +254,24 @@ fn damper_update_does_not_allocate() {
     assert_eq!(ok, inputs.len());
     assert!(out.motor_torque.is_finite());
 }
+
+#[test]
+fn snake_plant_step_and_measure_do_not_allocate() {
+    use continuum_control::sim::snake::{SnakePlant, SnakePlantConfig};
+    let mut p = SnakePlant::new(SnakePlantConfig {
+        modules: 50,
+        length: 5.0,
+        ..Default::default()
+    })
+    .unwrap();
+    let cmd = vec![1.0; p.legs()];
+    p.step(1e-3, &cmd).unwrap(); // warm-up
+    let _ = p.measure();
+    assert_no_alloc(|| {
+        for _ in 0..100 {
+            p.step(1e-3, &cmd).unwrap();
+            std::hint::black_box(p.measure().lengths[0]);
+        }
+    })
+    .unwrap();
+}

@@ -1,0 +1,874 @@
+//! Fake hardware for the planar variable-geometry-truss snake: n + 1 rigid plates (plate 0 = the fixed base)
+//! joined by 3n force-controlled prismatic legs, each plate integrated as a free planar rigid body.
+//!
+//! # Geometry (paper 000 §2.3.2, Eq 14-25; DESIGN.md)
+//! Plate i (0..n) is the face of the backbone frame H(i/n): centre x_i (m, planar base frame), angle θ_i (rad, CCW
+//! from +x), normal n_i = (−sin θ_i, cos θ_i), vertices A_i = x_i + (w/2)·n_i and B_i = x_i − (w/2)·n_i. Module i
+//! (1..n) has legs 3i−2: A(i−1)→A(i), 3i−1: B(i−1)→B(i), 3i: B(i−1)→A(i) (Eq 22-25), stored 0-based at
+//! 3(i−1), 3(i−1)+1, 3(i−1)+2. The initial pose is the extensible arc of paper 000 Eq 20-21 (`initial_coeffs`),
+//! scaled by `length`, so every leg starts at [`crate::model::backbone::fit::truss_module_legs`] of that curve.
+//!
+//! # Dynamics
+//! Every leg is a force element between its two vertices: with d = Q − P (P on the proximal plate, Q on the distal
+//! one), l = |d|, u = d/l, l̇ = u·(v_Q − v_P), its axial force (positive in compression: it pushes the faces apart)
+//! is
+//! `f = f_a(t) − c·l̇ + k_p·(l_rest − l) + f_stop(l, l̇)`, acting +f·u on Q and −f·u on P, where
+//! - `f_a` is the actuator force, a first-order lag `ḟ_a = (f_cmd − f_a)/τ` of the saturated command
+//!   (|f_cmd| ≤ `force_limit`), integrated exactly for the zero-order-held command:
+//!   `f_a(t0 + s) = f_cmd + (f_a(t0) − f_cmd)·e^(−s/τ)` (τ = 0: an ideal force source);
+//! - `c` = `leg_damping`, passive viscous damping along the leg;
+//! - `k_p` = `leg_stiffness`, an optional passive parallel spring about the initial length (default 0; it makes the
+//!   structure conservative for the energy tests);
+//! - `f_stop` the stroke end stops, stiff one-sided springs with damping (Hunt–Crossley-style clipping so a stop
+//!   pushes but never pulls): below `l_min`, `max(0, k_s (l_min − l) − c_s l̇)`; above `l_max`,
+//!   `−max(0, k_s (l − l_max) + c_s l̇)`. The limits are `stroke_min`/`stroke_max` × the leg's straight-backbone
+//!   length (L/n for the side legs, √((L/n)² + w²) for the diagonals).
+//!
+//! Each moving plate (mass m, rotational inertia J about its centre, which is its centre of mass) then obeys the
+//! planar Newton–Euler equations `m ẍ_i = Σ F + m g`, `J θ̈_i = Σ (r × F)` with r = ±(w/2)·n_i the vertex offsets
+//! (planar bodies have no gyroscopic term). There is no constraint solver: the legs' forces are all there is.
+//!
+//! # Integrator and step
+//! Classic RK4 on the plates' (x, y, θ, ẋ, ẏ, θ̇) at a fixed substep h = period / ceil(period / `step`), the actuator
+//! forces evaluated exactly at each stage time (so the lag is exact and RK4 keeps its fourth order). Why RK4:
+//! the stiff parts are linear-ish (damping, end stops, geometric stiffness f/l of loaded legs), so an explicit
+//! method is stable if h·|s| stays inside its stability region, and RK4's region contains the left half-disc of
+//! radius 2.5 (checked: |R(z)| ≤ 1 there) — a larger region per force evaluation than symplectic Euler's, at
+//! fourth order. [`SnakePlantConfig::validate`] bounds the fastest eigenvalue of the linearised chain:
+//! with μ = 1/m + (w/2)²/J (a vertex's mobility) and at most 6 legs per plate, the Gershgorin-type bound of
+//! M^(−1/2)·C·M^(−1/2) is λ_c = 12·μ·(c + c_s) and of the stiffness ω² = 12·μ·(k_p + k_s + F_max/l_min)
+//! (F_max/l_min the largest geometric stiffness of a loaded leg); the eigenvalues of s² + λ_c s + ω² obey
+//! |s| ≤ (λ_c + √(λ_c² + 4ω²))/2 and the step must satisfy h·|s| ≤ 2.5 ([`SnakePlantConfig::stability_bound`]).
+//! The defaults (m = 0.2 kg, J = 1.7e-4 kg·m², w = 0.1 m, c = 5 N·s/m, k_s = 2e4 N/m, c_s = 20 N·s/m,
+//! F_max = 1000 N, L/n = 0.1 m) give |s| ≤ 7.2e3 1/s, so h ≤ 0.35 ms; the default 0.25 ms (4 substeps per 1 ms
+//! control period, 16 force evaluations) leaves margin. Cost is O(n) per evaluation.
+//!
+//! # Outputs
+//! Leg lengths (m), rates (m/s) and actuator forces (N) — the true values ([`SnakePlant::leg_lengths`],
+//! [`SnakePlant::leg_rates`], [`SnakePlant::actuator_forces`]) and the sensor readings with Gaussian noise from a
+//! seeded SplitMix64 ([`SnakePlant::measure`], deterministic for a seed) — and the plate poses
+//! ([`SnakePlant::plate_poses`]). Nothing allocates after [`SnakePlant::new`].
+//!
+//! Guards: non-finite commands keep the last finite command of that leg; a substep that produces a non-finite
+//! state is rejected (state kept, velocities zeroed, counted in [`SnakePlant::guard_trips`]).
+
+use crate::model::backbone::arc::Arc;
+use crate::model::backbone::{BackboneError, Frame2, PlanarBackbone};
+use crate::sim::shoulder::SplitMix64;
+use nalgebra::{Vector2, Vector3};
+use thiserror::Error;
+
+/// A planar vector (m, m/s or N), planar base frame.
+pub type V2 = Vector2<f64>;
+/// A plate pose (x m, y m, θ rad) or its rate (m/s, m/s, rad/s) or acceleration, planar base frame.
+pub type Pose = Vector3<f64>;
+
+/// Radius of the left half-disc inside RK4's stability region used by the step check.
+pub const RK4_STABLE_RADIUS: f64 = 2.5;
+
+/// Errors of the snake plant; each names the field, value and allowed range.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SnakeError {
+    /// A configuration value is outside its range (or not finite).
+    #[error("`{field}` = {value} is outside [{min}, {max}]")]
+    OutOfRange {
+        /// Field name.
+        field: &'static str,
+        /// Rejected value.
+        value: f64,
+        /// Smallest allowed.
+        min: f64,
+        /// Largest allowed.
+        max: f64,
+    },
+    /// `stroke_min` must be below `stroke_max`.
+    #[error("`stroke_min` = {min} must be < `stroke_max` = {max}")]
+    StrokeOrder {
+        /// stroke_min.
+        min: f64,
+        /// stroke_max.
+        max: f64,
+    },
+    /// The integration step is outside RK4's stability region for these parameters.
+    #[error(
+        "`step` = {step} s is outside [1e-7, {max}] s: RK4 needs step·|s| ≤ {radius} and the fastest \
+         eigenvalue of the chain is bounded by |s| ≤ {bound:.4e} 1/s (from plate_mass, plate_inertia, width, \
+         leg_damping, leg_stiffness, stop_stiffness, stop_damping, force_limit, stroke_min)"
+    )]
+    UnstableStep {
+        /// The configured step (s).
+        step: f64,
+        /// The largest stable step (s).
+        max: f64,
+        /// The eigenvalue bound (1/s).
+        bound: f64,
+        /// RK4 radius used.
+        radius: f64,
+    },
+    /// An initial leg length lies outside its stroke.
+    #[error(
+        "initial pose `initial_coeffs` = [{a1}, {a2}]: leg_{leg} length {length} m is outside its stroke \
+         [{min}, {max}] m"
+    )]
+    InitialLegOutsideStroke {
+        /// 1-based leg number (DESIGN.md numbering).
+        leg: usize,
+        /// Its initial length (m).
+        length: f64,
+        /// Stroke minimum (m).
+        min: f64,
+        /// Stroke maximum (m).
+        max: f64,
+        /// Arc bending angle (rad).
+        a1: f64,
+        /// Arc stretch.
+        a2: f64,
+    },
+    /// The initial backbone is invalid.
+    #[error("initial pose `initial_coeffs`: {0}")]
+    Backbone(#[from] BackboneError),
+    /// A buffer passed in has the wrong length.
+    #[error("`{field}` has {got} entries, expected {expected}")]
+    Length {
+        /// Which argument.
+        field: &'static str,
+        /// Its length.
+        got: usize,
+        /// Required length.
+        expected: usize,
+    },
+    /// A value passed in is not finite.
+    #[error("`{field}[{index}]` is not finite")]
+    NonFinite {
+        /// Which argument.
+        field: &'static str,
+        /// Index of the first bad entry.
+        index: usize,
+    },
+}
+
+fn check_range(field: &'static str, value: f64, min: f64, max: f64) -> Result<(), SnakeError> {
+    if value.is_finite() && value >= min && value <= max {
+        Ok(())
+    } else {
+        Err(SnakeError::OutOfRange {
+            field,
+            value,
+            min,
+            max,
+        })
+    }
+}
+
+/// Snake plant parameters (SI units, planar base frame).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SnakePlantConfig {
+    /// Number of truss modules n (1..=10000); there are n moving plates and 3n legs.
+    pub modules: usize,
+    /// Backbone length L (m) at stretch a2 = 1: the curve's s ∈ [0, 1] positions are scaled by L.
+    pub length: f64,
+    /// Face width w (m): vertices at ±w/2 along the plate normal.
+    pub width: f64,
+    /// Mass m of each moving plate (kg), lumped at the plate centre.
+    pub plate_mass: f64,
+    /// Rotational inertia J of each plate about its centre (kg·m²).
+    pub plate_inertia: f64,
+    /// Gravity g (m/s²), planar base frame.
+    pub gravity: [f64; 2],
+    /// Actuator force-loop time constant τ (s); 0 = ideal force source.
+    pub force_time_constant: f64,
+    /// Passive viscous damping c along each leg (N·s/m).
+    pub leg_damping: f64,
+    /// Passive parallel spring k_p of each leg about its initial length (N/m); 0 = none.
+    pub leg_stiffness: f64,
+    /// Stroke minimum as a fraction of each leg's straight-backbone length.
+    pub stroke_min: f64,
+    /// Stroke maximum as a fraction of each leg's straight-backbone length.
+    pub stroke_max: f64,
+    /// End-stop stiffness k_s (N/m).
+    pub stop_stiffness: f64,
+    /// End-stop damping c_s (N·s/m), active only while in contact.
+    pub stop_damping: f64,
+    /// Actuator capability: commands clipped to ±force_limit (N).
+    pub force_limit: f64,
+    /// Leg-length sensor noise σ (m).
+    pub length_noise: f64,
+    /// Leg-rate sensor noise σ (m/s).
+    pub rate_noise: f64,
+    /// Force sensor noise σ (N).
+    pub force_noise: f64,
+    /// Seed of the sensor noise.
+    pub seed: u64,
+    /// RK4 substep (s); each period is split into ceil(period/step) equal substeps.
+    pub step: f64,
+    /// Initial arc coefficients [a1 rad (total bending angle), a2 (stretch)] (paper 000 Eq 20-21), at rest.
+    pub initial_coeffs: [f64; 2],
+}
+
+impl Default for SnakePlantConfig {
+    /// n = 10 modules on a 1 m backbone (modules 0.1 m long, 0.1 m wide), 0.2 kg aluminium-ish plates with
+    /// J = m w²/12, gravity (0, −9.81) (the snake lies in a vertical plane, cantilevered along +x), τ = 5 ms
+    /// (a 30 Hz electric force loop), c = 5 N·s/m, no parallel spring, stroke 0.6..1.4 × straight, k_s = 2e4 N/m,
+    /// c_s = 20 N·s/m, ±1000 N, σ = 10 µm / 1 mm/s / 0.5 N, seed 1, 0.25 ms RK4 substep, straight initial pose.
+    fn default() -> Self {
+        Self {
+            modules: 10,
+            length: 1.0,
+            width: 0.1,
+            plate_mass: 0.2,
+            plate_inertia: 0.2 * 0.1 * 0.1 / 12.0,
+            gravity: [0.0, -9.81],
+            force_time_constant: 5e-3,
+            leg_damping: 5.0,
+            leg_stiffness: 0.0,
+            stroke_min: 0.6,
+            stroke_max: 1.4,
+            stop_stiffness: 2e4,
+            stop_damping: 20.0,
+            force_limit: 1000.0,
+            length_noise: 1e-5,
+            rate_noise: 1e-3,
+            force_noise: 0.5,
+            seed: 1,
+            step: 2.5e-4,
+            initial_coeffs: [0.0, 1.0],
+        }
+    }
+}
+
+impl SnakePlantConfig {
+    /// Straight-backbone lengths (m) of a side leg (L/n) and of a diagonal (√((L/n)² + w²)).
+    pub fn straight_leg_lengths(&self) -> (f64, f64) {
+        let ell = self.length / self.modules as f64;
+        (ell, ell.hypot(self.width))
+    }
+
+    /// The bound on the fastest eigenvalue |s| (1/s) of the linearised chain (see the module docs): RK4 is stable
+    /// for `step ≤ RK4_STABLE_RADIUS / stability_bound()`.
+    pub fn stability_bound(&self) -> f64 {
+        let half = 0.5 * self.width;
+        let mu = 1.0 / self.plate_mass + half * half / self.plate_inertia;
+        let (side, _) = self.straight_leg_lengths();
+        let l_min = self.stroke_min * side;
+        let lc = 12.0 * mu * (self.leg_damping + self.stop_damping);
+        let w2 = 12.0
+            * mu
+            * (self.leg_stiffness + self.stop_stiffness + self.force_limit / l_min.max(1e-12));
+        0.5 * (lc + (lc * lc + 4.0 * w2).sqrt())
+    }
+
+    /// The largest stable RK4 step (s) for these parameters.
+    pub fn max_stable_step(&self) -> f64 {
+        RK4_STABLE_RADIUS / self.stability_bound()
+    }
+
+    /// Validate every field (names the field, value and allowed range on error), then the step's stability.
+    pub fn validate(&self) -> Result<(), SnakeError> {
+        check_range("modules", self.modules as f64, 1.0, 10000.0)?;
+        check_range("length", self.length, 1e-3, 1e5)?;
+        check_range("width", self.width, 1e-4, 100.0)?;
+        check_range("plate_mass", self.plate_mass, 1e-6, 1e4)?;
+        check_range("plate_inertia", self.plate_inertia, 1e-12, 1e4)?;
+        check_range("gravity[0]", self.gravity[0], -100.0, 100.0)?;
+        check_range("gravity[1]", self.gravity[1], -100.0, 100.0)?;
+        check_range("force_time_constant", self.force_time_constant, 0.0, 10.0)?;
+        check_range("leg_damping", self.leg_damping, 0.0, 1e6)?;
+        check_range("leg_stiffness", self.leg_stiffness, 0.0, 1e9)?;
+        check_range("stroke_min", self.stroke_min, 0.01, 1.0)?;
+        check_range("stroke_max", self.stroke_max, 1.0, 100.0)?;
+        if self.stroke_min >= self.stroke_max {
+            return Err(SnakeError::StrokeOrder {
+                min: self.stroke_min,
+                max: self.stroke_max,
+            });
+        }
+        check_range("stop_stiffness", self.stop_stiffness, 0.0, 1e9)?;
+        check_range("stop_damping", self.stop_damping, 0.0, 1e6)?;
+        check_range("force_limit", self.force_limit, 0.0, 1e7)?;
+        check_range("length_noise", self.length_noise, 0.0, 1.0)?;
+        check_range("rate_noise", self.rate_noise, 0.0, 100.0)?;
+        check_range("force_noise", self.force_noise, 0.0, 1e5)?;
+        check_range("initial_coeffs[0]", self.initial_coeffs[0], -10.0, 10.0)?;
+        check_range("initial_coeffs[1]", self.initial_coeffs[1], 0.1, 10.0)?;
+        let max = self.max_stable_step();
+        if !(self.step.is_finite() && self.step >= 1e-7 && self.step <= max) {
+            return Err(SnakeError::UnstableStep {
+                step: self.step,
+                max,
+                bound: self.stability_bound(),
+                radius: RK4_STABLE_RADIUS,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Sensor readings of one sample (slices of 3n entries, DESIGN.md leg order), borrowed from the plant.
+#[derive(Debug, Clone, Copy)]
+pub struct SnakeMeasurement<'a> {
+    /// Leg lengths (m) + noise.
+    pub lengths: &'a [f64],
+    /// Leg length rates (m/s) + noise.
+    pub rates: &'a [f64],
+    /// Actuator forces (N, positive in compression) + noise.
+    pub forces: &'a [f64],
+}
+
+/// Energy split (J) of the mechanical system (plates 1..n).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SnakeEnergy {
+    /// Σ ½ m |ẋ|² + ½ J θ̇².
+    pub kinetic: f64,
+    /// −Σ m g·x (zero at the base).
+    pub gravity: f64,
+    /// Σ ½ k_p (l − l_rest)² of the parallel springs.
+    pub springs: f64,
+    /// Σ ½ k_s δ² of engaged end stops.
+    pub stops: f64,
+}
+
+impl SnakeEnergy {
+    /// Total mechanical energy.
+    pub fn total(&self) -> f64 {
+        self.kinetic + self.gravity + self.springs + self.stops
+    }
+}
+
+/// Vertices and their velocities of one plate.
+#[derive(Clone, Copy)]
+struct Verts {
+    a: V2,
+    b: V2,
+    va: V2,
+    vb: V2,
+    /// Offset of A from the centre, (w/2)·n (B is at −r).
+    r: V2,
+}
+
+#[inline(always)]
+fn verts(q: &Pose, v: &Pose, half: f64) -> Verts {
+    let (s, c) = q.z.sin_cos();
+    let r = V2::new(-s * half, c * half);
+    let x = V2::new(q.x, q.y);
+    let vc = V2::new(v.x, v.y);
+    let wr = V2::new(-r.y, r.x) * v.z; // ω × r
+    Verts {
+        a: x + r,
+        b: x - r,
+        va: vc + wr,
+        vb: vc - wr,
+        r,
+    }
+}
+
+#[inline(always)]
+fn cross(r: &V2, f: &V2) -> f64 {
+    r.x * f.y - r.y * f.x
+}
+
+/// Per-leg constants of the force law.
+#[derive(Debug, Clone, Copy)]
+struct Law {
+    damping: f64,
+    spring: f64,
+    stop_k: f64,
+    stop_c: f64,
+}
+
+/// Leg P→Q: (force on Q = f·u, l, l̇).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn leg(p: V2, q: V2, vp: V2, vq: V2, fa: f64, rest: f64, lim: (f64, f64), law: &Law) -> V2 {
+    let d = q - p;
+    let l = d.norm();
+    let u = d / l;
+    let ld = u.dot(&(vq - vp));
+    let mut f = fa - law.damping * ld + law.spring * (rest - l);
+    if l < lim.0 {
+        let s = law.stop_k * (lim.0 - l) - law.stop_c * ld;
+        if s > 0.0 {
+            f += s;
+        }
+    } else if l > lim.1 {
+        let s = law.stop_k * (l - lim.1) + law.stop_c * ld;
+        if s > 0.0 {
+            f -= s;
+        }
+    }
+    u * f
+}
+
+/// The simulated truss snake. Deterministic for a seed; no allocation after [`SnakePlant::new`].
+#[derive(Debug, Clone)]
+pub struct SnakePlant {
+    cfg: SnakePlantConfig,
+    n: usize,
+    half: f64,
+    gravity: V2,
+    /// Stroke limits (m) of side legs and of diagonals.
+    side_lim: (f64, f64),
+    diag_lim: (f64, f64),
+    law: Law,
+    /// Plate poses / rates, index 0 = the fixed base.
+    q: Vec<Pose>,
+    v: Vec<Pose>,
+    q0: Vec<Pose>,
+    v0: Vec<Pose>,
+    qs: Vec<Pose>,
+    vs: Vec<Pose>,
+    acc: Vec<Pose>,
+    accq: Vec<Pose>,
+    accv: Vec<Pose>,
+    /// Held (saturated) commands f_cmd and lag residual f_a − f_cmd per leg.
+    cmd: Vec<f64>,
+    lag: Vec<f64>,
+    rest: Vec<f64>,
+    lengths: Vec<f64>,
+    rates: Vec<f64>,
+    actuator: Vec<f64>,
+    m_len: Vec<f64>,
+    m_rate: Vec<f64>,
+    m_force: Vec<f64>,
+    rng: SplitMix64,
+    time: f64,
+    guard_trips: u64,
+}
+
+impl SnakePlant {
+    /// Build the plant at rest on the initial arc (paper 000 Eq 20-21 scaled by `length`), actuator forces 0.
+    pub fn new(cfg: SnakePlantConfig) -> Result<Self, SnakeError> {
+        cfg.validate()?;
+        let n = cfg.modules;
+        let arc = Arc::new();
+        let a = nalgebra::Vector2::new(cfg.initial_coeffs[0], cfg.initial_coeffs[1]);
+        arc.validate(&a)?;
+        let mut frames = vec![Frame2::default(); n + 1];
+        arc.module_frames(&a, &mut frames)?;
+        let q: Vec<Pose> = frames
+            .iter()
+            .map(|f| {
+                Pose::new(
+                    cfg.length * f.position.x,
+                    cfg.length * f.position.y,
+                    f.theta,
+                )
+            })
+            .collect();
+        let (side, diag) = cfg.straight_leg_lengths();
+        let mut p = Self {
+            n,
+            half: 0.5 * cfg.width,
+            gravity: V2::new(cfg.gravity[0], cfg.gravity[1]),
+            side_lim: (cfg.stroke_min * side, cfg.stroke_max * side),
+            diag_lim: (cfg.stroke_min * diag, cfg.stroke_max * diag),
+            law: Law {
+                damping: cfg.leg_damping,
+                spring: cfg.leg_stiffness,
+                stop_k: cfg.stop_stiffness,
+                stop_c: cfg.stop_damping,
+            },
+            v: vec![Pose::zeros(); n + 1],
+            q0: q.clone(),
+            v0: vec![Pose::zeros(); n + 1],
+            qs: q.clone(),
+            vs: vec![Pose::zeros(); n + 1],
+            acc: vec![Pose::zeros(); n + 1],
+            accq: vec![Pose::zeros(); n + 1],
+            accv: vec![Pose::zeros(); n + 1],
+            q,
+            cmd: vec![0.0; 3 * n],
+            lag: vec![0.0; 3 * n],
+            rest: vec![0.0; 3 * n],
+            lengths: vec![0.0; 3 * n],
+            rates: vec![0.0; 3 * n],
+            actuator: vec![0.0; 3 * n],
+            m_len: vec![0.0; 3 * n],
+            m_rate: vec![0.0; 3 * n],
+            m_force: vec![0.0; 3 * n],
+            rng: SplitMix64::new(cfg.seed),
+            time: 0.0,
+            guard_trips: 0,
+            cfg,
+        };
+        p.update_outputs();
+        p.rest.copy_from_slice(&p.lengths);
+        for (k, &l) in p.lengths.iter().enumerate() {
+            let (lo, hi) = p.limits(k);
+            if !(lo..=hi).contains(&l) {
+                return Err(SnakeError::InitialLegOutsideStroke {
+                    leg: k + 1,
+                    length: l,
+                    min: lo,
+                    max: hi,
+                    a1: cfg.initial_coeffs[0],
+                    a2: cfg.initial_coeffs[1],
+                });
+            }
+        }
+        Ok(p)
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SnakePlantConfig {
+        &self.cfg
+    }
+    /// Number of modules n.
+    pub fn modules(&self) -> usize {
+        self.n
+    }
+    /// Number of legs 3n.
+    pub fn legs(&self) -> usize {
+        3 * self.n
+    }
+    /// Simulated time (s).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+    /// Substeps rejected as non-finite so far.
+    pub fn guard_trips(&self) -> u64 {
+        self.guard_trips
+    }
+    /// Stroke limits (min, max) of leg `k` (0-based, DESIGN.md order), m.
+    pub fn limits(&self, k: usize) -> (f64, f64) {
+        if k % 3 == 2 {
+            self.diag_lim
+        } else {
+            self.side_lim
+        }
+    }
+    /// Plate poses (x m, y m, θ rad), index 0 = the fixed base, 1..n the moving plates; planar base frame.
+    pub fn plate_poses(&self) -> &[Pose] {
+        &self.q
+    }
+    /// Plate rates (m/s, m/s, rad/s), same indexing (index 0 is always zero).
+    pub fn plate_rates(&self) -> &[Pose] {
+        &self.v
+    }
+    /// True leg lengths (m) at the current state, 3n entries in DESIGN.md order.
+    pub fn leg_lengths(&self) -> &[f64] {
+        &self.lengths
+    }
+    /// True leg length rates l̇ (m/s).
+    pub fn leg_rates(&self) -> &[f64] {
+        &self.rates
+    }
+    /// Actual (lagged) actuator forces f_a (N, positive in compression).
+    pub fn actuator_forces(&self) -> &[f64] {
+        &self.actuator
+    }
+    /// Rest lengths of the parallel springs (the initial leg lengths), m.
+    pub fn rest_lengths(&self) -> &[f64] {
+        &self.rest
+    }
+
+    /// Overwrite the moving plates' poses and rates (n entries each, plates 1..n). Rejects wrong lengths and
+    /// non-finite values.
+    pub fn set_state(&mut self, poses: &[Pose], rates: &[Pose]) -> Result<(), SnakeError> {
+        for (field, s) in [("poses", poses), ("rates", rates)] {
+            if s.len() != self.n {
+                return Err(SnakeError::Length {
+                    field,
+                    got: s.len(),
+                    expected: self.n,
+                });
+            }
+            if let Some(index) = s.iter().position(|p| !p.iter().all(|x| x.is_finite())) {
+                return Err(SnakeError::NonFinite { field, index });
+            }
+        }
+        self.q[1..].copy_from_slice(poses);
+        self.v[1..].copy_from_slice(rates);
+        self.update_outputs();
+        Ok(())
+    }
+
+    /// Set the actuator forces (N) and the held command to `forces` (3n entries, saturated) — a plant whose force
+    /// loops have already settled.
+    pub fn set_actuator_forces(&mut self, forces: &[f64]) -> Result<(), SnakeError> {
+        self.hold_commands(forces)?;
+        self.lag.iter_mut().for_each(|x| *x = 0.0);
+        self.actuator.copy_from_slice(&self.cmd);
+        Ok(())
+    }
+
+    fn hold_commands(&mut self, forces: &[f64]) -> Result<(), SnakeError> {
+        if forces.len() != 3 * self.n {
+            return Err(SnakeError::Length {
+                field: "commanded_forces",
+                got: forces.len(),
+                expected: 3 * self.n,
+            });
+        }
+        let lim = self.cfg.force_limit;
+        for k in 0..3 * self.n {
+            let c = forces[k];
+            if c.is_finite() {
+                let actual = self.cmd[k] + self.lag[k];
+                self.cmd[k] = c.clamp(-lim, lim);
+                self.lag[k] = actual - self.cmd[k];
+            }
+        }
+        Ok(())
+    }
+
+    /// Advance by `period` (s) holding `commanded_forces` (N, 3n entries, DESIGN.md leg order, positive in
+    /// compression; zero-order hold, saturated to ±force_limit, non-finite entries keep the previous command) in
+    /// ceil(period/step) equal RK4 substeps. No allocation.
+    pub fn step(&mut self, period: f64, commanded_forces: &[f64]) -> Result<(), SnakeError> {
+        check_range("period", period, 1e-9, 10.0)?;
+        self.hold_commands(commanded_forces)?;
+        // (− 1e-9: a period that is an exact multiple of the step up to rounding is not split once more)
+        let subs = (period / self.cfg.step - 1e-9).ceil().max(1.0) as usize;
+        let h = period / subs as f64;
+        let tau = self.cfg.force_time_constant;
+        let e = |c: f64| if tau > 0.0 { (-c * h / tau).exp() } else { 0.0 };
+        let (e_half, e_one) = (e(0.5), e(1.0));
+        if tau <= 0.0 {
+            self.lag.iter_mut().for_each(|x| *x = 0.0);
+        }
+        for _ in 0..subs {
+            self.rk4(h, e_half, e_one);
+            for l in self.lag.iter_mut() {
+                *l *= e_one;
+            }
+        }
+        self.time += period;
+        self.update_outputs();
+        Ok(())
+    }
+
+    /// One RK4 substep of length h; `e_half`, `e_one` = e^(−h/2τ), e^(−h/τ) for the exact actuator lag.
+    fn rk4(&mut self, h: f64, e_half: f64, e_one: f64) {
+        self.q0.copy_from_slice(&self.q);
+        self.v0.copy_from_slice(&self.v);
+        self.qs.copy_from_slice(&self.q);
+        self.vs.copy_from_slice(&self.v);
+        let stages = [
+            (1.0, 1.0 / 6.0),
+            (e_half, 2.0 / 6.0),
+            (e_half, 2.0 / 6.0),
+            (e_one, 1.0 / 6.0),
+        ];
+        let next_c = [0.5, 0.5, 1.0];
+        for (s, &(lag_factor, b)) in stages.iter().enumerate() {
+            Self::accelerations_into(
+                &self.qs,
+                &self.vs,
+                &self.cmd,
+                &self.lag,
+                lag_factor,
+                &self.rest,
+                self.half,
+                self.side_lim,
+                self.diag_lim,
+                &self.law,
+                self.gravity,
+                self.cfg.plate_mass,
+                self.cfg.plate_inertia,
+                &mut self.acc,
+            );
+            for i in 1..=self.n {
+                if s == 0 {
+                    self.accq[i] = self.vs[i] * b;
+                    self.accv[i] = self.acc[i] * b;
+                } else {
+                    self.accq[i] += self.vs[i] * b;
+                    self.accv[i] += self.acc[i] * b;
+                }
+                if s < 3 {
+                    let c = next_c[s] * h;
+                    self.qs[i] = self.q0[i] + self.vs[i] * c;
+                    self.vs[i] = self.v0[i] + self.acc[i] * c;
+                }
+            }
+        }
+        let mut finite = true;
+        for i in 1..=self.n {
+            self.q[i] = self.q0[i] + self.accq[i] * h;
+            self.v[i] = self.v0[i] + self.accv[i] * h;
+            finite &= self.q[i]
+                .iter()
+                .chain(self.v[i].iter())
+                .all(|x| x.is_finite());
+        }
+        if !finite {
+            self.q.copy_from_slice(&self.q0);
+            self.v.iter_mut().for_each(|x| *x = Pose::zeros());
+            self.guard_trips += 1;
+        }
+    }
+
+    /// The Newton–Euler accelerations of every plate (one pass over the modules): a[0] = 0 (the base), a[i] =
+    /// (ΣF/m + g, Σ r×F / J) for plates 1..n, actuator force = cmd + lag·lag_factor.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(never)]
+    fn accelerations_into(
+        q: &[Pose],
+        v: &[Pose],
+        cmd: &[f64],
+        lag: &[f64],
+        lag_factor: f64,
+        rest: &[f64],
+        half: f64,
+        side: (f64, f64),
+        diag: (f64, f64),
+        law: &Law,
+        g: V2,
+        m: f64,
+        j: f64,
+        out: &mut [Pose],
+    ) {
+        let n = q.len() - 1;
+        let (im, ij) = (1.0 / m, 1.0 / j);
+        let mut prev = verts(&q[0], &v[0], half);
+        // wrench (Fx, Fy, M) accumulated on the current plate from its proximal module
+        out[0] = Pose::zeros();
+        let mut pending = Pose::zeros();
+        let mut pending_r = prev.r;
+        for i in 1..=n {
+            let cur = verts(&q[i], &v[i], half);
+            let k = 3 * (i - 1);
+            let fa = |k: usize| cmd[k] + lag[k] * lag_factor;
+            let f1 = leg(prev.a, cur.a, prev.va, cur.va, fa(k), rest[k], side, law);
+            let f2 = leg(
+                prev.b,
+                cur.b,
+                prev.vb,
+                cur.vb,
+                fa(k + 1),
+                rest[k + 1],
+                side,
+                law,
+            );
+            let f3 = leg(
+                prev.b,
+                cur.a,
+                prev.vb,
+                cur.va,
+                fa(k + 2),
+                rest[k + 2],
+                diag,
+                law,
+            );
+            // proximal plate i−1: −f1 at A, −(f2 + f3) at B (offset −r)
+            if i > 1 {
+                let fb = f2 + f3;
+                let fp = -(f1 + fb);
+                let mp = -cross(&pending_r, &f1) + cross(&pending_r, &fb);
+                let w = pending + Pose::new(fp.x, fp.y, mp);
+                out[i - 1] = Pose::new(w.x * im + g.x, w.y * im + g.y, w.z * ij);
+            }
+            // distal plate i: f1 + f3 at A (offset r), f2 at B (offset −r)
+            let fa_sum = f1 + f3;
+            let ft = fa_sum + f2;
+            pending = Pose::new(ft.x, ft.y, cross(&cur.r, &fa_sum) - cross(&cur.r, &f2));
+            pending_r = cur.r;
+            prev = cur;
+        }
+        out[n] = Pose::new(pending.x * im + g.x, pending.y * im + g.y, pending.z * ij);
+    }
+
+    /// Plate accelerations (m/s², m/s², rad/s²) at the current state and actuator forces, index 0 = the base (0);
+    /// the right-hand side the integrator uses. Written into `out` (n + 1 entries). No allocation.
+    pub fn accelerations(&self, out: &mut [Pose]) -> Result<(), SnakeError> {
+        if out.len() != self.n + 1 {
+            return Err(SnakeError::Length {
+                field: "out",
+                got: out.len(),
+                expected: self.n + 1,
+            });
+        }
+        Self::accelerations_into(
+            &self.q,
+            &self.v,
+            &self.cmd,
+            &self.lag,
+            1.0,
+            &self.rest,
+            self.half,
+            self.side_lim,
+            self.diag_lim,
+            &self.law,
+            self.gravity,
+            self.cfg.plate_mass,
+            self.cfg.plate_inertia,
+            out,
+        );
+        Ok(())
+    }
+
+    /// Recompute lengths, rates and actuator forces from the state.
+    fn update_outputs(&mut self) {
+        let mut prev = verts(&self.q[0], &self.v[0], self.half);
+        for i in 1..=self.n {
+            let cur = verts(&self.q[i], &self.v[i], self.half);
+            let k = 3 * (i - 1);
+            for (j, (p, q, vp, vq)) in [
+                (prev.a, cur.a, prev.va, cur.va),
+                (prev.b, cur.b, prev.vb, cur.vb),
+                (prev.b, cur.a, prev.vb, cur.va),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                let d = q - p;
+                let l = d.norm();
+                self.lengths[k + j] = l;
+                self.rates[k + j] = d.dot(&(vq - vp)) / l;
+            }
+            prev = cur;
+        }
+        for k in 0..3 * self.n {
+            self.actuator[k] = self.cmd[k] + self.lag[k];
+        }
+    }
+
+    /// Sample the sensors: lengths, rates and actuator forces with Gaussian noise (σ from the config, seeded
+    /// SplitMix64), into the plant's own buffers. No allocation.
+    pub fn measure(&mut self) -> SnakeMeasurement<'_> {
+        let c = &self.cfg;
+        for k in 0..3 * self.n {
+            self.m_len[k] = self.lengths[k] + c.length_noise * self.rng.normal();
+            self.m_rate[k] = self.rates[k] + c.rate_noise * self.rng.normal();
+            self.m_force[k] = self.actuator[k] + c.force_noise * self.rng.normal();
+        }
+        SnakeMeasurement {
+            lengths: &self.m_len,
+            rates: &self.m_rate,
+            forces: &self.m_force,
+        }
+    }
+
+    /// Mechanical energy split of plates 1..n (J).
+    pub fn energy(&self) -> SnakeEnergy {
+        let (m, j) = (self.cfg.plate_mass, self.cfg.plate_inertia);
+        let mut e = SnakeEnergy::default();
+        for i in 1..=self.n {
+            let (q, v) = (&self.q[i], &self.v[i]);
+            e.kinetic += 0.5 * m * (v.x * v.x + v.y * v.y) + 0.5 * j * v.z * v.z;
+            e.gravity -= m * (self.gravity.x * q.x + self.gravity.y * q.y);
+        }
+        for (k, &l) in self.lengths.iter().enumerate() {
+            let d = l - self.rest[k];
+            e.springs += 0.5 * self.law.spring * d * d;
+            let (lo, hi) = self.limits(k);
+            let pen = (lo - l).max(0.0) + (l - hi).max(0.0);
+            e.stops += 0.5 * self.law.stop_k * pen * pen;
+        }
+        e
+    }
+
+    /// Linear momentum Σ m ẋ (kg·m/s) and angular momentum about the base origin Σ (x × m ẋ + J θ̇) (kg·m²/s) of
+    /// plates 1..n.
+    pub fn momentum(&self) -> (V2, f64) {
+        let (m, j) = (self.cfg.plate_mass, self.cfg.plate_inertia);
+        let mut p = V2::zeros();
+        let mut l = 0.0;
+        for i in 1..=self.n {
+            let (q, v) = (&self.q[i], &self.v[i]);
+            p += V2::new(v.x, v.y) * m;
+            l += m * (q.x * v.y - q.y * v.x) + j * v.z;
+        }
+        (p, l)
+    }
+}
