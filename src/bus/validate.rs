@@ -153,6 +153,125 @@ pub fn joint_state<const N: usize>(
     Ok(out)
 }
 
+/// Expected actuator names for inputs whose size is only known at run time (e.g. the 3n legs of the truss snake):
+/// the names in order and a name → index map, built once.
+#[derive(Clone, Debug)]
+pub struct NameIndex {
+    names: Vec<String>,
+    index: std::collections::HashMap<String, usize>,
+}
+
+impl NameIndex {
+    /// Index the names (in the order the arrays are wanted).
+    pub fn new(names: Vec<String>) -> Self {
+        let index = names
+            .iter()
+            .enumerate()
+            .map(|(i, n)| (n.clone(), i))
+            .collect();
+        NameIndex { names, index }
+    }
+    /// The names, in order.
+    pub fn names(&self) -> &[String] {
+        &self.names
+    }
+    /// Number of names.
+    pub fn len(&self) -> usize {
+        self.names.len()
+    }
+    /// No names at all.
+    pub fn is_empty(&self) -> bool {
+        self.names.is_empty()
+    }
+    fn summary(&self) -> Vec<String> {
+        match self.names.len() {
+            0..=8 => self.names.clone(),
+            n => vec![
+                self.names[0].clone(),
+                format!("… ({n} names) …"),
+                self.names[n - 1].clone(),
+            ],
+        }
+    }
+}
+
+/// [`joint_state`] for a run-time number of actuators: validates `msg` against `names` and the required fields and
+/// writes the fields, reordered to `names`, into `position`/`velocity`/`effort` (each `names.len()` long; fields not
+/// required are left untouched). On error nothing is guaranteed about the outputs: the caller drops the message.
+/// The same rules as [`joint_state`]: non-finite values, wrong sizes, unknown or repeated names are rejected.
+pub fn joint_state_dyn(
+    msg: &JointState,
+    names: &NameIndex,
+    need: Fields,
+    position: &mut [f64],
+    velocity: &mut [f64],
+    effort: &mut [f64],
+    order: &mut Vec<usize>,
+) -> Result<(), InputError> {
+    let n = names.len();
+    order.clear();
+    if msg.name.is_empty() || msg.name.iter().zip(&names.names).all(|(a, b)| a == b) {
+        if !msg.name.is_empty() && msg.name.len() != n {
+            return Err(InputError::WrongSize {
+                field: "name",
+                got: msg.name.len(),
+                want: n,
+            });
+        }
+        order.extend(0..n);
+    } else {
+        if msg.name.len() != n {
+            return Err(InputError::WrongSize {
+                field: "name",
+                got: msg.name.len(),
+                want: n,
+            });
+        }
+        let mut seen = vec![false; n];
+        for name in &msg.name {
+            match names.index.get(name) {
+                Some(&i) if !seen[i] => {
+                    seen[i] = true;
+                    order.push(i);
+                }
+                _ => {
+                    return Err(InputError::UnknownName {
+                        name: name.clone(),
+                        expected: names.summary(),
+                    })
+                }
+            }
+        }
+    }
+    let fill = |field: &'static str, src: &[f64], dst: &mut [f64], required: bool| {
+        if !required {
+            return Ok(());
+        }
+        if src.len() != n || dst.len() != n {
+            return Err(InputError::WrongSize {
+                field,
+                got: src.len(),
+                want: n,
+            });
+        }
+        if let Some(k) = src.iter().position(|v| !v.is_finite()) {
+            return Err(InputError::NonFinite {
+                field,
+                index: k,
+                value: src[k],
+            });
+        }
+        for (k, v) in src.iter().enumerate() {
+            dst[order[k]] = *v;
+        }
+        Ok(())
+    };
+    fill("position", &msg.position, position, need.position)?;
+    fill("velocity", &msg.velocity, velocity, need.velocity)?;
+    fill("effort", &msg.effort, effort, need.effort)?;
+    Ok(())
+}
+
 /// Reject a fixed-size array with a non-finite entry.
 pub fn finite<const N: usize>(field: &'static str, v: &[f64; N]) -> Result<(), InputError> {
     match v.iter().position(|x| !x.is_finite()) {
@@ -234,5 +353,30 @@ mod tests {
             joint_state(&cmd, &N, Fields::EFFORT).unwrap().effort,
             [1.0, 2.0]
         );
+    }
+
+    #[test]
+    fn run_time_names_reorder_and_reject() {
+        let idx = NameIndex::new(vec!["a".into(), "b".into(), "c".into()]);
+        let (mut p, mut v, mut e, mut o) = ([0.0; 3], [0.0; 3], [0.0; 3], vec![]);
+        let m = js(&["c", "a", "b"], &[], &[], &[3.0, 1.0, 2.0]);
+        joint_state_dyn(&m, &idx, Fields::EFFORT, &mut p, &mut v, &mut e, &mut o).unwrap();
+        assert_eq!(e, [1.0, 2.0, 3.0]);
+        let m = js(&[], &[], &[], &[4.0, 5.0, 6.0]);
+        joint_state_dyn(&m, &idx, Fields::EFFORT, &mut p, &mut v, &mut e, &mut o).unwrap();
+        assert_eq!(e, [4.0, 5.0, 6.0]);
+        for bad in [
+            js(&["a", "b", "c"], &[], &[], &[1.0, f64::NAN, 2.0]),
+            js(&["a", "b"], &[], &[], &[1.0, 2.0]),
+            js(&["a", "b", "c"], &[], &[], &[1.0, 2.0]),
+            js(&["a", "b", "x"], &[], &[], &[1.0, 2.0, 3.0]),
+            js(&["a", "a", "b"], &[], &[], &[1.0, 2.0, 3.0]),
+        ] {
+            assert!(
+                joint_state_dyn(&bad, &idx, Fields::EFFORT, &mut p, &mut v, &mut e, &mut o)
+                    .is_err(),
+                "{bad:?}"
+            );
+        }
     }
 }

@@ -348,7 +348,13 @@ struct Verts {
 #[inline(always)]
 fn verts(q: &Pose, v: &Pose, half: f64) -> Verts {
     let (s, c) = q.z.sin_cos();
-    let r = V2::new(-s * half, c * half);
+    verts_sc(q, v, V2::new(s, c), half)
+}
+
+/// [`verts`] with (sin θ, cos θ) given.
+#[inline(always)]
+fn verts_sc(q: &Pose, v: &Pose, sc: V2, half: f64) -> Verts {
+    let r = V2::new(-sc.x * half, sc.y * half);
     let x = V2::new(q.x, q.y);
     let vc = V2::new(v.x, v.y);
     let wr = V2::new(-r.y, r.x) * v.z; // ω × r
@@ -359,6 +365,21 @@ fn verts(q: &Pose, v: &Pose, half: f64) -> Verts {
         vb: vc - wr,
         r,
     }
+}
+
+/// (sin, cos) of θ0 + δ from (sin θ0, cos θ0): rotation by a Taylor series of δ (exact to roundoff for
+/// |δ| ≤ 0.05 — the stage increments h·θ̇ are far smaller), else `sin_cos`. Saves three of the four `sin_cos` per
+/// plate and RK4 substep.
+#[inline(always)]
+fn rotate_sc(sc0: V2, theta: f64, delta: f64) -> V2 {
+    if delta.abs() > 0.05 {
+        let (s, c) = theta.sin_cos();
+        return V2::new(s, c);
+    }
+    let d2 = delta * delta;
+    let sd = delta * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)));
+    let cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)));
+    V2::new(sc0.x * cd + sc0.y * sd, sc0.y * cd - sc0.x * sd)
 }
 
 #[inline(always)]
@@ -381,7 +402,7 @@ struct Law {
 fn leg(p: V2, q: V2, vp: V2, vq: V2, fa: f64, rest: f64, lim: (f64, f64), law: &Law) -> V2 {
     let d = q - p;
     let l = d.norm();
-    let u = d / l;
+    let u = d * (1.0 / l);
     let ld = u.dot(&(vq - vp));
     let mut f = fa - law.damping * ld + law.spring * (rest - l);
     if l < lim.0 {
@@ -419,6 +440,9 @@ pub struct SnakePlant {
     acc: Vec<Pose>,
     accq: Vec<Pose>,
     accv: Vec<Pose>,
+    /// (sin θ, cos θ) of the plates at the substep start and at the current stage.
+    sc0: Vec<V2>,
+    sc: Vec<V2>,
     /// Held (saturated) commands f_cmd and lag residual f_a − f_cmd per leg.
     cmd: Vec<f64>,
     lag: Vec<f64>,
@@ -475,6 +499,8 @@ impl SnakePlant {
             acc: vec![Pose::zeros(); n + 1],
             accq: vec![Pose::zeros(); n + 1],
             accv: vec![Pose::zeros(); n + 1],
+            sc0: vec![V2::zeros(); n + 1],
+            sc: vec![V2::zeros(); n + 1],
             q,
             cmd: vec![0.0; 3 * n],
             lag: vec![0.0; 3 * n],
@@ -643,6 +669,11 @@ impl SnakePlant {
         self.v0.copy_from_slice(&self.v);
         self.qs.copy_from_slice(&self.q);
         self.vs.copy_from_slice(&self.v);
+        for (sc, q) in self.sc0.iter_mut().zip(&self.q) {
+            let (s, c) = q.z.sin_cos();
+            *sc = V2::new(s, c);
+        }
+        self.sc.copy_from_slice(&self.sc0);
         let stages = [
             (1.0, 1.0 / 6.0),
             (e_half, 2.0 / 6.0),
@@ -654,6 +685,7 @@ impl SnakePlant {
             Self::accelerations_into(
                 &self.qs,
                 &self.vs,
+                &self.sc,
                 &self.cmd,
                 &self.lag,
                 lag_factor,
@@ -678,6 +710,7 @@ impl SnakePlant {
                 if s < 3 {
                     let c = next_c[s] * h;
                     self.qs[i] = self.q0[i] + self.vs[i] * c;
+                    self.sc[i] = rotate_sc(self.sc0[i], self.qs[i].z, self.vs[i].z * c);
                     self.vs[i] = self.v0[i] + self.acc[i] * c;
                 }
             }
@@ -705,6 +738,7 @@ impl SnakePlant {
     fn accelerations_into(
         q: &[Pose],
         v: &[Pose],
+        sc: &[V2],
         cmd: &[f64],
         lag: &[f64],
         lag_factor: f64,
@@ -720,13 +754,13 @@ impl SnakePlant {
     ) {
         let n = q.len() - 1;
         let (im, ij) = (1.0 / m, 1.0 / j);
-        let mut prev = verts(&q[0], &v[0], half);
+        let mut prev = verts_sc(&q[0], &v[0], sc[0], half);
         // wrench (Fx, Fy, M) accumulated on the current plate from its proximal module
         out[0] = Pose::zeros();
         let mut pending = Pose::zeros();
         let mut pending_r = prev.r;
         for i in 1..=n {
-            let cur = verts(&q[i], &v[i], half);
+            let cur = verts_sc(&q[i], &v[i], sc[i], half);
             let k = 3 * (i - 1);
             let fa = |k: usize| cmd[k] + lag[k] * lag_factor;
             let f1 = leg(prev.a, cur.a, prev.va, cur.va, fa(k), rest[k], side, law);
@@ -770,7 +804,7 @@ impl SnakePlant {
 
     /// Plate accelerations (m/s², m/s², rad/s²) at the current state and actuator forces, index 0 = the base (0);
     /// the right-hand side the integrator uses. Written into `out` (n + 1 entries). No allocation.
-    pub fn accelerations(&self, out: &mut [Pose]) -> Result<(), SnakeError> {
+    pub fn accelerations(&mut self, out: &mut [Pose]) -> Result<(), SnakeError> {
         if out.len() != self.n + 1 {
             return Err(SnakeError::Length {
                 field: "out",
@@ -778,9 +812,14 @@ impl SnakePlant {
                 expected: self.n + 1,
             });
         }
+        for (sc, q) in self.sc.iter_mut().zip(&self.q) {
+            let (s, c) = q.z.sin_cos();
+            *sc = V2::new(s, c);
+        }
         Self::accelerations_into(
             &self.q,
             &self.v,
+            &self.sc,
             &self.cmd,
             &self.lag,
             1.0,

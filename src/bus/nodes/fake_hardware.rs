@@ -1,7 +1,8 @@
 //! Node `fake_hardware`: simulated actuators that close the loop over ROS 2 topics, like ros2_control's
 //! `mock_components`, but with real dynamics. Which plant it simulates comes from the `plant` parameter:
-//! `shoulder` (the hydraulic shoulder of paper 004, below) or `rod` (the cable-driven spring-steel rod of
-//! paper 003, [`crate::bus::nodes::rod_hardware`]).
+//! `shoulder` (the hydraulic shoulder of paper 004, below), `rod` (the cable-driven spring-steel rod of
+//! paper 003, [`crate::bus::nodes::rod_hardware`]) or `snake` (the planar truss snake of paper 000,
+//! [`crate::bus::nodes::snake_hardware`]).
 //!
 //! Shoulder plant: subscribes `shoulder/actuator_commands` (JointState leg1..leg4, effort = commanded leg
 //! forces N), integrates the true dynamics (its own mass properties, `mass_scale` mismatch, hydraulic force
@@ -31,7 +32,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::string(
             "plant",
             "shoulder",
-            &["shoulder", "rod"],
+            &["shoulder", "rod", "snake"],
             "which plant to simulate",
         )
         .read_only(),
@@ -128,6 +129,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
     ];
     p.extend(model_params("plant"));
     p.extend(crate::bus::nodes::rod_hardware::param_specs());
+    p.extend(crate::bus::nodes::snake_hardware::param_specs());
     p
 }
 
@@ -157,11 +159,13 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         check: None,
     };
     let mut node = RosNode::start(spec, argv)?;
-    if node
+    let plant_name = node
         .params
-        .read(|t| t.get_str("plant").map(|p| p == "rod"))?
-    {
-        return crate::bus::nodes::rod_hardware::run(node);
+        .read(|t| t.get_str("plant").map(str::to_string))?;
+    match plant_name.as_str() {
+        "rod" => return crate::bus::nodes::rod_hardware::run(node),
+        "snake" => return crate::bus::nodes::snake_hardware::run(node),
+        _ => {}
     }
     let cfg = node.params.read(plant_config)?;
     let mut plant = ShoulderPlant::new(cfg).map_err(|e| anyhow::anyhow!("plant: {e}"))?;

@@ -6,6 +6,7 @@ pub mod fake_hardware;
 pub mod rod_hardware;
 pub mod shoulder_common;
 pub mod shoulder_controller;
+pub mod snake_hardware;
 
 /// Actuator names of the hydraulic shoulder (`sensor_msgs/JointState.name`).
 pub const SHOULDER_LEGS: [&str; 4] = ["leg1", "leg2", "leg3", "leg4"];
@@ -28,6 +29,23 @@ pub mod rod_topics {
     pub const CONTROLLER_STATE: &str = "rod/controller_state";
     /// `visualization_msgs/Marker`: the rod shape (LINE_STRIP), ~30 Hz.
     pub const SHAPE_MARKER: &str = "rod/shape_marker";
+}
+
+/// Topics of the truss-snake system (paper 000), relative like the others.
+pub mod snake_topics {
+    /// `sensor_msgs/JointState`, fake hardware → controller: `leg_1`..`leg_3n` (DESIGN.md numbering), position =
+    /// leg length m, velocity = length rate m/s, effort = measured actuator force N (positive in compression).
+    pub const ACTUATOR_STATES: &str = "snake/actuator_states";
+    /// `sensor_msgs/JointState`, controller → hardware: `effort` = commanded leg forces N by name.
+    pub const ACTUATOR_COMMANDS: &str = "snake/actuator_commands";
+    /// `visualization_msgs/Marker`: LINE_STRIP through the plate centres (base first), frame `snake_base`, ~30 Hz.
+    pub const SHAPE_MARKER: &str = "snake/shape_marker";
+}
+
+/// Actuator names of the truss snake's 3n legs, `leg_1`..`leg_3n` (DESIGN.md numbering: legs 3i−2, 3i−1, 3i belong
+/// to module i).
+pub fn snake_leg_names(modules: usize) -> Vec<String> {
+    (1..=3 * modules).map(|k| format!("leg_{k}")).collect()
 }
 
 /// Topics of the shoulder system (relative: `-r __ns:=/x` moves them under `/x`).
