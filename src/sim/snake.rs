@@ -626,12 +626,11 @@ impl SnakePlant {
             });
         }
         let lim = self.cfg.force_limit;
-        for k in 0..3 * self.n {
-            let c = forces[k];
+        for ((&c, cmd), lag) in forces.iter().zip(&mut self.cmd).zip(&mut self.lag) {
             if c.is_finite() {
-                let actual = self.cmd[k] + self.lag[k];
-                self.cmd[k] = c.clamp(-lim, lim);
-                self.lag[k] = actual - self.cmd[k];
+                let actual = *cmd + *lag;
+                *cmd = c.clamp(-lim, lim);
+                *lag = actual - *cmd;
             }
         }
         Ok(())
@@ -857,8 +856,8 @@ impl SnakePlant {
             }
             prev = cur;
         }
-        for k in 0..3 * self.n {
-            self.actuator[k] = self.cmd[k] + self.lag[k];
+        for ((a, c), l) in self.actuator.iter_mut().zip(&self.cmd).zip(&self.lag) {
+            *a = c + l;
         }
     }
 
