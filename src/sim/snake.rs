@@ -751,25 +751,40 @@ impl SnakePlant {
         j: f64,
         out: &mut [Pose],
     ) {
-        let n = q.len() - 1;
         let (im, ij) = (1.0 / m, 1.0 / j);
         let mut prev = verts_sc(&q[0], &v[0], sc[0], half);
-        // wrench (Fx, Fy, M) accumulated on the current plate from its proximal module
-        out[0] = Pose::zeros();
+        // wrench (Fx, Fy, M) accumulated on the current plate from its proximal module; plate i−1's output is
+        // written once module i has added its share (iterators, so the hot loop has no bounds checks)
         let mut pending = Pose::zeros();
         let mut pending_r = prev.r;
-        for i in 1..=n {
-            let cur = verts_sc(&q[i], &v[i], sc[i], half);
-            let k = 3 * (i - 1);
-            let fa = |k: usize| cmd[k] + lag[k] * lag_factor;
-            let f1 = leg(prev.a, cur.a, prev.va, cur.va, fa(k), rest[k], side, law);
+        let (base, moving) = out.split_first_mut().expect("n + 1 ≥ 2 outputs");
+        *base = Pose::zeros();
+        let finish = |w: Pose| Pose::new(w.x * im + g.x, w.y * im + g.y, w.z * ij);
+        let plates = q[1..].iter().zip(&v[1..]).zip(&sc[1..]);
+        let legs = cmd
+            .chunks_exact(3)
+            .zip(lag.chunks_exact(3))
+            .zip(rest.chunks_exact(3));
+        let mut last: Option<&mut Pose> = None;
+        for ((((qi, vi), sci), ((c, l), r)), slot) in plates.zip(legs).zip(moving.iter_mut()) {
+            let cur = verts_sc(qi, vi, *sci, half);
+            let f1 = leg(
+                prev.a,
+                cur.a,
+                prev.va,
+                cur.va,
+                c[0] + l[0] * lag_factor,
+                r[0],
+                side,
+                law,
+            );
             let f2 = leg(
                 prev.b,
                 cur.b,
                 prev.vb,
                 cur.vb,
-                fa(k + 1),
-                rest[k + 1],
+                c[1] + l[1] * lag_factor,
+                r[1],
                 side,
                 law,
             );
@@ -778,18 +793,17 @@ impl SnakePlant {
                 cur.a,
                 prev.vb,
                 cur.va,
-                fa(k + 2),
-                rest[k + 2],
+                c[2] + l[2] * lag_factor,
+                r[2],
                 diag,
                 law,
             );
-            // proximal plate i−1: −f1 at A, −(f2 + f3) at B (offset −r)
-            if i > 1 {
+            // proximal plate i−1 (not the base): −f1 at A, −(f2 + f3) at B (offset −r)
+            if let Some(p) = last.take() {
                 let fb = f2 + f3;
                 let fp = -(f1 + fb);
                 let mp = -cross(&pending_r, &f1) + cross(&pending_r, &fb);
-                let w = pending + Pose::new(fp.x, fp.y, mp);
-                out[i - 1] = Pose::new(w.x * im + g.x, w.y * im + g.y, w.z * ij);
+                *p = finish(pending + Pose::new(fp.x, fp.y, mp));
             }
             // distal plate i: f1 + f3 at A (offset r), f2 at B (offset −r)
             let fa_sum = f1 + f3;
@@ -797,8 +811,11 @@ impl SnakePlant {
             pending = Pose::new(ft.x, ft.y, cross(&cur.r, &fa_sum) - cross(&cur.r, &f2));
             pending_r = cur.r;
             prev = cur;
+            last = Some(slot);
         }
-        out[n] = Pose::new(pending.x * im + g.x, pending.y * im + g.y, pending.z * ij);
+        if let Some(p) = last {
+            *p = finish(pending);
+        }
     }
 
     /// Plate accelerations (m/s², m/s², rad/s²) at the current state and actuator forces, index 0 = the base (0);
