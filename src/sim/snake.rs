@@ -41,7 +41,12 @@
 //! |s| ≤ (λ_c + √(λ_c² + 4ω²))/2 and the step must satisfy h·|s| ≤ 2.5 ([`SnakePlantConfig::stability_bound`]).
 //! The defaults (m = 0.2 kg, J = 1.7e-4 kg·m², w = 0.1 m, c = 5 N·s/m, k_s = 2e4 N/m, c_s = 20 N·s/m,
 //! F_max = 1000 N, L/n = 0.1 m) give |s| ≤ 7.2e3 1/s, so h ≤ 0.35 ms; the default 0.25 ms (4 substeps per 1 ms
-//! control period, 16 force evaluations) leaves margin. Cost is O(n) per evaluation.
+//! control period, 16 force evaluations) leaves margin. Cost is O(n) per evaluation: `benches/snake_sim.rs` measured
+//! 13 µs per 1 ms period at n = 10, 0.13 ms at n = 100 and 1.1–1.4 ms at n = 1000 (≈ 80 ns per module and force
+//! evaluation) on the shared, loaded 2-core development box — so n = 1000 is not real time there at the default
+//! step; a quiet core, or `step` = 1/3 ms (3 substeps, still inside the bound for the defaults), is needed.
+//! The stiffness bound grows as the modules get shorter (F_max/l_min): n = 1000 on a 1 m backbone needs h ≤ 0.1 ms,
+//! so scale `length` with n (0.1 m modules keep the default step valid).
 //!
 //! # Outputs
 //! Leg lengths (m), rates (m/s) and actuator forces (N) — the true values ([`SnakePlant::leg_lengths`],
