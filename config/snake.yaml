@@ -1,5 +1,6 @@
-# Snake system (planar truss / continuum backbone; papers 000, 001, 002): parameters of the setpoint node.
-# ROS 2 parameter YAML (`--params-file`). SI units, radians; backbone of unit length (1 m).
+# Snake system (planar variable-geometry-truss snake / continuum backbone; papers 000, 001, 002): parameters of the
+# setpoint node and of the fake hardware (`plant: snake`). ROS 2 parameter YAML (`--params-file`). SI units, radians;
+# backbone of unit length (1 m). Leg forces positive in compression.
 
 /**:
   ros__parameters:
@@ -36,3 +37,30 @@ backbone_setpoints:
     goal_min_time: 0.5
     marker_rate_hz: 30.0
     marker_samples: 101
+
+snake_hardware:
+  ros__parameters:
+    plant: snake
+    snake.modules: 10                 # n modules, 3n legs leg_1..leg_30
+    snake.length: 1.0                 # backbone length at stretch 1, m (modules 0.1 m)
+    snake.width: 0.1                  # face width w, m
+    snake.plate_mass: 0.2             # kg
+    snake.plate_inertia: 0.000166667  # kg·m² (m w²/12)
+    snake.gravity: [0.0, -9.81]       # m/s², in the snake's (vertical) plane
+    snake.force_lag: 0.005            # s, actuator force-loop time constant
+    snake.leg_damping: 5.0            # N·s/m
+    snake.leg_stiffness: 0.0          # N/m, passive parallel spring (none)
+    snake.stroke_min: 0.6             # × straight leg length
+    snake.stroke_max: 1.4
+    snake.stop_stiffness: 20000.0     # N/m
+    snake.stop_damping: 20.0          # N·s/m
+    snake.force_limit: 1000.0         # N
+    snake.length_noise: 0.00001       # m
+    snake.rate_noise: 0.001           # m/s
+    snake.force_noise: 0.5            # N
+    snake.seed: 1
+    snake.step: 0.00025               # RK4 substep, s (stability bound ≈ 0.35 ms for these values)
+    snake.initial_coeffs: [0.0, 1.0]  # arc [a1 rad, a2]: straight
+    snake.brake_until_command: true
+    command_timeout: 0.05
+    simulate_disconnect: false
