@@ -1,6 +1,7 @@
 //! The physics, pure: no I/O, no ROS.
 
 pub mod backbone;
+pub mod dynamics;
 pub mod rod;
 pub mod shoulder;
 pub mod special;

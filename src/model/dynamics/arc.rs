@@ -1,0 +1,115 @@
+//! Closed-form cut wrenches of the extensible arc θ(s) = a1 s, l = a2 with uniform ρ (paper 000 Eq 42-47,
+//! extended from the paper's inextensible, fixed-a2 example to a2(t) with ȧ2, ä2, and made exact at a1 → 0).
+//!
+//! # Derivation
+//! Write x(s) = a2 x̂(s; a1), x̂ = (sin a1 s, 1 − cos a1 s)/a1 = s (S(u), u C(u)), u = a1 s (functions in
+//! [`super::series`]). With ρ uniform and the limits of ∫_σ^1 fixed in s, time derivatives commute with the
+//! integral, so everything reduces to two closed-form integrals and their time jets:
+//!
+//! 1. **First moment** P(σ) = ∫_σ^1 x ds = a2 [Π(1) − Π(σ)], Π(s) = ∫_0^s x̂ = s² (C(a1 s), a1 s D(a1 s)).
+//!    The inertial force is ∫ ρ ẍ ds = ρ P̈ (paper Eq 42), P̈ from the jets of a1, a2 (exact chain rule).
+//! 2. **Angular momentum about the origin** L(σ) = ∫_σ^1 x × ẋ ds. Since ∂x/∂a2 = x/a2 is parallel to x, only
+//!    ȧ1 contributes: L = ȧ1 a2² g(σ), with x̂ × ∂x̂/∂a1 = s³ C(a1 s) (the cross product of
+//!    E(u) = (e^{iu} − 1)/(iu) with E′ simplifies to (1 − cos u)/u²) and
+//!    g(σ) = ∫_σ^1 s³ C(a1 s) ds = K(a1) − σ⁴ K(a1 σ). Then ∫ x × ẍ ds = L̇ = ä1 G + ȧ1 Ġ, G = a2² g
+//!    (paper Eq 43-44 for this extensible case).
+//! 3. **Shift to the cut point** (the identity d/dt[(x − x_σ) × ẋ] = (x − x_σ) × ẍ − ẋ_σ × ẋ, integrated):
+//!    ∫ (x − x_σ) × ρ ẍ ds = ρ (L̇ − x_σ × P̈).
+//! 4. **Body forces** b = ρ g + b_ext uniform (paper Eq 45-46): ∫ b = (1 − σ) b,
+//!    ∫ (x − x_σ) × b = (P − (1 − σ) x_σ) × b.
+//! 5. Rotary inertia j: ∫_σ^1 j θ̈ ds = j ä1 (1 − σ²)/2; payload m_p, J_p at x(1): F_p = m_p (ẍ(1) − g),
+//!    moment (x(1) − x_σ) × F_p + J_p ä1.
+//!
+//! So F_i = ρ P̈ − (1 − σ) b + F_p and M_i = ρ (L̇ − x_σ × P̈) − (P − (1 − σ) x_σ) × b + j ä1 (1 − σ²)/2 +
+//! (x(1) − x_σ) × F_p + J_p ä1, σ = i/n (sign convention: [`super`]). Every function of u is evaluated by its
+//! even power series for |u| < 1, so a1 = 0 (straight extensible backbone) is exact and there is no 0/0.
+//! Rounding: the moment at distal cuts is a difference of O(|x|²|ẍ|ρ) terms, absolute error ~1e-16 of that scale.
+
+use nalgebra::SVector;
+
+use super::series::{arc_fns, compose};
+use super::{CutWrench, MassModel};
+use crate::model::backbone::arc::Arc;
+use crate::model::backbone::{Jet2, PlanarBackbone, Vec2};
+
+#[inline]
+fn cross(a: &Vec2, b: &Vec2) -> f64 {
+    a.x * b.y - a.y * b.x
+}
+
+/// Per-cycle constants of the arc closed form (everything that does not depend on the cut).
+#[derive(Clone, Copy, Debug)]
+pub struct ArcPre {
+    a1: Jet2,
+    a2: Jet2,
+    rho: f64,
+    /// b = ρ g + b_ext.
+    body: Vec2,
+    pi1: (Jet2, Jet2),
+    k1: Jet2,
+    j: f64,
+    tip: Vec2,
+    payload_force: Vec2,
+    payload_moment: f64,
+}
+
+fn pi_jets(u: Jet2, s: f64) -> ((Jet2, Jet2), Jet2, f64, f64) {
+    let f = arc_fns(u.v);
+    let c = compose(u, f.c);
+    let d = compose(u, f.d);
+    let k = compose(u, f.k);
+    let s2 = s * s;
+    ((c * s2, u * d * s2), k * (s2 * s2), f.s, f.c[0])
+}
+
+impl ArcPre {
+    /// Constants for coefficients (a, ȧ, ä), uniform ρ and the loads of `mass`.
+    pub fn new(
+        arc: &Arc,
+        a: &SVector<f64, 2>,
+        ad: &SVector<f64, 2>,
+        add: &SVector<f64, 2>,
+        rho: f64,
+        mass: &MassModel,
+    ) -> Self {
+        let a1 = Jet2::new(a[0], ad[0], add[0]);
+        let a2 = Jet2::new(a[1], ad[1], add[1]);
+        let (pi1, k1, _, _) = pi_jets(a1, 1.0);
+        let tipj = arc.point_rates(1.0, a, ad, add);
+        let fp = (tipj.acceleration - mass.gravity) * mass.payload.mass;
+        Self {
+            a1,
+            a2,
+            rho,
+            body: mass.gravity * rho + mass.external_load,
+            pi1,
+            k1,
+            j: mass.rotary_inertia,
+            tip: tipj.position,
+            payload_force: fp,
+            payload_moment: mass.payload.inertia * add[0],
+        }
+    }
+
+    /// The wrench at the cut σ ∈ [0, 1] (pure; see the module docs for the formula).
+    #[inline]
+    pub fn cut(&self, sigma: f64) -> CutWrench {
+        let u = self.a1 * sigma;
+        let (pis, ks, s_u, c_u) = pi_jets(u, sigma);
+        let px = self.a2 * (self.pi1.0 - pis.0);
+        let py = self.a2 * (self.pi1.1 - pis.1);
+        let g = self.k1 - ks;
+        let gg = self.a2 * self.a2 * g;
+        let ldot = self.a1.dd * gg.v + self.a1.d * gg.d;
+        let xs = Vec2::new(s_u, u.v * c_u) * (self.a2.v * sigma);
+        let pdd = Vec2::new(px.dd, py.dd);
+        let p = Vec2::new(px.v, py.v);
+        let rest = 1.0 - sigma;
+        let force = pdd * self.rho - self.body * rest + self.payload_force;
+        let moment = self.rho * (ldot - cross(&xs, &pdd)) - cross(&(p - xs * rest), &self.body)
+            + self.j * self.a1.dd * 0.5 * (1.0 - sigma * sigma)
+            + cross(&(self.tip - xs), &self.payload_force)
+            + self.payload_moment;
+        CutWrench { force, moment }
+    }
+}

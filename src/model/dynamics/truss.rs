@@ -1,0 +1,177 @@
+//! Projection of a cut wrench onto the three legs of the planar variable-geometry truss module just distal of the
+//! cut (paper 000 Eq 31, A_i f_i = ξ_i).
+//!
+//! Cut i (σ = i/n) is spanned by module i + 1, whose base face is H(i/n) and top face H((i+1)/n) (DESIGN.md):
+//! A = x + (w/2) n, B = x − (w/2) n, legs 3(i+1)−2: A_i→A_{i+1}, 3(i+1)−1: B_i→B_{i+1}, 3(i+1): B_i→A_{i+1}.
+//! With e_k the unit vector of leg k from its proximal end P_k to its distal end, a leg force f_k positive in
+//! compression pushes the distal face along +e_k, so the legs exert on everything distal
+//! F = Σ f_k e_k and M = Σ (P_k − x(σ)) × f_k e_k about x(σ). Matching (F, M) = (F_i, M_i) (the proximal part's
+//! wrench on the distal part, [`super`]) gives the 3 × 3 system A f = ξ with columns (e_k, (P_k − x_σ) × e_k),
+//! ξ = (F_x, F_y, M) — the paper's Eq 31 in our frame.
+//!
+//! Conditioning: the columns are made dimensionless by dividing the moment row by w/2, and the Hadamard ratio
+//! h = |det A′| / Π_k |A′_k| ∈ [0, 1] (1 for orthogonal columns, 0 exactly when singular, e.g. collinear or
+//! concurrent legs or a zero-length leg) is compared with `min_conditioning`. Below it the cut is flagged
+//! `singular` and f is the damped least-squares solution A′ᵀ(A′A′ᵀ + λ²I)⁻¹ξ′, λ² = `min_conditioning`. Every
+//! force is then clamped to ±`force_limit` (flag `saturated`). The result is always finite.
+
+use super::{range, CutWrench, DynamicsError};
+use crate::model::backbone::{FrameJet, Vec2};
+use nalgebra::{Matrix3, Vector3};
+
+/// Planar truss module geometry and the saturation of its member forces.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrussConfig {
+    /// Face width w > 0 (m).
+    pub width: f64,
+    /// |f_k| ≤ force_limit (N), > 0.
+    pub force_limit: f64,
+    /// Hadamard-ratio threshold in (0, 1) below which A_i is treated as singular.
+    pub min_conditioning: f64,
+}
+
+impl Default for TrussConfig {
+    /// w = 0.1 m, 1e6 N, 1e-6.
+    fn default() -> Self {
+        Self {
+            width: 0.1,
+            force_limit: 1e6,
+            min_conditioning: 1e-6,
+        }
+    }
+}
+
+impl TrussConfig {
+    /// Checks the ranges.
+    pub fn validate(&self) -> Result<(), DynamicsError> {
+        if !(self.width.is_finite() && self.width > 0.0) {
+            return Err(range("truss.width", self.width, "finite, > 0 m"));
+        }
+        if !(self.force_limit.is_finite() && self.force_limit > 0.0) {
+            return Err(range(
+                "truss.force_limit",
+                self.force_limit,
+                "finite, > 0 N",
+            ));
+        }
+        if !(self.min_conditioning > 0.0 && self.min_conditioning < 1.0) {
+            return Err(range(
+                "truss.min_conditioning",
+                self.min_conditioning,
+                "(0, 1)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Leg forces (f_{3(i+1)−2}, f_{3(i+1)−1}, f_{3(i+1)}) of the module between `base` = H(i/n) and `top` =
+    /// H((i+1)/n) that carry `cut`; see the module docs. Pure, never NaN for finite inputs.
+    pub fn project(
+        &self,
+        base: &FrameJet,
+        top: &FrameJet,
+        cut: &CutWrench,
+    ) -> ([f64; 3], CutStatus) {
+        let (a, xi) = self.system(base, top, cut);
+        solve3(&a, &xi, self.min_conditioning, self.force_limit)
+    }
+
+    /// (A′, ξ′): the dimensionless system (moment row divided by w/2).
+    pub fn system(
+        &self,
+        base: &FrameJet,
+        top: &FrameJet,
+        cut: &CutWrench,
+    ) -> (Matrix3<f64>, Vector3<f64>) {
+        let h = 0.5 * self.width;
+        let n0 = normal(base.theta.v);
+        let n1 = normal(top.theta.v);
+        let (x0, x1) = (base.position, top.position);
+        let d = x1 - x0;
+        let legs = [
+            (n0, d + (n1 - n0) * h),  // A_i → A_{i+1}, from A_i = x0 + h n0
+            (-n0, d - (n1 - n0) * h), // B_i → B_{i+1}
+            (-n0, d + (n1 + n0) * h), // B_i → A_{i+1}
+        ];
+        let mut a = Matrix3::zeros();
+        for (k, (arm, v)) in legs.iter().enumerate() {
+            let len = v.norm();
+            let e = if len > 0.0 { v / len } else { Vec2::zeros() };
+            a[(0, k)] = e.x;
+            a[(1, k)] = e.y;
+            a[(2, k)] = arm.x * e.y - arm.y * e.x; // (P_k − x_σ)/h × e_k
+        }
+        (a, Vector3::new(cut.force.x, cut.force.y, cut.moment / h))
+    }
+}
+
+fn normal(theta: f64) -> Vec2 {
+    let (s, c) = theta.sin_cos();
+    Vec2::new(-s, c)
+}
+
+/// Conditioning and saturation of one cut's projection.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct CutStatus {
+    /// Hadamard ratio |det A′|/Π|columns| ∈ [0, 1] of the scaled A_i (0 = singular).
+    pub conditioning: f64,
+    /// A_i was below `min_conditioning`: damped least squares was used.
+    pub singular: bool,
+    /// At least one force was clamped to ±force_limit.
+    pub saturated: bool,
+}
+
+/// Solves A f = ξ (3 × 3) by cofactors, or by damped least squares when the Hadamard ratio is below `min_cond`;
+/// clamps to ±limit.
+pub fn solve3(
+    a: &Matrix3<f64>,
+    xi: &Vector3<f64>,
+    min_cond: f64,
+    limit: f64,
+) -> ([f64; 3], CutStatus) {
+    let det = a.determinant();
+    let norms = a.column(0).norm() * a.column(1).norm() * a.column(2).norm();
+    let cond = if norms > 0.0 {
+        (det.abs() / norms).min(1.0)
+    } else {
+        0.0
+    };
+    let singular = !(cond >= min_cond);
+    let f = if singular {
+        let m = a * a.transpose() + Matrix3::identity() * min_cond;
+        match m.try_inverse() {
+            Some(mi) => a.transpose() * (mi * xi),
+            None => Vector3::zeros(),
+        }
+    } else {
+        // A⁻¹ = adj(A)/det
+        let adj = Matrix3::new(
+            a[(1, 1)] * a[(2, 2)] - a[(1, 2)] * a[(2, 1)],
+            a[(0, 2)] * a[(2, 1)] - a[(0, 1)] * a[(2, 2)],
+            a[(0, 1)] * a[(1, 2)] - a[(0, 2)] * a[(1, 1)],
+            a[(1, 2)] * a[(2, 0)] - a[(1, 0)] * a[(2, 2)],
+            a[(0, 0)] * a[(2, 2)] - a[(0, 2)] * a[(2, 0)],
+            a[(0, 2)] * a[(1, 0)] - a[(0, 0)] * a[(1, 2)],
+            a[(1, 0)] * a[(2, 1)] - a[(1, 1)] * a[(2, 0)],
+            a[(0, 1)] * a[(2, 0)] - a[(0, 0)] * a[(2, 1)],
+            a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(1, 0)],
+        );
+        adj * xi / det
+    };
+    let mut out = [0.0; 3];
+    let mut saturated = false;
+    for k in 0..3 {
+        let v = if f[k].is_nan() { 0.0 } else { f[k] };
+        let c = v.clamp(-limit, limit);
+        saturated |= c != f[k];
+        out[k] = c;
+    }
+    (
+        out,
+        CutStatus {
+            conditioning: cond,
+            singular,
+            saturated,
+        },
+    )
+}
