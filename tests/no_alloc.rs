@@ -254,3 +254,63 @@ fn damper_update_does_not_allocate() {
     assert_eq!(ok, inputs.len());
     assert!(out.motor_torque.is_finite());
 }
+
+/// The continuum dynamics workspace (issue 4 §1): closed form, quadrature and Newton–Euler with the truss
+/// projection, serial and on the persistent pool, and the spatial form with the Stewart projection, allocate
+/// nothing per cycle after construction.
+#[test]
+fn dynamics_workspace_compute_does_not_allocate() {
+    use continuum_control::model::backbone::arc::Arc as ArcCurve;
+    use continuum_control::model::backbone::bessel::Bessel;
+    use continuum_control::model::backbone::modal::ModeFamily;
+    use continuum_control::model::backbone::spatial::SpatialModal;
+    use continuum_control::model::backbone::Quadrature;
+    use continuum_control::model::dynamics::spatial::{
+        SpatialDynamics, SpatialDynamicsConfig, SpatialMassModel, StewartConfig,
+    };
+    use continuum_control::model::dynamics::{Density, DynamicsConfig, MassModel, PlanarDynamics};
+    use nalgebra::{SVector, Vector2, Vector3};
+    let arc = ArcCurve::new();
+    let bessel = Bessel::new();
+    let (a, ad, add) = (
+        SVector::<f64, 2>::new(1.2, 1.1),
+        SVector::<f64, 2>::new(0.4, -0.2),
+        SVector::<f64, 2>::new(1.0, 0.5),
+    );
+    for threads in [1usize, 2] {
+        let mut cfg = DynamicsConfig::new(
+            500,
+            MassModel::uniform(2.0, Vector2::new(0.0, -9.81)).unwrap(),
+        );
+        cfg.threads = threads;
+        let mut d = PlanarDynamics::new(cfg).unwrap();
+        d.compute_arc(&arc, &a, &ad, &add).unwrap(); // warm-up
+        assert_no_alloc(|| {
+            for _ in 0..20 {
+                d.compute_arc(&arc, &a, &ad, &add).unwrap();
+                d.compute(&bessel, &a, &ad, &add).unwrap();
+                d.compute_newton_euler(&arc, &a, &ad, &add).unwrap();
+            }
+        })
+        .unwrap_or_else(|e| panic!("threads {threads}: {e}"));
+    }
+    let sp = SpatialModal::<4>::new(ModeFamily::Legendre, 1, ModeFamily::Legendre, 64).unwrap();
+    let mut s = SpatialDynamics::<4>::new(SpatialDynamicsConfig {
+        modules: 50,
+        mass: SpatialMassModel {
+            density: Density::uniform(1.0).unwrap(),
+            payload_mass: 0.1,
+            gravity: Vector3::new(0.0, 0.0, -9.81),
+            external_load: Vector3::zeros(),
+        },
+        stewart: StewartConfig::default(),
+        quadrature: Quadrature::new(8, 4).unwrap(),
+        fd_step: 2e-3,
+    })
+    .unwrap();
+    let v = |x: f64| SVector::<f64, 4>::new(0.3 * x, -0.2 * x, 0.5 * x, 0.05 * x);
+    s.compute(&sp, &v(1.0), &v(0.5), &v(2.0)).unwrap();
+    assert_no_alloc(|| s.compute(&sp, &v(1.0), &v(0.5), &v(2.0)).map(|_| ()))
+        .unwrap()
+        .unwrap();
+}

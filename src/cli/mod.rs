@@ -3,6 +3,7 @@ pub mod backbone;
 pub mod launch;
 pub mod rod;
 pub mod shoulder;
+pub mod torques;
 
 use std::ffi::OsString;
 use std::path::PathBuf;
@@ -45,6 +46,8 @@ pub enum Command {
     /// Offline planar continuum backbone (paper 003): closed-loop rod simulation under the boundary damper.
     #[command(subcommand)]
     Rod(rod::RodCommand),
+    /// Offline continuum dynamics (paper 000 §3-4): cut wrenches and truss member forces of a backbone setpoint.
+    Torques(torques::TorquesArgs),
 }
 
 /// Arguments of `continuum launch`.
@@ -139,5 +142,6 @@ pub fn run(cli: &Cli) -> anyhow::Result<ExitCode> {
         Command::Backbone(cmd) => backbone::run(cmd, cli.json).map(|()| ExitCode::SUCCESS),
         Command::Tunnel(cmd) => backbone::run_tunnel(cmd, cli.json).map(|()| ExitCode::SUCCESS),
         Command::Rod(cmd) => rod::run(cmd, cli.json).map(|()| ExitCode::SUCCESS),
+        Command::Torques(args) => torques::run(args, cli.json).map(|()| ExitCode::SUCCESS),
     }
 }
