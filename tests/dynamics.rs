@@ -84,6 +84,19 @@ fn arc_closed_form_matches_quadrature() {
         for (a, ad, add) in CASES {
             let (a, ad, add) = (V2::from(a), V2::from(ad), V2::from(add));
             let cf = w.compute_arc(&arc, &a, &ad, &add).unwrap().to_vec();
+            // the closed form's own module jets equal the backbone's exact point_rates
+            for (i, j) in w.module_rates().iter().enumerate() {
+                let e = arc.point_rates(i as f64 / n as f64, &a, &ad, &add);
+                let d = (j.position - e.position).norm()
+                    + (j.velocity - e.velocity).norm()
+                    + (j.acceleration - e.acceleration).norm()
+                    + (j.theta.v - e.theta.v).abs()
+                    + (j.theta.dd - e.theta.dd).abs();
+                assert!(
+                    d < 1e-13 * (1.0 + e.acceleration.norm()),
+                    "jet {i}: {j:?} vs {e:?}"
+                );
+            }
             let q = w.compute(&arc, &a, &ad, &add).unwrap().to_vec();
             let (sf, sm) = scale(&q);
             let (df, dm) = max_dev(&cf, &q);

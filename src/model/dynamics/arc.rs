@@ -30,7 +30,7 @@ use nalgebra::SVector;
 use super::series::{arc_fns, compose};
 use super::{CutWrench, MassModel};
 use crate::model::backbone::arc::Arc;
-use crate::model::backbone::{Jet2, PlanarBackbone, Vec2};
+use crate::model::backbone::{jets_to_frame, FrameJet, Jet2, Vec2};
 
 #[inline]
 fn cross(a: &Vec2, b: &Vec2) -> f64 {
@@ -53,13 +53,21 @@ pub struct ArcPre {
     payload_moment: f64,
 }
 
-fn pi_jets(u: Jet2, s: f64) -> ((Jet2, Jet2), Jet2, f64, f64) {
+/// (Π(s) jets, s⁴K(u) jet, x̂(s)/s jets = (S(u), u C(u)), (sin u, cos u)) at u = a1 s.
+#[allow(clippy::type_complexity)]
+#[inline]
+fn pi_jets(u: Jet2, s: f64) -> ((Jet2, Jet2), Jet2, (Jet2, Jet2), (f64, f64)) {
     let f = arc_fns(u.v);
     let c = compose(u, f.c);
     let d = compose(u, f.d);
     let k = compose(u, f.k);
     let s2 = s * s;
-    ((c * s2, u * d * s2), k * (s2 * s2), f.s, f.c[0])
+    let ud = u * d;
+    let uc = u * c;
+    // S(u) = 1 − u² D(u)
+    let sj = Jet2::constant(1.0) - u * ud;
+    let (sin_u, cos_u) = (u.v * f.s, 1.0 - u.v * uc.v);
+    ((c * s2, ud * s2), k * (s2 * s2), (sj, uc), (sin_u, cos_u))
 }
 
 impl ArcPre {
@@ -75,7 +83,8 @@ impl ArcPre {
         let a1 = Jet2::new(a[0], ad[0], add[0]);
         let a2 = Jet2::new(a[1], ad[1], add[1]);
         let (pi1, k1, _, _) = pi_jets(a1, 1.0);
-        let tipj = arc.point_rates(1.0, a, ad, add);
+        let _ = arc;
+        let tipj = Self::rates_only(a1, a2, 1.0);
         let fp = (tipj.acceleration - mass.gravity) * mass.payload.mass;
         Self {
             a1,
@@ -91,17 +100,29 @@ impl ArcPre {
         }
     }
 
-    /// The wrench at the cut σ ∈ [0, 1] (pure; see the module docs for the formula).
+    fn rates_only(a1: Jet2, a2: Jet2, sigma: f64) -> FrameJet {
+        let u = a1 * sigma;
+        let (_, _, (sj, ucj), _) = pi_jets(u, sigma);
+        let ls = a2 * sigma;
+        let (x, y) = (ls * sj, ls * ucj);
+        jets_to_frame(x, y, u)
+    }
+
+    /// The wrench at the cut σ ∈ [0, 1] (pure; see the module docs for the formula), the exact jet
+    /// (x, ẋ, ẍ, θ) at σ — x = a2 σ (S(u), u C(u)) pushed through the same function values — and the normal
+    /// n(σ) = (−sin a1σ, cos a1σ).
     #[inline]
-    pub fn cut(&self, sigma: f64) -> CutWrench {
+    pub fn cut_and_rates(&self, sigma: f64) -> (CutWrench, FrameJet, Vec2) {
         let u = self.a1 * sigma;
-        let (pis, ks, s_u, c_u) = pi_jets(u, sigma);
+        let (pis, ks, (sj, ucj), (sin_u, cos_u)) = pi_jets(u, sigma);
+        let ls = self.a2 * sigma;
+        let jet = jets_to_frame(ls * sj, ls * ucj, u);
         let px = self.a2 * (self.pi1.0 - pis.0);
         let py = self.a2 * (self.pi1.1 - pis.1);
         let g = self.k1 - ks;
         let gg = self.a2 * self.a2 * g;
         let ldot = self.a1.dd * gg.v + self.a1.d * gg.d;
-        let xs = Vec2::new(s_u, u.v * c_u) * (self.a2.v * sigma);
+        let xs = jet.position;
         let pdd = Vec2::new(px.dd, py.dd);
         let p = Vec2::new(px.v, py.v);
         let rest = 1.0 - sigma;
@@ -110,6 +131,12 @@ impl ArcPre {
             + self.j * self.a1.dd * 0.5 * (1.0 - sigma * sigma)
             + cross(&(self.tip - xs), &self.payload_force)
             + self.payload_moment;
-        CutWrench { force, moment }
+        (CutWrench { force, moment }, jet, Vec2::new(-sin_u, cos_u))
+    }
+
+    /// The wrench at the cut σ only.
+    #[inline]
+    pub fn cut(&self, sigma: f64) -> CutWrench {
+        self.cut_and_rates(sigma).0
     }
 }

@@ -278,6 +278,7 @@ impl DynamicsConfig {
 pub struct PlanarDynamics {
     cfg: DynamicsConfig,
     rates: Vec<FrameJet>,
+    normals: Vec<Vec2>,
     cuts: Vec<CutWrench>,
     modules: Vec<CutWrench>,
     legs: Vec<f64>,
@@ -309,6 +310,7 @@ impl PlanarDynamics {
         Ok(Self {
             cfg,
             rates: vec![FrameJet::default(); n + 1],
+            normals: vec![Vec2::zeros(); n + 1],
             cuts: vec![CutWrench::default(); n],
             modules: vec![CutWrench::default(); n],
             legs: vec![0.0; 3 * n],
@@ -362,7 +364,8 @@ impl PlanarDynamics {
     }
 
     /// Closed form for the uniform-density `arc` (module [`arc`]; paper 000 Eq 42-47 extended to extensible arcs
-    /// with ȧ, ä), then the truss projection. Needs a uniform density. Parallel over cuts when threads > 1
+    /// with ȧ, ä; the module jets come from the same function values, no separate kinematics pass), then the
+    /// truss projection. Needs a uniform density. Parallel over cuts when threads > 1
     /// (bitwise identical). No allocation.
     pub fn compute_arc(
         &mut self,
@@ -382,26 +385,45 @@ impl PlanarDynamics {
                     method: "compute_arc",
                     pieces: self.cfg.mass.density.pieces(),
                 })?;
-        arc.module_rates(a, ad, add, &mut self.rates)?;
         let pre = arc::ArcPre::new(arc, a, ad, add, rho, &self.cfg.mass);
         let n = self.cfg.modules;
-        let cuts = pool::SharedMut::new(&mut self.cuts);
+        let (_, tip, tip_n) = pre.cut_and_rates(1.0);
+        self.rates[n] = tip;
+        self.normals[n] = tip_n;
+        {
+            let cuts = pool::SharedMut::new(&mut self.cuts);
+            let rates = pool::SharedMut::new(&mut self.rates[..n]);
+            let normals = pool::SharedMut::new(&mut self.normals[..n]);
+            let job = |lo: usize, hi: usize| {
+                // SAFETY: chunks [lo, hi) are disjoint across calls of one `run`.
+                let (c, r, nn) = unsafe {
+                    (
+                        cuts.slice(lo, hi),
+                        rates.slice(lo, hi),
+                        normals.slice(lo, hi),
+                    )
+                };
+                for (k, i) in (lo..hi).enumerate() {
+                    (c[k], r[k], nn[k]) = pre.cut_and_rates(i as f64 / n as f64);
+                }
+            };
+            pool::run_maybe(self.pool.as_ref(), n, &job);
+        }
         let legs = pool::SharedMut::new(&mut self.legs);
         let status = pool::SharedMut::new(&mut self.status);
-        let rates = &self.rates;
-        let truss = &self.cfg.truss;
+        let (rates, normals, cuts, truss) =
+            (&self.rates, &self.normals, &self.cuts, &self.cfg.truss);
         let job = |lo: usize, hi: usize| {
-            // SAFETY: chunks [lo, hi) are disjoint across calls of one `run`.
-            let (c, l, st) = unsafe {
-                (
-                    cuts.slice(lo, hi),
-                    legs.slice(3 * lo, 3 * hi),
-                    status.slice(lo, hi),
-                )
-            };
+            // SAFETY: disjoint chunks.
+            let (l, st) = unsafe { (legs.slice(3 * lo, 3 * hi), status.slice(lo, hi)) };
             for (k, i) in (lo..hi).enumerate() {
-                c[k] = pre.cut(i as f64 / n as f64);
-                let (f, s) = truss.project(&rates[i], &rates[i + 1], &c[k]);
+                let (f, s) = truss.project_parts(
+                    &rates[i].position,
+                    &normals[i],
+                    &rates[i + 1].position,
+                    &normals[i + 1],
+                    &cuts[i],
+                );
                 l[3 * k..3 * k + 3].copy_from_slice(&f);
                 st[k] = s;
             }

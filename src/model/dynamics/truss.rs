@@ -72,21 +72,39 @@ impl TrussConfig {
         top: &FrameJet,
         cut: &CutWrench,
     ) -> ([f64; 3], CutStatus) {
-        let (a, xi) = self.system(base, top, cut);
+        self.project_parts(
+            &base.position,
+            &normal(base.theta.v),
+            &top.position,
+            &normal(top.theta.v),
+            cut,
+        )
+    }
+
+    /// [`project`](Self::project) from the face centres x0, x1 and unit normals n0, n1 directly.
+    pub fn project_parts(
+        &self,
+        x0: &Vec2,
+        n0: &Vec2,
+        x1: &Vec2,
+        n1: &Vec2,
+        cut: &CutWrench,
+    ) -> ([f64; 3], CutStatus) {
+        let (a, xi) = self.system(x0, n0, x1, n1, cut);
         solve3(&a, &xi, self.min_conditioning, self.force_limit)
     }
 
-    /// (A′, ξ′): the dimensionless system (moment row divided by w/2).
+    /// (A′, ξ′): the dimensionless system (moment row divided by w/2), from the face centres and unit normals.
     pub fn system(
         &self,
-        base: &FrameJet,
-        top: &FrameJet,
+        x0: &Vec2,
+        n0: &Vec2,
+        x1: &Vec2,
+        n1: &Vec2,
         cut: &CutWrench,
     ) -> (Matrix3<f64>, Vector3<f64>) {
         let h = 0.5 * self.width;
-        let n0 = normal(base.theta.v);
-        let n1 = normal(top.theta.v);
-        let (x0, x1) = (base.position, top.position);
+        let (n0, n1) = (*n0, *n1);
         let d = x1 - x0;
         let legs = [
             (n0, d + (n1 - n0) * h),  // A_i → A_{i+1}, from A_i = x0 + h n0
