@@ -112,7 +112,7 @@ pub fn evaluate(args: &TorquesArgs) -> anyhow::Result<serde_json::Value> {
         )
         .into());
     }
-    if args.param == Param::Arc && !(a[1] > 0.0) {
+    if args.param == Param::Arc && (a[1].is_nan() || a[1] <= 0.0) {
         return Err(UsageError::new(
             "--coeffs",
             format!(

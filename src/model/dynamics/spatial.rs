@@ -121,7 +121,7 @@ impl StewartConfig {
     /// Joint angles (φ_k, ψ_k) of leg k = 0..5 (rad).
     pub fn angles(&self, k: usize) -> (f64, f64) {
         let c = (k / 2) as f64 * 2.0 * std::f64::consts::FRAC_PI_3;
-        let sgn = if k % 2 == 0 { -1.0 } else { 1.0 };
+        let sgn = if k.is_multiple_of(2) { -1.0 } else { 1.0 };
         (
             c + sgn * self.base_half_angle,
             c + sgn * (std::f64::consts::FRAC_PI_3 - self.top_half_angle),
@@ -174,7 +174,7 @@ impl StewartConfig {
         } else {
             0.0
         };
-        let singular = !(cond >= self.min_conditioning);
+        let singular = cond.is_nan() || cond < self.min_conditioning;
         let f = if singular {
             let m = a * a.transpose() + Matrix6::identity() * self.min_conditioning;
             m.try_inverse()
@@ -299,6 +299,7 @@ impl<const K: usize> SpatialDynamics<K> {
     }
 
     /// Cut wrenches and Stewart leg forces along (a, ȧ, ä); see the module docs. No allocation.
+    #[allow(clippy::needless_range_loop)] // frames[i], node_start[i..=i+1] and the node buffers together
     pub fn compute(
         &mut self,
         backbone: &SpatialModal<K>,

@@ -154,7 +154,7 @@ pub fn solve3(
     } else {
         0.0
     };
-    let singular = !(cond >= min_cond);
+    let singular = cond.is_nan() || cond < min_cond;
     let f = if singular {
         let m = a * a.transpose() + Matrix3::identity() * min_cond;
         match m.try_inverse() {
