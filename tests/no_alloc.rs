@@ -274,6 +274,8 @@ fn snake_plant_step_and_measure_do_not_allocate() {
         }
     })
     .unwrap();
+}
+
 /// The continuum dynamics workspace (issue 4 §1): closed form, quadrature and Newton–Euler with the truss
 /// projection, serial and on the persistent pool, and the spatial form with the Stewart projection, allocate
 /// nothing per cycle after construction.
