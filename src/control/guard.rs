@@ -79,10 +79,15 @@ impl Guard {
         lo: f64,
         hi: f64,
     ) -> bool {
+        self.finalize_slice(cmd.as_mut_slice(), safe.as_slice(), lo, hi)
+    }
+
+    /// [`finalize`](Self::finalize) for commands whose size is known only at run time (`safe` as long as `cmd`).
+    pub fn finalize_slice(&mut self, cmd: &mut [f64], safe: &[f64], lo: f64, hi: f64) -> bool {
         let replaced = cmd.iter().any(|v| !v.is_finite());
         if replaced {
             self.rejected_commands += 1;
-            *cmd = *safe;
+            cmd.copy_from_slice(safe);
         }
         for v in cmd.iter_mut() {
             // a non-finite safe command must still never reach an actuator

@@ -4,3 +4,4 @@ pub mod blend;
 pub mod damper;
 pub mod guard;
 pub mod shoulder;
+pub mod snake;

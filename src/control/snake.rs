@@ -1,0 +1,403 @@
+//! Projected continuum torques for the planar truss snake (paper 000 §3-4): per cycle, the loads each module cut
+//! must carry for the backbone setpoint (mass smeared along the backbone, Eq 27-30, 42-47) projected onto the three
+//! legs of the module (Eq 31), as a feed-forward, plus PD on leg length and rate errors:
+//!
+//! f_k = f_ff,k + kp (l_d,k − l_k) + kd (l̇_d,k − l̇_k)   (N, positive in compression, DESIGN.md numbering),
+//!
+//! with the desired lengths l_d and rates l̇_d from the same module-boundary jets the dynamics evaluated (legs between
+//! the face vertices A = x + (w/2)n, B = x − (w/2)n of consecutive boundaries; l̇ = e·(v_distal − v_proximal),
+//! vertex velocity ẋ ∓ (w/2)θ̇ t). A leg shorter than desired is pushed (compression positive).
+//!
+//! The feed-forward model is selectable: the continuum closed form (`arc`, uniform density), the continuum by
+//! quadrature (any parametrization), or the Newton–Euler sweep of the lumped plates (exact for a plant whose
+//! plates sit at the module boundaries — the reference the continuum approximates). Feed-forward can be switched
+//! off for the comparison of the paper (PD alone, same gains). Nothing here allocates after `new`.
+
+use crate::model::backbone::trajectory::{SetpointJet, Shape};
+use crate::model::backbone::{FrameJet, Vec2};
+use crate::model::dynamics::truss::CutStatus;
+use crate::model::dynamics::{
+    CutWrench, DynamicsConfig, DynamicsError, MassModel, Payload, PlanarDynamics, TrussConfig,
+};
+use nalgebra::{SVector, Vector1};
+
+/// Which model computes the feed-forward.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FeedforwardModel {
+    /// Continuum: closed form for `arc` with uniform density, quadrature otherwise.
+    Continuum,
+    /// Continuum by quadrature for every parametrization.
+    Quadrature,
+    /// Newton–Euler sweep of the lumped plates at the module boundaries (the reference).
+    NewtonEuler,
+}
+
+impl FeedforwardModel {
+    /// `continuum`, `quadrature`, `newton_euler`.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "continuum" => Some(Self::Continuum),
+            "quadrature" => Some(Self::Quadrature),
+            "newton_euler" => Some(Self::NewtonEuler),
+            _ => None,
+        }
+    }
+}
+
+/// Configuration of [`SnakeController`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SnakeControllerConfig {
+    /// Modules n.
+    pub modules: usize,
+    /// Face width w (m).
+    pub width: f64,
+    /// Mass of each moving plate (kg), at the module boundaries s = i/n, i = 1..n: density ρ = n·m per unit s.
+    pub plate_mass: f64,
+    /// Rotational inertia of each plate about its centre (kg·m²): j = n·I per unit s.
+    pub plate_inertia: f64,
+    /// Tip payload.
+    pub payload: Payload,
+    /// Gravity (m/s²), base frame.
+    pub gravity: Vec2,
+    /// Leg-length stiffness kp (N/m), ≥ 0.
+    pub kp: f64,
+    /// Leg-rate damping kd (N·s/m), ≥ 0.
+    pub kd: f64,
+    /// Command limit ±force_limit (N), > 0.
+    pub force_limit: f64,
+    /// Feed-forward on.
+    pub feedforward: bool,
+    /// Feed-forward model.
+    pub model: FeedforwardModel,
+    /// Threads for the per-cut work (1 = serial).
+    pub threads: usize,
+    /// Time constant τ of the actuators' first-order force lag (s, ≥ 0): the feed-forward is led by
+    /// f + τ·ḟ (ḟ by the difference over one control period of the model forces), which the lag turns back
+    /// into f; 0 = no lead.
+    pub actuator_lag: f64,
+    /// Control period (s, > 0), for the lead.
+    pub period: f64,
+}
+
+/// Why the controller refused a cycle.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SnakeControlError {
+    /// A configuration value outside its range.
+    #[error("{field} = {value} is outside the allowed range {allowed}")]
+    Config {
+        /// Field.
+        field: &'static str,
+        /// Value.
+        value: f64,
+        /// Allowed range in words.
+        allowed: &'static str,
+    },
+    /// Measured or command buffer of the wrong size.
+    #[error("{what} has {got} entries, expected 3n = {want}")]
+    Size {
+        /// Which buffer.
+        what: &'static str,
+        /// Entries given.
+        got: usize,
+        /// 3n.
+        want: usize,
+    },
+    /// The dynamics refused the setpoint.
+    #[error("dynamics: {0}")]
+    Dynamics(#[from] DynamicsError),
+}
+
+/// What one update produced besides the commands.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct SnakeUpdate {
+    /// RMS of l_d − l over the legs (m).
+    pub length_error_rms: f64,
+    /// max |l_d − l| (m).
+    pub length_error_max: f64,
+    /// Cuts whose truss was singular (damped solution).
+    pub singular_cuts: u32,
+    /// Cuts with a saturated member force.
+    pub saturated_cuts: u32,
+}
+
+/// The controller: the dynamics workspace plus the desired-leg buffers, sized once.
+pub struct SnakeController {
+    cfg: SnakeControllerConfig,
+    dynamics: PlanarDynamics,
+    desired: Vec<f64>,
+    desired_rate: Vec<f64>,
+    ff_prev: Vec<f64>,
+    have_prev: bool,
+}
+
+impl std::fmt::Debug for SnakeController {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SnakeController")
+            .field("cfg", &self.cfg)
+            .finish_non_exhaustive()
+    }
+}
+
+fn check(
+    field: &'static str,
+    v: f64,
+    ok: bool,
+    allowed: &'static str,
+) -> Result<(), SnakeControlError> {
+    if ok && v.is_finite() {
+        Ok(())
+    } else {
+        Err(SnakeControlError::Config {
+            field,
+            value: v,
+            allowed,
+        })
+    }
+}
+
+/// Leg lengths and rates of the module between boundary jets `p` (proximal) and `d` (distal), DESIGN.md order.
+#[inline]
+pub fn module_leg_jets(p: &FrameJet, d: &FrameJet, w: f64) -> ([f64; 3], [f64; 3]) {
+    let vert = |f: &FrameJet, sign: f64| {
+        let (sn, cs) = f.theta.v.sin_cos();
+        let n = Vec2::new(-sn, cs);
+        let t = Vec2::new(cs, sn);
+        (
+            f.position + n * (sign * 0.5 * w),
+            f.velocity - t * (sign * 0.5 * w * f.theta.d),
+        )
+    };
+    let (a0, b0, a1, b1) = (vert(p, 1.0), vert(p, -1.0), vert(d, 1.0), vert(d, -1.0));
+    let leg = |from: (Vec2, Vec2), to: (Vec2, Vec2)| {
+        let r = to.0 - from.0;
+        let l = r.norm();
+        (l, r.dot(&(to.1 - from.1)) / l)
+    };
+    let (l1, r1) = leg(a0, a1);
+    let (l2, r2) = leg(b0, b1);
+    let (l3, r3) = leg(b0, a1);
+    ([l1, l2, l3], [r1, r2, r3])
+}
+
+impl SnakeController {
+    /// Validates the configuration and sizes every buffer (and the worker pool when threads > 1).
+    pub fn new(cfg: SnakeControllerConfig) -> Result<Self, SnakeControlError> {
+        let n = cfg.modules;
+        check(
+            "modules",
+            n as f64,
+            (1..=100_000).contains(&n),
+            "1..=100000",
+        )?;
+        check("width", cfg.width, cfg.width > 0.0, "> 0 m")?;
+        check(
+            "plate_mass",
+            cfg.plate_mass,
+            cfg.plate_mass >= 0.0,
+            ">= 0 kg",
+        )?;
+        check(
+            "plate_inertia",
+            cfg.plate_inertia,
+            cfg.plate_inertia >= 0.0,
+            ">= 0 kg·m²",
+        )?;
+        check("kp", cfg.kp, cfg.kp >= 0.0, ">= 0 N/m")?;
+        check("kd", cfg.kd, cfg.kd >= 0.0, ">= 0 N·s/m")?;
+        check(
+            "force_limit",
+            cfg.force_limit,
+            cfg.force_limit > 0.0,
+            "> 0 N",
+        )?;
+        check(
+            "actuator_lag",
+            cfg.actuator_lag,
+            cfg.actuator_lag >= 0.0,
+            ">= 0 s",
+        )?;
+        check("period", cfg.period, cfg.period > 0.0, "> 0 s")?;
+        let mut mass = MassModel::uniform(n as f64 * cfg.plate_mass, cfg.gravity)?;
+        mass.rotary_inertia = n as f64 * cfg.plate_inertia;
+        mass.payload = cfg.payload;
+        let mut dc = DynamicsConfig::new(n, mass);
+        dc.truss = TrussConfig {
+            width: cfg.width,
+            force_limit: cfg.force_limit,
+            ..TrussConfig::default()
+        };
+        dc.threads = cfg.threads;
+        Ok(Self {
+            cfg,
+            dynamics: PlanarDynamics::new(dc)?,
+            desired: vec![0.0; 3 * n],
+            desired_rate: vec![0.0; 3 * n],
+            ff_prev: vec![0.0; 3 * n],
+            have_prev: false,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SnakeControllerConfig {
+        &self.cfg
+    }
+
+    /// Switches the feed-forward, its model and the PD gains at run time (sizes, masses fixed).
+    pub fn set_gains(&mut self, kp: f64, kd: f64, feedforward: bool, model: FeedforwardModel) {
+        if kp.is_finite() && kp >= 0.0 && kd.is_finite() && kd >= 0.0 {
+            self.cfg.kp = kp;
+            self.cfg.kd = kd;
+        }
+        self.cfg.feedforward = feedforward;
+        self.cfg.model = model;
+    }
+
+    /// Cut wrenches of the last evaluation (cut i at index i).
+    pub fn wrenches(&self) -> &[CutWrench] {
+        self.dynamics.wrenches()
+    }
+
+    /// Member forces of the model (the feed-forward) of the last evaluation, 3n.
+    pub fn feedforward_forces(&self) -> &[f64] {
+        self.dynamics.member_forces()
+    }
+
+    /// Per-cut conditioning flags of the last evaluation.
+    pub fn cut_status(&self) -> &[CutStatus] {
+        self.dynamics.status()
+    }
+
+    /// Desired leg lengths (m) of the last evaluation, 3n.
+    pub fn desired_lengths(&self) -> &[f64] {
+        &self.desired
+    }
+
+    /// Desired leg rates (m/s) of the last evaluation, 3n.
+    pub fn desired_rates(&self) -> &[f64] {
+        &self.desired_rate
+    }
+
+    /// Evaluates the model for `sp` (wrenches, member forces, module jets) and the desired legs.
+    pub fn evaluate(&mut self, shape: &Shape, sp: &SetpointJet) -> Result<(), SnakeControlError> {
+        let m = self.cfg.model;
+        let d = &mut self.dynamics;
+        let v2 = |c: &[f64; 2]| SVector::<f64, 2>::new(c[0], c[1]);
+        let (a, ad, add) = (v2(&sp.a), v2(&sp.ad), v2(&sp.add));
+        match shape {
+            Shape::Arc(arc) => match m {
+                FeedforwardModel::Continuum
+                    if d.config().mass.density.uniform_value().is_some() =>
+                {
+                    d.compute_arc(arc, &a, &ad, &add)?;
+                }
+                FeedforwardModel::NewtonEuler => {
+                    d.compute_newton_euler(arc, &a, &ad, &add)?;
+                }
+                _ => {
+                    d.compute(arc, &a, &ad, &add)?;
+                }
+            },
+            Shape::Bessel(b) => match m {
+                FeedforwardModel::NewtonEuler => {
+                    d.compute_newton_euler(b, &a, &ad, &add)?;
+                }
+                _ => {
+                    d.compute(b, &a, &ad, &add)?;
+                }
+            },
+            Shape::Slither(s) => {
+                let (a, ad, add) = (
+                    Vector1::new(sp.a[0]),
+                    Vector1::new(sp.ad[0]),
+                    Vector1::new(sp.add[0]),
+                );
+                match m {
+                    FeedforwardModel::NewtonEuler => {
+                        d.compute_newton_euler(s, &a, &ad, &add)?;
+                    }
+                    _ => {
+                        d.compute(s, &a, &ad, &add)?;
+                    }
+                }
+            }
+        }
+        let rates = d.module_rates();
+        let w = self.cfg.width;
+        for (i, pair) in rates.windows(2).enumerate() {
+            let (l, r) = module_leg_jets(&pair[0], &pair[1], w);
+            self.desired[3 * i..3 * i + 3].copy_from_slice(&l);
+            self.desired_rate[3 * i..3 * i + 3].copy_from_slice(&r);
+        }
+        Ok(())
+    }
+
+    /// One control cycle: model for `sp`, then f = f_ff (if on) + kp (l_d − l) + kd (l̇_d − l̇), clamped to
+    /// ±force_limit, into `out` (3n).
+    pub fn update(
+        &mut self,
+        shape: &Shape,
+        sp: &SetpointJet,
+        length: &[f64],
+        rate: &[f64],
+        out: &mut [f64],
+    ) -> Result<SnakeUpdate, SnakeControlError> {
+        let m = 3 * self.cfg.modules;
+        for (what, got) in [
+            ("length", length.len()),
+            ("rate", rate.len()),
+            ("out", out.len()),
+        ] {
+            if got != m {
+                return Err(SnakeControlError::Size { what, got, want: m });
+            }
+        }
+        self.evaluate(shape, sp)?;
+        let (kp, kd, lim) = (self.cfg.kp, self.cfg.kd, self.cfg.force_limit);
+        let ff_on = if self.cfg.feedforward { 1.0 } else { 0.0 };
+        let lead = if self.have_prev {
+            self.cfg.actuator_lag / self.cfg.period
+        } else {
+            0.0
+        };
+        let ff = self.dynamics.member_forces();
+        let (mut sq, mut mx) = (0.0f64, 0.0f64);
+        for k in 0..m {
+            let e = self.desired[k] - length[k];
+            let ed = self.desired_rate[k] - rate[k];
+            sq += e * e;
+            mx = mx.max(e.abs());
+            let f = ff[k] + lead * (ff[k] - self.ff_prev[k]);
+            self.ff_prev[k] = ff[k];
+            out[k] = (ff_on * f + kp * e + kd * ed).clamp(-lim, lim);
+        }
+        self.have_prev = true;
+        let st = self.dynamics.status();
+        Ok(SnakeUpdate {
+            length_error_rms: (sq / m as f64).sqrt(),
+            length_error_max: mx,
+            singular_cuts: st.iter().filter(|s| s.singular).count() as u32,
+            saturated_cuts: st.iter().filter(|s| s.saturated).count() as u32,
+        })
+    }
+
+    /// The safe command: the static load of the setpoint `sp` held still (rates and accelerations zero) — gravity
+    /// compensation at the last valid pose, no feedback (used when the leg states are stale). Into `out` (3n).
+    pub fn safe_command(
+        &mut self,
+        shape: &Shape,
+        sp: &SetpointJet,
+        out: &mut [f64],
+    ) -> Result<(), SnakeControlError> {
+        let still = SetpointJet {
+            a: sp.a,
+            ..SetpointJet::default()
+        };
+        self.evaluate(shape, &still)?;
+        self.have_prev = false;
+        let lim = self.cfg.force_limit;
+        for (o, f) in out.iter_mut().zip(self.dynamics.member_forces()) {
+            *o = f.clamp(-lim, lim);
+        }
+        Ok(())
+    }
+}
