@@ -18,9 +18,10 @@ backbone_setpoints:
     line_from: [0.8, 0.3]
     line_to: [0.6, -0.3]
     line_duration: 3.0
-    circle_centre: [0.7, 0.0]
-    circle_radius: 0.15
-    circle_period: 2.0
+    # inside every leg's stroke (0.67 … 0.94 of the straight length; the hardware allows 0.6 … 1.4)
+    circle_centre: [0.75, 0.25]
+    circle_radius: 0.1
+    circle_period: 1.0
     circle_phase: 0.0
     circle_ramp: 1.0
     waypoints_x: [0.8, 0.6, 0.6, 0.8]
@@ -48,7 +49,7 @@ snake_hardware:
     snake.plate_inertia: 0.000166667  # kg·m² (m w²/12)
     snake.gravity: [0.0, -9.81]       # m/s², in the snake's (vertical) plane
     snake.force_lag: 0.005            # s, actuator force-loop time constant
-    snake.leg_damping: 5.0            # N·s/m
+    snake.leg_damping: 20.0           # N·s/m, passive (delay-free) damping of each leg
     snake.leg_stiffness: 0.0          # N/m, passive parallel spring (none)
     snake.stroke_min: 0.6             # × straight leg length
     snake.stroke_max: 1.4
@@ -59,8 +60,27 @@ snake_hardware:
     snake.rate_noise: 0.001           # m/s
     snake.force_noise: 0.5            # N
     snake.seed: 1
-    snake.step: 0.00025               # RK4 substep, s (stability bound ≈ 0.35 ms for these values)
-    snake.initial_coeffs: [0.0, 1.0]  # arc [a1 rad, a2]: straight
+    snake.step: 0.0002                # RK4 substep, s (stability bound ≈ 0.24 ms for these values)
+    snake.initial_coeffs: [0.5721028834346364, 0.8982015269923792]  # arc [a1 rad, a2]: where the default circle starts
     snake.brake_until_command: true
     command_timeout: 0.05
     simulate_disconnect: false
+
+continuum_torques:
+  ros__parameters:
+    modules: 10
+    module_width: 0.1
+    plate_mass: 0.2
+    plate_inertia: 0.000166667
+    gravity: [0.0, -9.81]
+    force_limit: 1000.0
+    threads: 1
+    enabled: true
+    # continuum feed-forward (paper 000 §4; closed form for arc) + PD on leg lengths; feedforward: false = PD alone
+    feedforward: true
+    model: continuum
+    kp: 4000.0
+    kd: 20.0
+    actuator_lag: 0.005
+    state_timeout: 0.02
+    setpoint_timeout: 0.1

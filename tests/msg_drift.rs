@@ -499,6 +499,7 @@ fn every_msg_file_is_mirrored() {
         "ShoulderControllerState",
         "RodControllerState",
         "BackboneSetpoint",
+        "ModuleWrenches",
     ];
     let dir = format!("{}/msg/msg", env!("CARGO_MANIFEST_DIR"));
     for e in std::fs::read_dir(dir).unwrap() {
@@ -581,6 +582,37 @@ fn backbone_setpoint_and_point_stamped_match() {
         assert!(
             text.contains(&format!("uint8 {n}={v}\n")),
             "{n} = {v} not in BackboneSetpoint.msg"
+        );
+    }
+}
+
+#[test]
+fn module_wrenches_match_msg() {
+    check(
+        &ModuleWrenches {
+            header: header(),
+            force_x: vec![1.0],
+            force_y: vec![1.0],
+            moment: vec![1.0],
+            leg_forces: vec![1.0],
+            desired_lengths: vec![1.0],
+            desired_rates: vec![1.0],
+            cut_status: vec![1],
+            ..Default::default()
+        },
+        "continuum_msgs/ModuleWrenches",
+    );
+    let text = msg_text("continuum_msgs/ModuleWrenches");
+    for (n, v) in [
+        ("MODE_WAITING", snake_mode::WAITING),
+        ("MODE_ACTIVE", snake_mode::ACTIVE),
+        ("MODE_HOLD", snake_mode::HOLD),
+        ("MODE_SAFE", snake_mode::SAFE),
+        ("MODE_DISABLED", snake_mode::DISABLED),
+    ] {
+        assert!(
+            text.contains(&format!("uint8 {n}={v}\n")),
+            "{n} = {v} not in ModuleWrenches.msg"
         );
     }
 }

@@ -15,7 +15,7 @@ use continuum_control::model::dynamics::Payload;
 use continuum_control::sim::snake::{SnakePlant, SnakePlantConfig};
 
 const KP: f64 = 4000.0;
-const KD: f64 = 40.0;
+const KD: f64 = 20.0;
 
 fn controller(n: usize, feedforward: bool, model: FeedforwardModel) -> SnakeController {
     let p = SnakePlantConfig::default();
@@ -54,7 +54,7 @@ fn run(
     let mut plant = SnakePlant::new(SnakePlantConfig {
         modules: n,
         initial_coeffs: a0,
-        step: 0.25e-3 * (10.0 / n as f64).min(1.0),
+        step: 2e-4 * (10.0 / n as f64).min(1.0),
         // the same robot (2 kg in plates) cut into n modules
         plate_mass: SnakePlantConfig::default().plate_mass * 10.0 / n as f64,
         plate_inertia: SnakePlantConfig::default().plate_inertia * 10.0 / n as f64,

@@ -113,6 +113,8 @@ fn snake_states_commands_statics_and_passive_legs_over_dds() {
             "__node:=snake_hardware",
             "--params-file",
             &cfg,
+            "-p",
+            "snake.initial_coeffs:=[0.0, 1.0]",
         ],
     );
     let mut node = test_node(domain, "snake_test");

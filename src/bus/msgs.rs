@@ -327,6 +327,63 @@ pub mod backbone_status {
     pub const HOLDING: u8 = 1;
 }
 
+/// `continuum_msgs/msg/ModuleWrenches` (msg/msg/ModuleWrenches.msg): the projected continuum torques of
+/// `continuum_torques` every control period.
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct ModuleWrenches {
+    /// Stamp.
+    pub header: Header,
+    /// One of [`snake_mode`].
+    pub mode: u8,
+    /// Mode as text.
+    pub mode_name: String,
+    /// n.
+    pub module_count: u32,
+    /// F_i x, N.
+    pub force_x: Vec<f64>,
+    /// F_i y, N.
+    pub force_y: Vec<f64>,
+    /// M_i, N·m.
+    pub moment: Vec<f64>,
+    /// 3n model member forces, N.
+    pub leg_forces: Vec<f64>,
+    /// 3n desired leg lengths, m.
+    pub desired_lengths: Vec<f64>,
+    /// 3n desired leg rates, m/s.
+    pub desired_rates: Vec<f64>,
+    /// Per-cut flags: bit 0 singular, bit 1 saturated.
+    pub cut_status: Vec<u8>,
+    /// Cuts with a singular truss.
+    pub singular_cuts: u32,
+    /// Cuts with a saturated member force.
+    pub saturated_cuts: u32,
+    /// `continuum`, `quadrature`, `newton_euler`.
+    pub model: String,
+    /// Feed-forward applied.
+    pub feedforward: bool,
+    /// RMS of l_d − l, m.
+    pub length_error_rms: f64,
+    /// max |l_d − l|, m.
+    pub length_error_max: f64,
+    /// Compute time this period, µs.
+    pub compute_time_us: f64,
+}
+ros_message!(ModuleWrenches, "continuum_msgs", "ModuleWrenches");
+
+/// Constants of `ModuleWrenches.mode`.
+pub mod snake_mode {
+    /// No setpoint or state yet: no command written.
+    pub const WAITING: u8 = 0;
+    /// Feed-forward + PD.
+    pub const ACTIVE: u8 = 1;
+    /// Setpoint stale: last pose held with PD.
+    pub const HOLD: u8 = 2;
+    /// States stale: static gravity load, no feedback.
+    pub const SAFE: u8 = 3;
+    /// Disabled: as SAFE.
+    pub const DISABLED: u8 = 4;
+}
+
 /// `geometry_msgs/msg/PointStamped`.
 #[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
 pub struct PointStamped {

@@ -39,9 +39,11 @@
 //! M^(−1/2)·C·M^(−1/2) is λ_c = 12·μ·(c + c_s) and of the stiffness ω² = 12·μ·(k_p + k_s + F_max/l_min)
 //! (F_max/l_min the largest geometric stiffness of a loaded leg); the eigenvalues of s² + λ_c s + ω² obey
 //! |s| ≤ (λ_c + √(λ_c² + 4ω²))/2 and the step must satisfy h·|s| ≤ 2.5 ([`SnakePlantConfig::stability_bound`]).
-//! The defaults (m = 0.2 kg, J = 1.7e-4 kg·m², w = 0.1 m, c = 5 N·s/m, k_s = 2e4 N/m, c_s = 20 N·s/m,
-//! F_max = 1000 N, L/n = 0.1 m) give |s| ≤ 7.2e3 1/s, so h ≤ 0.35 ms; the default 0.25 ms (4 substeps per 1 ms
-//! control period, 16 force evaluations) leaves margin. Cost is O(n) per evaluation: `benches/snake_sim.rs` measured
+//! The defaults (m = 0.2 kg, J = 1.7e-4 kg·m², w = 0.1 m, c = 20 N·s/m, k_s = 2e4 N/m, c_s = 20 N·s/m,
+//! F_max = 1000 N, L/n = 0.1 m) give |s| ≤ 1.04e4 1/s, so h ≤ 0.24 ms; the default 0.2 ms (5 substeps per 1 ms
+//! control period, 20 force evaluations) leaves margin. (The passive leg damping was 5 N·s/m with a 0.25 ms step
+//! when the costs below were measured; 20 N·s/m is delay-free damping that keeps a 1 kHz loop with 1-2 periods
+//! of transport delay stable, see `tests/snake_closed_loop.rs`.) Cost is O(n) per evaluation: `benches/snake_sim.rs` measured
 //! 13 µs per 1 ms period at n = 10, 0.13 ms at n = 100 and 1.1–1.4 ms at n = 1000 (≈ 80 ns per module and force
 //! evaluation) on the shared, loaded 2-core development box — so n = 1000 is not real time there at the default
 //! step; a quiet core, or `step` = 1/3 ms (3 substeps, still inside the bound for the defaults), is needed.
@@ -213,8 +215,8 @@ pub struct SnakePlantConfig {
 impl Default for SnakePlantConfig {
     /// n = 10 modules on a 1 m backbone (modules 0.1 m long, 0.1 m wide), 0.2 kg aluminium-ish plates with
     /// J = m w²/12, gravity (0, −9.81) (the snake lies in a vertical plane, cantilevered along +x), τ = 5 ms
-    /// (a 30 Hz electric force loop), c = 5 N·s/m, no parallel spring, stroke 0.6..1.4 × straight, k_s = 2e4 N/m,
-    /// c_s = 20 N·s/m, ±1000 N, σ = 10 µm / 1 mm/s / 0.5 N, seed 1, 0.25 ms RK4 substep, straight initial pose.
+    /// (a 30 Hz electric force loop), c = 20 N·s/m, no parallel spring, stroke 0.6..1.4 × straight, k_s = 2e4 N/m,
+    /// c_s = 20 N·s/m, ±1000 N, σ = 10 µm / 1 mm/s / 0.5 N, seed 1, 0.2 ms RK4 substep, straight initial pose.
     fn default() -> Self {
         Self {
             modules: 10,
@@ -224,7 +226,7 @@ impl Default for SnakePlantConfig {
             plate_inertia: 0.2 * 0.1 * 0.1 / 12.0,
             gravity: [0.0, -9.81],
             force_time_constant: 5e-3,
-            leg_damping: 5.0,
+            leg_damping: 20.0,
             leg_stiffness: 0.0,
             stroke_min: 0.6,
             stroke_max: 1.4,
@@ -235,7 +237,7 @@ impl Default for SnakePlantConfig {
             rate_noise: 1e-3,
             force_noise: 0.5,
             seed: 1,
-            step: 2.5e-4,
+            step: 2e-4,
             initial_coeffs: [0.0, 1.0],
         }
     }

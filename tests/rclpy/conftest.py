@@ -170,10 +170,15 @@ SYSTEMS = {
         ("/rod/actuator_states", "/rod/actuator_commands", "/rod/controller_state", "/rod/shape_marker"),
         ("fake_hardware", "boundary_damper"),
     ),
-    "snake": (
+    "backbone": (
         ("backbone_setpoints",),
         ("/snake/backbone_setpoint", "/snake/backbone_marker"),
         ("backbone_setpoints",),
+    ),
+    "snake": (
+        ("backbone_setpoints", "snake_hardware", "continuum_torques"),
+        ("/snake/backbone_setpoint", "/snake/actuator_states", "/snake/actuator_commands", "/snake/module_wrenches"),
+        ("backbone_setpoints", "fake_hardware", "continuum_torques"),
     ),
 }
 

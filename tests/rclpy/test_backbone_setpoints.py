@@ -26,7 +26,7 @@ def start(node, tmp_path, *params):
     args = ["backbone_setpoints", "--ros-args", "--params-file", "config/snake.yaml"]
     for p in params:
         args += ["-p", p]
-    return launch_system(node, tmp_path, "snake", command=args)
+    return launch_system(node, tmp_path, "backbone", command=args)
 
 
 @pytest.fixture
@@ -122,7 +122,7 @@ def test_setpoint_and_marker_match_the_closed_forms(node, probe, tmp_path, sut_s
     sp = probe(BackboneSetpoint, T_SETPOINT)
     mk = probe(Marker, T_MARKER)
     sut_stop(start(node, tmp_path))
-    # the default: an arc following a tip circle (centre (0.7, 0), r 0.15, period 2 s, 1 s ramp), 10 modules
+    # the default: an arc following a tip circle (centre (0.75, 0.25), r 0.1, period 1 s, 1 s ramp), 10 modules
     got = sp.wait_count(2500, timeout=30.0)
     msgs = [s.msg for s in got]
     m = msgs[-1]
@@ -146,7 +146,7 @@ def test_setpoint_and_marker_match_the_closed_forms(node, probe, tmp_path, sut_s
         legs = truss_legs(m.frame_x, m.frame_y, m.frame_theta, w)
         worst["legs"] = max(worst["legs"], max(abs(x - y) for x, y in zip(legs, m.leg_lengths)))
         if m.trajectory_time > 1.0:  # after the ramp: on the circle
-            worst["circle"] = max(worst["circle"], abs(math.dist(m.tip, (0.7, 0.0)) - 0.15))
+            worst["circle"] = max(worst["circle"], abs(math.dist(m.tip, (0.75, 0.25)) - 0.1))
     assert worst["tip"] < 1e-12 and worst["frames"] < 1e-12 and worst["legs"] < 1e-12, worst
     assert worst["circle"] < 1e-12, worst
     # exact rates: central differences of the published coefficients and tips agree to O(dt²)
@@ -154,7 +154,8 @@ def test_setpoint_and_marker_match_the_closed_forms(node, probe, tmp_path, sut_s
     e_acc = fd_rates(msgs, "rates", "accelerations", 2)
     e_tip = fd_rates(msgs, "tip", "tip_velocity", 2)
     assert len(e_rate) > 1000, "too few consecutive messages"
-    assert max(e_rate) < 1e-5 and max(e_acc) < 1e-4 and max(e_tip) < 1e-5, (max(e_rate), max(e_acc), max(e_tip))
+    # (central differences over 1 ms: truncation ≈ dt²·|a‴|/6 ≈ 1e-5 on the 1 s circle; a wrong rate is off by O(1))
+    assert max(e_rate) < 1e-4 and max(e_acc) < 1e-3 and max(e_tip) < 1e-4, (max(e_rate), max(e_acc), max(e_tip))
     # rate by stamps
     stamps = [stamp_s(s.msg.header) for s in got]
     periods = [b - a for a, b in zip(stamps, stamps[1:])]
@@ -201,14 +202,14 @@ def test_tip_goal_smooth_transition_refusals_and_dropped_input(node, probe, tmp_
     goal(0.6, 0.25)
     sp.wait_for(lambda m: m.source_name == "static" and m.goals_accepted == 1, timeout=15.0, what="goal reached",
                 after=seq)
-    msgs = [s.msg for s in sp.samples(after=seq)]
+    msgs = [s.msg for s in sp.samples(after=seq - 50)]
     switch = next(i for i, m in enumerate(msgs) if m.source_name == "goal")
     assert switch > 0, "no message before the switch"
     # continuity at the switch and during the transition: velocity changes by a·dt per period, never jumps
     steps = [math.dist(a.tip_velocity, b.tip_velocity) for a, b in zip(msgs, msgs[1:])
              if abs(b.trajectory_time - a.trajectory_time - 1e-3) < 1e-9 or (a.source_name, b.source_name) == ("circle", "goal")]
     speed_before = math.hypot(*msgs[switch - 1].tip_velocity)
-    assert speed_before > 0.3, f"the circle should be moving at r·ω = 0.47 m/s, got {speed_before}"
+    assert speed_before > 0.4, f"the circle should be moving at r·ω = 0.63 m/s, got {speed_before}"
     assert max(steps) < 0.02, f"tip velocity jumped by {max(steps)} m/s in one period"
     last = msgs[-1]
     assert math.dist(last.tip, (0.6, 0.25)) < 1e-12 and math.hypot(*last.tip_velocity) == 0.0

@@ -73,11 +73,11 @@ pub fn param_specs() -> Vec<ParamSpec> {
         xy("line_from", [0.8, 0.3], "line start (x, y), m"),
         xy("line_to", [0.6, -0.3], "line end (x, y), m"),
         ParamSpec::double("line_duration", 3.0, 1e-3..=1e6, "line duration, s").read_only(),
-        xy("circle_centre", [0.7, 0.0], "circle centre (x, y), m"),
-        ParamSpec::double("circle_radius", 0.15, 1e-6..=10.0, "circle radius, m").read_only(),
+        xy("circle_centre", [0.75, 0.25], "circle centre (x, y), m"),
+        ParamSpec::double("circle_radius", 0.1, 1e-6..=10.0, "circle radius, m").read_only(),
         ParamSpec::double(
             "circle_period",
-            2.0,
+            1.0,
             -1e6..=1e6,
             "circle period, s (negative: clockwise)",
         )

@@ -3,6 +3,7 @@
 
 pub mod backbone_setpoints;
 pub mod boundary_damper;
+pub mod continuum_torques;
 pub mod fake_hardware;
 pub mod rod_hardware;
 pub mod shoulder_common;
@@ -40,6 +41,8 @@ pub mod snake_topics {
     pub const BACKBONE_MARKER: &str = "snake/backbone_marker";
     /// `geometry_msgs/PointStamped`: an external tip goal (x, y m; z ignored).
     pub const TIP_GOAL: &str = "snake/tip_goal";
+    /// `continuum_msgs/ModuleWrenches`, continuum_torques: per cut F, M, leg forces, compute time.
+    pub const MODULE_WRENCHES: &str = "snake/module_wrenches";
     /// `sensor_msgs/JointState`, fake hardware → controller: `leg_1`..`leg_3n` (DESIGN.md numbering), position =
     /// leg length m, velocity = length rate m/s, effort = measured actuator force N (positive in compression).
     pub const ACTUATOR_STATES: &str = "snake/actuator_states";
@@ -71,8 +74,10 @@ use crate::bus::diagnostics::NodeCounters;
 use crate::bus::msgs::JointState;
 use crate::bus::node::{RosNode, Throttle};
 use crate::bus::rt::Latest;
-use crate::bus::validate::{self, Fields, JointArrays};
+use crate::bus::validate::{self, Fields, JointArrays, NameIndex};
 use std::sync::Arc;
+use std::sync::Mutex;
+use std::time::Instant;
 
 /// Subscribe to a `JointState` input of the loop: validate every message against the actuator `names` and the
 /// required `fields`, hand valid ones to the loop thread through `slot`, drop and count the others (with a
@@ -96,4 +101,62 @@ pub fn spawn_joint_input<const N: usize>(
             }
         }
     })
+}
+
+/// The latest valid JointState of a run-time number of actuators (ordered by the expected names), written by the
+/// subscription and `try_lock`ed by the loop (which copies it out when `seq` changed).
+#[derive(Debug, Clone, Default)]
+pub struct DynJoints {
+    /// Positions.
+    pub position: Vec<f64>,
+    /// Velocities.
+    pub velocity: Vec<f64>,
+    /// Efforts.
+    pub effort: Vec<f64>,
+    /// Arrival of the latest valid message.
+    pub stamp: Option<Instant>,
+    /// Valid messages so far.
+    pub seq: u64,
+}
+
+/// [`spawn_joint_input`] for inputs whose size is known only at run time (the truss snake's 3n legs): validated
+/// by [`validate::joint_state_dyn`] against `names`, valid ones copied into the returned box, the others dropped
+/// and counted (warning at most every 2 s). No allocation per message after the first.
+pub fn spawn_joint_input_dyn(
+    node: &mut RosNode,
+    topic: &str,
+    names: NameIndex,
+    fields: Fields,
+    counters: Arc<NodeCounters>,
+) -> anyhow::Result<Arc<Mutex<DynJoints>>> {
+    let n = names.len();
+    let slot = Arc::new(Mutex::new(DynJoints {
+        position: vec![0.0; n],
+        velocity: vec![0.0; n],
+        effort: vec![0.0; n],
+        ..DynJoints::default()
+    }));
+    let out = slot.clone();
+    let warn = Throttle::new(std::time::Duration::from_secs(2));
+    let what = topic.to_string();
+    let (mut p, mut v, mut e) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let mut order = Vec::with_capacity(n);
+    node.spawn_subscription::<JointState, _>(topic, move |m, _| {
+        match validate::joint_state_dyn(&m, &names, fields, &mut p, &mut v, &mut e, &mut order) {
+            Ok(()) => {
+                if let Ok(mut b) = slot.lock() {
+                    b.position.copy_from_slice(&p);
+                    b.velocity.copy_from_slice(&v);
+                    b.effort.copy_from_slice(&e);
+                    b.stamp = Some(Instant::now());
+                    b.seq += 1;
+                }
+            }
+            Err(err) => {
+                counters.drop_input();
+                warn.warn(|| format!("dropped a message on {what}: {err}"));
+            }
+        }
+    })?;
+    Ok(out)
 }

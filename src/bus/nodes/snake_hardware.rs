@@ -23,14 +23,14 @@
 
 use crate::bus::diagnostics::{self, NodeCounters};
 use crate::bus::msgs::{marker, ColorRGBA, Header, JointState, Marker, Point, Vector3};
-use crate::bus::node::{RosNode, Throttle};
-use crate::bus::nodes::{snake_leg_names, snake_topics as topics};
+use crate::bus::node::RosNode;
+use crate::bus::nodes::{snake_leg_names, snake_topics as topics, spawn_joint_input_dyn};
 use crate::bus::params::{ParamSpec, ParamTable};
 use crate::bus::rt::{spawn_loop, LoopConfig};
-use crate::bus::validate::{joint_state_dyn, Fields, NameIndex};
+use crate::bus::validate::{Fields, NameIndex};
 use crate::sim::snake::{SnakePlant, SnakePlantConfig};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Snake-plant parameters of `fake_hardware` (prefix `snake.`), defaults from [`SnakePlantConfig::default`]. The
@@ -193,13 +193,6 @@ pub fn sim_config(t: &ParamTable) -> anyhow::Result<SnakePlantConfig> {
     })
 }
 
-/// The latest valid command, written by the subscription, `try_lock`ed by the loop.
-struct CommandBox {
-    effort: Vec<f64>,
-    stamp: Option<Instant>,
-    seq: u64,
-}
-
 /// Run the snake plant until SIGINT/SIGTERM (called by `fake_hardware` when `plant = snake`).
 pub fn run(mut node: RosNode) -> anyhow::Result<()> {
     let cfg = node.params.read(sim_config)?;
@@ -214,41 +207,13 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
     let state_pub = node.publisher::<JointState>(topics::ACTUATOR_STATES)?;
     let marker_pub = node.publisher::<Marker>(topics::SHAPE_MARKER)?;
     let marker_every = (rate_hz / 30.0).round().max(1.0) as u64;
-    let cmd_box = Arc::new(Mutex::new(CommandBox {
-        effort: vec![0.0; legs],
-        stamp: None,
-        seq: 0,
-    }));
-    {
-        let (cmd_box, counters, names) = (cmd_box.clone(), counters.clone(), names.clone());
-        let warn = Throttle::new(Duration::from_secs(2));
-        let what = topics::ACTUATOR_COMMANDS.to_string();
-        let (mut effort, mut order) = (vec![0.0; legs], Vec::with_capacity(legs));
-        let (mut unused_p, mut unused_v) = (vec![0.0; legs], vec![0.0; legs]);
-        node.spawn_subscription::<JointState, _>(topics::ACTUATOR_COMMANDS, move |m, _| {
-            match joint_state_dyn(
-                &m,
-                &names,
-                Fields::EFFORT,
-                &mut unused_p,
-                &mut unused_v,
-                &mut effort,
-                &mut order,
-            ) {
-                Ok(()) => {
-                    if let Ok(mut b) = cmd_box.lock() {
-                        b.effort.copy_from_slice(&effort);
-                        b.stamp = Some(Instant::now());
-                        b.seq += 1;
-                    }
-                }
-                Err(e) => {
-                    counters.drop_input();
-                    warn.warn(|| format!("dropped a message on {what}: {e}"));
-                }
-            }
-        })?;
-    }
+    let cmd_box = spawn_joint_input_dyn(
+        &mut node,
+        topics::ACTUATOR_COMMANDS,
+        names.clone(),
+        Fields::EFFORT,
+        counters.clone(),
+    )?;
     let params = node.params.clone();
     let loop_stop = Arc::new(AtomicBool::new(false));
     let guard_trips = Arc::new(AtomicU64::new(0));
