@@ -1,11 +1,15 @@
 //! Module-boundary frames and truss leg lengths per control cycle for n = 10, 100, 1000, 10000 modules
-//! (issue [backbone] §6): median time per cycle and per module, legs serial and parallel (2 threads, this machine's
-//! cores), for the closed-form `arc` and the quadrature-based `bessel` parametrization. Prints a table.
+//! (issue [backbone] §6): median time per cycle and per module, frames and legs serial and parallel (the persistent
+//! worker pool with 2 threads, this machine's cores; same run), for the closed-form `arc` and the quadrature-based
+//! `bessel` parametrization. Prints a table.
 //! `BACKBONE_BENCH_REPS` sets the repetitions per case (default 200).
 
 use continuum_control::model::backbone::arc::Arc;
 use continuum_control::model::backbone::bessel::Bessel;
-use continuum_control::model::backbone::fit::{truss_leg_lengths, truss_leg_lengths_parallel};
+use continuum_control::model::backbone::fit::{
+    module_frames_parallel, truss_leg_lengths, truss_leg_lengths_parallel,
+};
+use continuum_control::model::pool::WorkerPool;
 use continuum_control::model::backbone::{Frame2, PlanarBackbone, Vec2};
 use nalgebra::{Isometry2, SVector};
 use std::hint::black_box;
@@ -16,7 +20,14 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-fn case<B: PlanarBackbone<2>>(name: &str, b: &B, a: SVector<f64, 2>, n: usize, reps: usize) {
+fn case<B: PlanarBackbone<2> + Sync>(
+    name: &str,
+    b: &B,
+    a: SVector<f64, 2>,
+    n: usize,
+    reps: usize,
+    pool: &WorkerPool,
+) {
     let mut frames = vec![
         Frame2 {
             position: Vec2::zeros(),
@@ -26,7 +37,8 @@ fn case<B: PlanarBackbone<2>>(name: &str, b: &B, a: SVector<f64, 2>, n: usize, r
     ];
     let mut iso = vec![Isometry2::identity(); n + 1];
     let mut legs = vec![0.0; 3 * n];
-    let (mut tf, mut ts, mut tp) = (vec![], vec![], vec![]);
+    let mut seg = vec![Vec2::zeros(); n];
+    let (mut tf, mut ts, mut tp, mut tfp) = (vec![], vec![], vec![], vec![]);
     for r in 0..reps + 5 {
         let a = a + SVector::<f64, 2>::new(1e-6 * r as f64, 0.0);
         let t0 = Instant::now();
@@ -37,20 +49,25 @@ fn case<B: PlanarBackbone<2>>(name: &str, b: &B, a: SVector<f64, 2>, n: usize, r
         let t1 = Instant::now();
         truss_leg_lengths(&iso, 0.05, &mut legs).unwrap();
         let t2 = Instant::now();
-        truss_leg_lengths_parallel(&iso, 0.05, &mut legs, 2).unwrap();
+        truss_leg_lengths_parallel(&iso, 0.05, &mut legs, pool).unwrap();
         let t3 = Instant::now();
+        module_frames_parallel(b, &a, &mut frames, &mut seg, pool).unwrap();
+        let t4 = Instant::now();
         black_box(&legs);
+        black_box(&frames);
         if r >= 5 {
             tf.push((t1 - t0).as_secs_f64() * 1e6);
             ts.push((t2 - t1).as_secs_f64() * 1e6);
             tp.push((t3 - t2).as_secs_f64() * 1e6);
+            tfp.push((t4 - t3).as_secs_f64() * 1e6);
         }
     }
-    let (f, s, p) = (median(tf), median(ts), median(tp));
+    let (f, s, p, fp) = (median(tf), median(ts), median(tp), median(tfp));
     println!(
-        "{name:<7} n={n:<6} frames {f:>10.2} µs ({:>7.1} ns/module)  legs serial {s:>9.2} µs ({:>6.1} ns/module)  \
-         legs parallel(2) {p:>9.2} µs  serial/parallel {:>5.2}",
+        "{name:<7} n={n:<6} frames {f:>10.2} µs ({:>7.1} ns/module) parallel(2) {fp:>10.2} µs ({:>5.2}×)  \
+         legs {s:>9.2} µs ({:>5.1} ns/module) parallel(2) {p:>9.2} µs ({:>5.2}×)",
         f * 1e3 / n as f64,
+        f / fp,
         s * 1e3 / n as f64,
         s / p
     );
@@ -61,6 +78,7 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(200);
+    let pool = WorkerPool::new(1);
     for n in [10, 100, 1000, 10000] {
         case(
             "arc",
@@ -68,6 +86,7 @@ fn main() {
             SVector::<f64, 2>::new(1.3, 1.05),
             n,
             reps,
+            &pool,
         );
     }
     for n in [10, 100, 1000, 10000] {
@@ -77,6 +96,7 @@ fn main() {
             SVector::<f64, 2>::new(0.9, 0.4),
             n,
             reps.min(50),
+            &pool,
         );
     }
 }

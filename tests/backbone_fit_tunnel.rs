@@ -5,6 +5,7 @@
 //! slithering figure data to `$CARGO_TARGET_DIR/plots/tunnel.json` (default `target/plots/`), which
 //! `launch_scripts/plot_tunnel.py` turns into a PNG.
 
+use continuum_control::model::pool::WorkerPool;
 use continuum_control::model::backbone::fit::{
     truss_forward, truss_leg_lengths, truss_leg_lengths_parallel, truss_module_legs,
     truss_module_top_frame, ChainFit, ChainFitOptions, FitError,
@@ -97,9 +98,11 @@ fn truss_parallel_is_bitwise_identical_to_serial() {
     let w = 0.03;
     let mut serial = vec![0.0; 3 * n];
     truss_leg_lengths(&frames, w, &mut serial).unwrap();
-    for threads in [1, 2, 3, 7, 16, 64] {
+    for workers in [1, 2, 6, 15] {
+        let pool = WorkerPool::new(workers);
+        let threads = pool.threads();
         let mut par = vec![f64::NAN; 3 * n];
-        truss_leg_lengths_parallel(&frames, w, &mut par, threads).unwrap();
+        truss_leg_lengths_parallel(&frames, w, &mut par, &pool).unwrap();
         assert!(
             serial
                 .iter()
@@ -108,10 +111,26 @@ fn truss_parallel_is_bitwise_identical_to_serial() {
             "threads = {threads}"
         );
     }
-    assert_eq!(
-        truss_leg_lengths_parallel(&frames, w, &mut serial, 0),
-        Err(FitError::BadThreads { threads: 0 })
-    );
+}
+
+#[test]
+fn parallel_module_frames_are_bitwise_the_cumulative_serial_ones() {
+    use continuum_control::model::backbone::bessel::Bessel;
+    use continuum_control::model::backbone::fit::module_frames_parallel;
+    use continuum_control::model::backbone::{Frame2, PlanarBackbone, Vec2};
+    let b = Bessel::new();
+    let a = nalgebra::Vector2::new(0.9, 0.4);
+    for n in [1usize, 7, 1000] {
+        let mut serial = vec![Frame2::default(); n + 1];
+        b.module_frames(&a, &mut serial).unwrap();
+        for workers in [1, 3] {
+            let pool = WorkerPool::new(workers);
+            let mut par = vec![Frame2::default(); n + 1];
+            let mut seg = vec![Vec2::zeros(); n];
+            module_frames_parallel(&b, &a, &mut par, &mut seg, &pool).unwrap();
+            assert_eq!(serial, par, "n = {n}, {} threads", pool.threads());
+        }
+    }
 }
 
 #[test]

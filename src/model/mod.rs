@@ -2,6 +2,7 @@
 
 pub mod backbone;
 pub mod dynamics;
+pub mod pool;
 pub mod rod;
 pub mod shoulder;
 pub mod special;

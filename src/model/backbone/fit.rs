@@ -15,7 +15,9 @@
 //!   differences (Eq 29) and n fitting corrections by linearised least squares on the squared joint-to-curve
 //!   distances (Eq 30), iterated (Gauss–Newton) to convergence, and reports the fit error ([`ChainFitReport`]).
 
-use nalgebra::{Isometry2, Matrix2, Vector2, Vector3};
+use super::{module_count, BackboneError, Frame2, PlanarBackbone, Vec2};
+use crate::model::pool::{SharedMut, WorkerPool};
+use nalgebra::{Isometry2, Matrix2, SVector, Vector2, Vector3};
 use thiserror::Error;
 
 /// Errors of the fitting routines; every variant names the offending field and its value.
@@ -79,12 +81,6 @@ pub enum FitError {
     NonFiniteCurve {
         /// Curve parameter where it happened.
         s: f64,
-    },
-    /// The worker-thread count must be ≥ 1.
-    #[error("threads = {threads} must be ≥ 1")]
-    BadThreads {
-        /// The rejected count.
-        threads: usize,
     },
 }
 
@@ -160,35 +156,62 @@ pub fn truss_leg_lengths(
     Ok(())
 }
 
-/// As [`truss_leg_lengths`], split over `threads` scoped threads (`std::thread::scope`), each handling a contiguous
-/// chunk of modules (paper 000 §2.3.2: the modules' inverse kinematics are independent, "in parallel").
+/// As [`truss_leg_lengths`], split over the persistent worker `pool` (paper 000 §2.3.2: the modules' inverse
+/// kinematics are independent, "in parallel"), each thread handling a contiguous chunk of modules.
 ///
-/// Bitwise identical to the serial result (the same pure per-module function on the same inputs). Spawning costs
-/// tens of µs per thread: worth it only for large n (thousands of modules). `threads` is capped at n.
+/// Bitwise identical to the serial result (the same pure per-module function on the same inputs). One dispatch
+/// costs a wake-up of the pool's threads (≈10 µs here): it pays only for large n (`benches/backbone_frames.rs`).
 pub fn truss_leg_lengths_parallel(
     frames: &[Isometry2<f64>],
     w: f64,
     legs: &mut [f64],
-    threads: usize,
+    pool: &WorkerPool,
 ) -> Result<(), FitError> {
     let n = check_legs_args(frames, w, legs)?;
-    if threads == 0 {
-        return Err(FitError::BadThreads { threads });
+    let out = SharedMut::new(legs);
+    pool.run(n, &|lo, hi| {
+        // SAFETY: the pool hands out disjoint module ranges [lo, hi); legs 3·lo .. 3·hi belong to them alone.
+        let l = unsafe { out.slice(3 * lo, 3 * hi) };
+        fill_legs(&frames[lo..=hi], w, l);
+    });
+    Ok(())
+}
+
+/// Module-boundary frames of any planar backbone over the worker `pool`: the n segment integrals
+/// ∫_{(i−1)/n}^{i/n} l (cos θ, sin θ) ds in parallel (into `segments`, n long), then their running sum and θ(i/n)
+/// in one serial pass. Bitwise identical to the cumulative default of [`PlanarBackbone::module_frames`] (same
+/// segments, same order of additions); a closed-form override (`arc`) differs from it by rounding only.
+pub fn module_frames_parallel<B: PlanarBackbone<K> + Sync, const K: usize>(
+    backbone: &B,
+    a: &SVector<f64, K>,
+    out: &mut [Frame2],
+    segments: &mut [Vec2],
+    pool: &WorkerPool,
+) -> Result<(), BackboneError> {
+    let n = module_count(out.len())?;
+    if segments.len() != n {
+        return Err(BackboneError::Buffer { len: segments.len() + 1 });
     }
-    let threads = threads.min(n);
-    if threads == 1 {
-        fill_legs(frames, w, legs);
-        return Ok(());
-    }
-    let chunk = n.div_ceil(threads);
-    std::thread::scope(|scope| {
-        for (k, out) in legs.chunks_mut(3 * chunk).enumerate() {
-            let first = k * chunk;
-            let modules = out.len() / 3;
-            let f = &frames[first..=first + modules];
-            scope.spawn(move || fill_legs(f, w, out));
+    let seg = SharedMut::new(segments);
+    pool.run(n, &|lo, hi| {
+        // SAFETY: disjoint module ranges.
+        let s = unsafe { seg.slice(lo, hi) };
+        for (k, i) in (lo..hi).enumerate() {
+            s[k] = backbone.segment(i as f64 / n as f64, (i + 1) as f64 / n as f64, a);
         }
     });
+    let mut x = Vec2::zeros();
+    out[0] = Frame2 {
+        position: x,
+        theta: backbone.theta(0.0, a),
+    };
+    for i in 1..=n {
+        x += segments[i - 1];
+        out[i] = Frame2 {
+            position: x,
+            theta: backbone.theta(i as f64 / n as f64, a),
+        };
+    }
     Ok(())
 }
 

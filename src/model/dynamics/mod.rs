@@ -35,7 +35,7 @@
 
 pub mod arc;
 pub mod newton_euler;
-pub mod pool;
+pub use crate::model::pool;
 pub mod quadrature;
 pub mod series;
 pub mod spatial;
