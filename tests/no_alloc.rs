@@ -131,13 +131,17 @@ fn loop_runner_bookkeeping_does_not_allocate() {
     let (sd, cnt, dn) = (shutdown.clone(), count.clone(), done.clone());
     // Counting starts in tick 0 and stops in tick CYCLES on the loop thread; everything between is the runner's
     // per-cycle bookkeeping (stats, clock reads, sleeping, overrun arithmetic) around an empty body.
+    // (cycles are counted in the body: on a loaded machine the runner skips missed deadlines, so tick.index can
+    // run ahead of the number of cycles)
+    let mut body_cycles = 0u64;
     let h = spawn_loop(
         LoopConfig::new("no_alloc_loop", 2000.0),
         shutdown,
         move |tick| {
+            body_cycles += 1;
             if tick.index == 0 {
                 start_counting();
-            } else if tick.index >= CYCLES && !dn.load(Ordering::Relaxed) {
+            } else if body_cycles > CYCLES && !dn.load(Ordering::Relaxed) {
                 cnt.store(stop_counting(), Ordering::Relaxed);
                 dn.store(true, Ordering::Relaxed);
                 sd.store(true, Ordering::Release);
