@@ -807,3 +807,171 @@ fn evaluation_allocates_nothing() {
     assert!(counting::count(|| drop(std::hint::black_box(vec![1u8; 8]))) >= 1);
     assert_eq!(n, 0, "evaluation allocated {n} times");
 }
+
+/// Richardson-extrapolated central differences in time of f along a(t) = a + ȧt + ät²/2 (first and second
+/// derivative, O(h⁴)).
+fn fd_time<const K: usize, T>(
+    a: &SVector<f64, K>,
+    ad: &SVector<f64, K>,
+    add: &SVector<f64, K>,
+    h: f64,
+    f: impl Fn(&SVector<f64, K>) -> T,
+) -> (T, T)
+where
+    T: Copy
+        + std::ops::Sub<Output = T>
+        + std::ops::Add<Output = T>
+        + std::ops::Mul<f64, Output = T>,
+{
+    let at = |t: f64| f(&(a + ad * t + add * (0.5 * t * t)));
+    let (p1, m1, p2, m2, z) = (at(h), at(-h), at(2.0 * h), at(-2.0 * h), at(0.0));
+    let d1h = (p1 - m1) * (0.5 / h);
+    let d12 = (p2 - m2) * (0.25 / h);
+    let d2h = (p1 + m1 - z * 2.0) * (1.0 / (h * h));
+    let d22 = (p2 + m2 - z * 2.0) * (0.25 / (h * h));
+    (
+        d1h * (4.0 / 3.0) - d12 * (1.0 / 3.0),
+        d2h * (4.0 / 3.0) - d22 * (1.0 / 3.0),
+    )
+}
+
+/// The exact time jets of the Magnus integration (R, Ṙ, R̈, x, ẋ, ẍ, angular velocity and acceleration) against
+/// finite differences of the integrator's own output along a(t), at every module frame of a fully spatial,
+/// extensible backbone; their values are bitwise the plain `module_frames`.
+#[test]
+fn spatial_frame_jets_match_finite_differences() {
+    use continuum_control::model::backbone::spatial::SpatialFrameJet;
+    let sp = SpatialModal::<9>::new(ModeFamily::Legendre, 2, ModeFamily::Legendre, 48).unwrap();
+    let mut rng = Lcg(11);
+    let mut worst = [0.0f64; 6];
+    for _ in 0..4 {
+        let mut a = rng.vec::<9>(2.5);
+        let ad = rng.vec::<9>(1.5);
+        let add = rng.vec::<9>(3.0);
+        for k in 6..9 {
+            a[k] *= 0.1;
+        }
+        let n = 5;
+        let mut jets = [SpatialFrameJet::identity(); 6];
+        let mut frames = [SpatialFrame::identity(); 6];
+        sp.module_frame_jets(&a, &ad, &add, &mut jets).unwrap();
+        sp.module_frames(&a, &mut frames).unwrap();
+        for i in 0..=n {
+            assert_eq!(jets[i].frame(), frames[i]);
+            let h = 1e-3;
+            // the same Magnus grid as module_frames (module by module)
+            let fr = |c: &SVector<f64, 9>| {
+                let mut f = [SpatialFrame::identity(); 6];
+                sp.module_frames(c, &mut f).unwrap();
+                f[i]
+            };
+            let (xd, xdd) = fd_time(&a, &ad, &add, h, |c| fr(c).position);
+            let (rd, rdd) = fd_time(&a, &ad, &add, h, |c| fr(c).rotation);
+            // d/dt of the jets' own angular velocity along a(t), ȧ(t) = ȧ + ät: checks the angular
+            // acceleration independently of R̈
+            let w_at = |t: f64| {
+                let mut f = [SpatialFrameJet::identity(); 6];
+                let c = a + ad * t + add * (0.5 * t * t);
+                sp.module_frame_jets(&c, &(ad + add * t), &add, &mut f)
+                    .unwrap();
+                f[i].angular_velocity()
+            };
+            let wd = ((w_at(h) - w_at(-h)) * (4.0 / 3.0) * (0.5 / h))
+                - ((w_at(2.0 * h) - w_at(-2.0 * h)) * (1.0 / 3.0) * (0.25 / h));
+            let j = &jets[i];
+            let rel = |e: f64, sc: f64| e / sc.max(1.0);
+            for (w, e) in worst.iter_mut().zip([
+                rel((j.position.d - xd).norm(), xd.norm()),
+                rel((j.position.dd - xdd).norm(), xdd.norm()),
+                rel((j.rotation.d - rd).norm(), rd.norm()),
+                rel((j.rotation.dd - rdd).norm(), rdd.norm()),
+                rel(
+                    (j.angular_velocity() - vee(&(rd * frames[i].rotation.transpose()))).norm(),
+                    rd.norm(),
+                ),
+                rel((j.angular_acceleration() - wd).norm(), wd.norm()),
+            ]) {
+                *w = w.max(e);
+            }
+        }
+    }
+    println!(
+        "spatial jets vs FD (relative): ẋ {:.1e}, ẍ {:.1e}, Ṙ {:.1e}, R̈ {:.1e}, ω {:.1e}, ω̇ {:.1e}",
+        worst[0], worst[1], worst[2], worst[3], worst[4], worst[5]
+    );
+    // first derivatives: FD truncation + rounding ~1e-12; second: rounding ε|x|/h² ~1e-10 (h = 1e-3 s)
+    assert!(
+        [0, 2, 4, 5].iter().all(|&k| worst[k] < 1e-10) && worst[1] < 1e-8 && worst[3] < 1e-8,
+        "{worst:?}"
+    );
+}
+
+fn vee(m: &nalgebra::Matrix3<f64>) -> Vector3<f64> {
+    Vector3::new(
+        0.5 * (m[(2, 1)] - m[(1, 2)]),
+        0.5 * (m[(0, 2)] - m[(2, 0)]),
+        0.5 * (m[(1, 0)] - m[(0, 1)]),
+    )
+}
+
+/// Bending about z only (same Legendre curvature and extension modes as a planar Modal): the spatial frame jets
+/// equal the exact planar jets of the PlanarBackbone trait (x, ẋ, ẍ in the x–y plane, z parts 0, angular
+/// velocity (0, 0, θ̇), angular acceleration (0, 0, θ̈)) to the Magnus discretisation error.
+#[test]
+fn spatial_frame_jets_reproduce_planar_jets() {
+    use continuum_control::model::backbone::spatial::SpatialFrameJet;
+    let sp = SpatialModal::<11>::new(ModeFamily::Legendre, 3, ModeFamily::Legendre, 400).unwrap();
+    let pl = Modal::<5>::new(
+        ModeFamily::Legendre,
+        3,
+        ModeFamily::Legendre,
+        Quadrature::default(),
+    )
+    .unwrap();
+    let emb = |v: &SVector<f64, 5>| {
+        let mut o = SVector::<f64, 11>::zeros();
+        for k in 0..3 {
+            o[6 + k] = v[k];
+        }
+        o[9] = v[3];
+        o[10] = v[4];
+        o
+    };
+    let a = SVector::<f64, 5>::new(2.0, -3.0, 1.5, 0.2, -0.1);
+    let ad = SVector::<f64, 5>::new(-1.2, 0.8, 2.0, 0.3, 0.2);
+    let add = SVector::<f64, 5>::new(3.0, -1.0, 0.5, -0.6, 0.4);
+    let n = 4;
+    let mut js = [SpatialFrameJet::identity(); 5];
+    let mut jp = [FrameJet::default(); 5];
+    sp.module_frame_jets(&emb(&a), &emb(&ad), &emb(&add), &mut js)
+        .unwrap();
+    pl.module_rates(&a, &ad, &add, &mut jp).unwrap();
+    let mut worst = [0.0f64; 4];
+    let mut sc = [0.0f64; 4];
+    for (g, p) in js.iter().zip(jp.iter()).take(n + 1) {
+        let e3 = |v: &Vec2| Vector3::new(v.x, v.y, 0.0);
+        let errs = [
+            (g.position.d - e3(&p.velocity)).norm(),
+            (g.position.dd - e3(&p.acceleration)).norm(),
+            (g.angular_velocity() - Vector3::new(0.0, 0.0, p.theta.d)).norm(),
+            (g.angular_acceleration() - Vector3::new(0.0, 0.0, p.theta.dd)).norm(),
+        ];
+        let scales = [
+            p.velocity.norm(),
+            p.acceleration.norm(),
+            p.theta.d.abs(),
+            p.theta.dd.abs(),
+        ];
+        for k in 0..4 {
+            worst[k] = worst[k].max(errs[k]);
+            sc[k] = sc[k].max(scales[k]);
+        }
+    }
+    let rel: Vec<f64> = worst.iter().zip(&sc).map(|(w, s)| w / s).collect();
+    println!(
+        "spatial jets (ω about z) vs planar jets, relative: ẋ {:.1e}, ẍ {:.1e}, θ̇ {:.1e}, θ̈ {:.1e}",
+        rel[0], rel[1], rel[2], rel[3]
+    );
+    assert!(sc.iter().all(|s| *s > 0.1), "non-trivial motion {sc:?}");
+    assert!(rel.iter().all(|r| *r < 1e-9), "{rel:?}");
+}

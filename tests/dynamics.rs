@@ -596,3 +596,52 @@ fn bad_configuration_names_the_field_and_range() {
         Err(DynamicsError::NonUniformDensity { .. })
     ));
 }
+
+/// The exact-jet spatial dynamics equal the previous finite-difference version (Richardson central differences
+/// of five Magnus passes) within the FD error, on a fully spatial, extensible backbone in motion.
+#[test]
+fn spatial_exact_jets_equal_finite_difference_dynamics() {
+    let n = 12;
+    let spatial =
+        SpatialModal::<8>::new(ModeFamily::Legendre, 2, ModeFamily::Legendre, 64).unwrap();
+    let mut sw = SpatialDynamics::<8>::new(spatial_cfg(n, Vector3::new(0.0, -9.81, 0.0))).unwrap();
+    let a = SVector::<f64, 8>::from_column_slice(&[0.8, -0.4, 1.1, 0.3, -0.9, 0.5, 0.05, -0.03]);
+    let ad = SVector::<f64, 8>::from_column_slice(&[1.8, 2.7, -3.6, 1.2, 2.1, -1.5, 0.3, 0.15]);
+    let add =
+        SVector::<f64, 8>::from_column_slice(&[-20.0, 15.0, 30.0, -10.0, 8.0, 22.0, -2.0, 3.0]);
+    let exact = sw.compute(&spatial, &a, &ad, &add).unwrap().to_vec();
+    let legs_exact = sw.member_forces().to_vec();
+    let fd = sw
+        .compute_finite_difference(&spatial, &a, &ad, &add)
+        .unwrap()
+        .to_vec();
+    let legs_fd = sw.member_forces().to_vec();
+    let sf = fd.iter().map(|c| c.force.norm()).fold(0.0, f64::max);
+    let sm = fd.iter().map(|c| c.moment.norm()).fold(0.0, f64::max);
+    let (mut ef, mut em) = (0.0f64, 0.0f64);
+    for (x, y) in exact.iter().zip(&fd) {
+        ef = ef.max((x.force - y.force).norm() / sf);
+        em = em.max((x.moment - y.moment).norm() / sm);
+    }
+    let sl = legs_fd.iter().map(|v| v.abs()).fold(0.0, f64::max);
+    let el = legs_exact
+        .iter()
+        .zip(&legs_fd)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+        / sl;
+    println!("spatial exact vs FD dynamics (relative): F {ef:.2e}, N {em:.2e}, legs {el:.2e}");
+    // the inertial part must matter, else the comparison says nothing about ẍ
+    let statics = sw
+        .compute(&spatial, &a, &SVector::zeros(), &SVector::zeros())
+        .unwrap()
+        .to_vec();
+    let dyn_part = exact
+        .iter()
+        .zip(&statics)
+        .map(|(x, y)| (x.force - y.force).norm())
+        .fold(0.0, f64::max);
+    println!("inertial share of |F|: {:.2}", dyn_part / sf);
+    assert!(dyn_part > 0.3 * sf, "inertial part {dyn_part} vs {sf}");
+    assert!(ef < 1e-7 && em < 1e-7 && el < 1e-6, "{ef:e} {em:e} {el:e}");
+}

@@ -7,6 +7,12 @@
 //! ((1 + ε) e1, ω) at the Gauss nodes c = ½ ∓ √3/6 of each step h, g_{n+1} = g_n·exp(h/2 (ξ1 + ξ2) +
 //! (√3/12) h² [ξ1, ξ2]), [ξ1, ξ2] = (w1 × v2 − w2 × v1, w1 × w2) (the right-multiplied form of Iserles' Ω⁴). Exact
 //! for constant twists (helices); R stays orthonormal to rounding because each factor is a Rodrigues rotation.
+//!
+//! Exact time jets (issue 4 §1, ẍ = ∂x/∂a·ä + ȧᵀ ∂²x/∂a² ȧ): [`SpatialModal::module_frame_jets`] pushes
+//! second-order jets ([`TimeJet`]: value, first and second time derivative) through the same integration — ω and ε
+//! are linear in a, the Magnus twist is bilinear in the node twists (Leibniz rule), and the exponential is
+//! differentiated through its Rodrigues coefficients A, B, C as functions of |w|² ([`se3_exp_jet`]) — so R, Ṙ, R̈,
+//! x, ẋ, ẍ are the exact derivatives of the integrator's output (values bitwise those of `module_frames`).
 
 use nalgebra::{Isometry3, Rotation3, SMatrix, SVector, Translation3, UnitQuaternion};
 
@@ -350,4 +356,331 @@ pub fn relative_transforms(
         *o = w[0].inverse().compose(&w[1]);
     }
     Ok(())
+}
+
+// ------------------------------------------------------------------------------------------------ exact time jets
+
+/// A second-order time jet of a value in a linear space (the vector/matrix counterpart of
+/// [`Jet2`](super::Jet2)): (f, ḟ, f̈) at one instant, units of f, f per second, f per second².
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct TimeJet<T> {
+    /// f(t).
+    pub v: T,
+    /// ḟ(t).
+    pub d: T,
+    /// f̈(t).
+    pub dd: T,
+}
+
+impl<T: Copy> TimeJet<T> {
+    /// A jet from its three parts.
+    pub const fn new(v: T, d: T, dd: T) -> Self {
+        Self { v, d, dd }
+    }
+
+    /// The image under a linear map (applied to each part).
+    #[inline]
+    pub fn map<U>(&self, f: impl Fn(&T) -> U) -> TimeJet<U> {
+        TimeJet {
+            v: f(&self.v),
+            d: f(&self.d),
+            dd: f(&self.dd),
+        }
+    }
+
+    /// The jet of a bilinear product f(a, b) by the Leibniz rule: (f(a,b), f(ȧ,b) + f(a,ḃ),
+    /// f(ä,b) + 2 f(ȧ,ḃ) + f(a,b̈)). Exact.
+    #[inline]
+    pub fn bilinear<U: Copy, W>(&self, b: &TimeJet<U>, f: impl Fn(&T, &U) -> W) -> TimeJet<W>
+    where
+        W: std::ops::Add<Output = W> + std::ops::Mul<f64, Output = W>,
+    {
+        TimeJet {
+            v: f(&self.v, &b.v),
+            d: f(&self.d, &b.v) + f(&self.v, &b.d),
+            dd: f(&self.dd, &b.v) + f(&self.d, &b.d) * 2.0 + f(&self.v, &b.dd),
+        }
+    }
+}
+
+impl<T: Copy + std::ops::Add<Output = T>> std::ops::Add for TimeJet<T> {
+    type Output = TimeJet<T>;
+    #[inline]
+    fn add(self, o: Self) -> Self {
+        TimeJet::new(self.v + o.v, self.d + o.d, self.dd + o.dd)
+    }
+}
+
+impl<T: Copy + std::ops::Sub<Output = T>> std::ops::Sub for TimeJet<T> {
+    type Output = TimeJet<T>;
+    #[inline]
+    fn sub(self, o: Self) -> Self {
+        TimeJet::new(self.v - o.v, self.d - o.d, self.dd - o.dd)
+    }
+}
+
+/// A backbone frame g(s; a(t)) with its exact first and second time derivatives (R, Ṙ, R̈; x, ẋ, ẍ), from
+/// [`SpatialModal::frame_jets`] / [`SpatialModal::module_frame_jets`]: forward-mode differentiation of the
+/// order-4 Magnus integration itself (the time derivatives of the integrator's output, not of a finite
+/// difference; issue 4 §1: ẍ = ∂x/∂a·ä + ȧᵀ ∂²x/∂a² ȧ).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpatialFrameJet {
+    /// R(s) and its time derivatives.
+    pub rotation: TimeJet<Mat3>,
+    /// x(s) (m, base frame) and ẋ (m/s), ẍ (m/s²).
+    pub position: TimeJet<Vec3>,
+}
+
+impl Default for SpatialFrameJet {
+    fn default() -> Self {
+        Self::identity()
+    }
+}
+
+fn vee_skew(m: &Mat3) -> Vec3 {
+    Vec3::new(
+        0.5 * (m[(2, 1)] - m[(1, 2)]),
+        0.5 * (m[(0, 2)] - m[(2, 0)]),
+        0.5 * (m[(1, 0)] - m[(0, 1)]),
+    )
+}
+
+impl SpatialFrameJet {
+    /// The base frame (constant).
+    pub fn identity() -> Self {
+        Self {
+            rotation: TimeJet::new(Mat3::identity(), Mat3::zeros(), Mat3::zeros()),
+            position: TimeJet::new(Vec3::zeros(), Vec3::zeros(), Vec3::zeros()),
+        }
+    }
+
+    /// The frame value g = (R, x).
+    pub fn frame(&self) -> SpatialFrame {
+        SpatialFrame {
+            rotation: self.rotation.v,
+            position: self.position.v,
+        }
+    }
+
+    /// g·h with exact jets (same value arithmetic as [`SpatialFrame::compose`]).
+    #[inline]
+    pub fn compose(&self, h: &SpatialFrameJet) -> SpatialFrameJet {
+        SpatialFrameJet {
+            rotation: self.rotation.bilinear(&h.rotation, |a, b| a * b),
+            position: self.position + self.rotation.bilinear(&h.position, |a, b| a * b),
+        }
+    }
+
+    /// Angular velocity ω_s = vee(Ṙ Rᵀ) (rad/s, base frame).
+    pub fn angular_velocity(&self) -> Vec3 {
+        vee_skew(&(self.rotation.d * self.rotation.v.transpose()))
+    }
+
+    /// Angular acceleration ω̇_s = vee(R̈ Rᵀ + Ṙ Ṙᵀ) (rad/s², base frame; d/dt of Ṙ Rᵀ).
+    pub fn angular_acceleration(&self) -> Vec3 {
+        let r = &self.rotation;
+        vee_skew(&(r.dd * r.v.transpose() + r.d * r.d.transpose()))
+    }
+}
+
+/// Horner terms of the series in q = θ² below.
+const EXP_TERMS: usize = 12;
+
+const fn exp_coeffs(offset: usize) -> [f64; EXP_TERMS] {
+    let mut c = [0.0; EXP_TERMS];
+    let mut m = 0;
+    while m < EXP_TERMS {
+        let mut f = 1.0;
+        let mut i = 2;
+        while i <= 2 * m + offset {
+            f *= i as f64;
+            i += 1;
+        }
+        c[m] = if m % 2 == 0 { 1.0 / f } else { -1.0 / f };
+        m += 1;
+    }
+    c
+}
+
+/// A = Σ(−q)^m/(2m+1)!, B = Σ(−q)^m/(2m+2)!, C = Σ(−q)^m/(2m+3)!.
+const EXP_CA: [f64; EXP_TERMS] = exp_coeffs(1);
+const EXP_CB: [f64; EXP_TERMS] = exp_coeffs(2);
+const EXP_CC: [f64; EXP_TERMS] = exp_coeffs(3);
+
+#[inline]
+fn series_q(c: &[f64; EXP_TERMS], q: f64) -> [f64; 3] {
+    let (mut p, mut p1, mut p2) = (0.0, 0.0, 0.0);
+    for &ck in c.iter().rev() {
+        p2 = p2 * q + 2.0 * p1;
+        p1 = p1 * q + p;
+        p = p * q + ck;
+    }
+    [p, p1, p2]
+}
+
+/// A(q) = sin θ/θ, B(q) = (1 − cos θ)/θ², C(q) = (θ − sin θ)/θ³ of q = θ², each with its first two derivatives in
+/// q: the even power series for θ < 1 (truncation < 1e-20, no cancellation), the closed forms beyond, with
+/// d/dq = (1/2θ) d/dθ.
+fn exp_coefficient_derivatives(q: f64) -> [[f64; 3]; 3] {
+    if q < 1.0 {
+        [
+            series_q(&EXP_CA, q),
+            series_q(&EXP_CB, q),
+            series_q(&EXP_CC, q),
+        ]
+    } else {
+        let t = q.sqrt();
+        let (s, co) = t.sin_cos();
+        let r = 1.0 / t;
+        let a = s * r;
+        let b = (1.0 - co) * r * r;
+        let c = (t - s) * r * r * r;
+        let at = (co - a) * r;
+        let att = -a - 2.0 * at * r;
+        let bt = s * r * r - 2.0 * b * r;
+        let btt = co * r * r - 2.0 * s * r * r * r - 2.0 * bt * r + 2.0 * b * r * r;
+        let ct = (b - 3.0 * c) * r;
+        let ctt = bt * r - b * r * r - 3.0 * ct * r + 3.0 * c * r * r;
+        // f_q = f_θ/(2θ), f_qq = (f_θθ − f_θ/θ)/(4θ²)
+        let d = |f: f64, ft: f64, ftt: f64| [f, 0.5 * ft * r, 0.25 * (ftt - ft * r) * r * r];
+        [d(a, at, att), d(b, bt, btt), d(c, ct, ctt)]
+    }
+}
+
+#[inline]
+fn scalar_jet(q: &TimeJet<f64>, f: [f64; 3]) -> TimeJet<f64> {
+    TimeJet::new(f[0], f[1] * q.d, f[1] * q.dd + f[2] * q.d * q.d)
+}
+
+/// [`se3_exp`] of a jet-valued twist (v, w), with exact time jets: R = I + A W + B W², p = (I + B W + C W²) v with
+/// A, B, C functions of q = |w|² pushed through the chain rule. The values are bitwise those of [`se3_exp`].
+pub fn se3_exp_jet(v: &TimeJet<Vec3>, w: &TimeJet<Vec3>) -> SpatialFrameJet {
+    let g0 = se3_exp(&v.v, &w.v);
+    let q = w.bilinear(w, |a, b| a.dot(b));
+    let [fa, fb, fc] = exp_coefficient_derivatives(q.v);
+    let (ja, jb, jc) = (scalar_jet(&q, fa), scalar_jet(&q, fb), scalar_jet(&q, fc));
+    let wh = w.map(hat);
+    let w2 = wh.bilinear(&wh, |a, b| a * b);
+    let id = TimeJet::new(Mat3::identity(), Mat3::zeros(), Mat3::zeros());
+    let rot = id + wh.bilinear(&ja, |m, k| m * *k) + w2.bilinear(&jb, |m, k| m * *k);
+    let vmat = id + wh.bilinear(&jb, |m, k| m * *k) + w2.bilinear(&jc, |m, k| m * *k);
+    let mut pos = vmat.bilinear(v, |m, x| m * x);
+    let mut rot = rot;
+    rot.v = g0.rotation;
+    pos.v = g0.position;
+    SpatialFrameJet {
+        rotation: rot,
+        position: pos,
+    }
+}
+
+impl<const K: usize> SpatialModal<K> {
+    /// (ω, l) at s along a(t) with ȧ, ä: ω and l are linear in a, so their jets are exact sums over the modes
+    /// (values accumulated exactly as in [`twist`](Self::twist)).
+    pub fn twist_jet(
+        &self,
+        s: f64,
+        a: &SVector<f64, K>,
+        ad: &SVector<f64, K>,
+        add: &SVector<f64, K>,
+    ) -> (TimeJet<Vec3>, TimeJet<f64>) {
+        let mut phi = [0.0; MAX_SPATIAL_MODES];
+        let mut psi = [0.0; MAX_SPATIAL_MODES];
+        let m = self.m;
+        self.omega.values(s, &mut phi[..m]);
+        let e = self.n_ext();
+        self.ext.values(s, &mut psi[..e]);
+        let mut w = TimeJet::new(Vec3::zeros(), Vec3::zeros(), Vec3::zeros());
+        for j in 0..3 {
+            for k in 0..m {
+                w.v[j] += a[j * m + k] * phi[k];
+                w.d[j] += ad[j * m + k] * phi[k];
+                w.dd[j] += add[j * m + k] * phi[k];
+            }
+        }
+        let mut l = TimeJet::new(1.0, 0.0, 0.0);
+        for k in 0..e {
+            l.v += a[3 * m + k] * psi[k];
+            l.d += ad[3 * m + k] * psi[k];
+            l.dd += add[3 * m + k] * psi[k];
+        }
+        (w, l)
+    }
+
+    /// One Magnus step (as in the private `step`) with exact jets.
+    fn step_jet(
+        &self,
+        g: &SpatialFrameJet,
+        s: f64,
+        h: f64,
+        a: &SVector<f64, K>,
+        ad: &SVector<f64, K>,
+        add: &SVector<f64, K>,
+    ) -> SpatialFrameJet {
+        const C: f64 = 0.288_675_134_594_812_9; // √3/6
+        let (w1, l1) = self.twist_jet(s + (0.5 - C) * h, a, ad, add);
+        let (w2, l2) = self.twist_jet(s + (0.5 + C) * h, a, ad, add);
+        let v1 = l1.map(|l| Vec3::x() * *l);
+        let v2 = l2.map(|l| Vec3::x() * *l);
+        let k = 0.5 * C * h * h;
+        let cross = |x: &Vec3, y: &Vec3| x.cross(y);
+        let v = (v1 + v2).map(|x| x * (0.5 * h))
+            + (w1.bilinear(&v2, cross) - w2.bilinear(&v1, cross)).map(|x| x * k);
+        let w = (w1 + w2).map(|x| x * (0.5 * h)) + w1.bilinear(&w2, cross).map(|x| x * k);
+        g.compose(&se3_exp_jet(&v, &w))
+    }
+
+    /// [`transport`](Self::transport) with exact time jets along a(t) (ȧ, ä at this instant): the same grid and
+    /// the same values, plus Ṙ, R̈, ẋ, ẍ of the integrator's output.
+    pub fn transport_jet(
+        &self,
+        g: &SpatialFrameJet,
+        s0: f64,
+        s1: f64,
+        a: &SVector<f64, K>,
+        ad: &SVector<f64, K>,
+        add: &SVector<f64, K>,
+    ) -> SpatialFrameJet {
+        let n = self.n_steps(s1 - s0);
+        let h = (s1 - s0) / n as f64;
+        let mut g = *g;
+        for i in 0..n {
+            g = self.step_jet(&g, s0 + i as f64 * h, h, a, ad, add);
+        }
+        g
+    }
+
+    /// g(s) with exact time jets.
+    pub fn frame_jet(
+        &self,
+        s: f64,
+        a: &SVector<f64, K>,
+        ad: &SVector<f64, K>,
+        add: &SVector<f64, K>,
+    ) -> SpatialFrameJet {
+        self.transport_jet(&SpatialFrameJet::identity(), 0.0, s, a, ad, add)
+    }
+
+    /// [`module_frames`](Self::module_frames) with exact time jets, into `out` (n = out.len() − 1).
+    pub fn module_frame_jets(
+        &self,
+        a: &SVector<f64, K>,
+        ad: &SVector<f64, K>,
+        add: &SVector<f64, K>,
+        out: &mut [SpatialFrameJet],
+    ) -> Result<(), BackboneError> {
+        let n = module_count(out.len())?;
+        out[0] = SpatialFrameJet::identity();
+        for i in 1..=n {
+            out[i] = self.transport_jet(
+                &out[i - 1],
+                (i - 1) as f64 / n as f64,
+                i as f64 / n as f64,
+                a,
+                ad,
+                add,
+            );
+        }
+        Ok(())
+    }
 }

@@ -5,13 +5,14 @@
 //! i (σ = i/n), N about x(σ); F_i = ∫ (ρ ẍ − b) ds + F_p, N_i = ∫ (x − x_σ) × (ρ ẍ − b) ds + (x(1) − x_σ) × F_p,
 //! b = ρ g + b_ext, payload mass m_p at x(1) (F_p = m_p (ẍ(1) − g); no payload rotary inertia in 3-D yet).
 //!
-//! ẍ: the backbone has no exact time jets yet, so ẍ(s) is the second time derivative of x(s; a(t)) along
-//! a(t) = a + ȧ t + ä t²/2 (whose second derivative at t = 0 is exactly the requested one), by Richardson-
-//! extrapolated central differences (4 D(h) − D(2h))/3, D(h) = (x(h) − 2x(0) + x(−h))/h², error O(h⁴) plus
-//! rounding ~ε|x|/h²; h = `fd_step`/(1 + |ȧ|∞ + √|ä|∞) (time units). Measured against the exact planar jets in
-//! tests/dynamics.rs (planar-embedded spatial = planar). Five Magnus passes per call, O(n·q) each.
-//! Positions at the quadrature nodes are transported node to node from the module frames by the backbone's
-//! Magnus integrator. The sweep is the same as [`super::quadrature`] (parallel-axis shifts from the tip down).
+//! ẍ is exact (issue 4 §1: ẍ = ∂x/∂a·ä + ȧᵀ ∂²x/∂a² ȧ, no finite differences): the order-4 Magnus integration
+//! of the backbone is differentiated in forward mode with second-order time jets
+//! ([`SpatialModal::module_frame_jets`], [`SpatialModal::transport_jet`]): the twist is linear in a, the Magnus
+//! twist bilinear in the node twists, and the SE(3) exponential is differentiated through its Rodrigues
+//! coefficients, so ẍ is the exact second time derivative of the integrator's x(s; a(t)) (the same O(h⁴)
+//! discretisation of the curve as the positions). One jet pass per call, O(n·q). Positions and accelerations at the
+//! quadrature nodes are transported node to node from the module frame jets by the same integrator.
+//! [`SpatialDynamics::compute_finite_difference`] keeps the previous central-difference ẍ as a reference. The sweep is the same as [`super::quadrature`] (parallel-axis shifts from the tip down).
 //!
 //! # Stewart module
 //! Module i + 1's base face is the backbone frame g(i/n) and its top face g((i+1)/n), the faces normal to the
@@ -25,7 +26,7 @@ use nalgebra::{Matrix6, SVector, Vector6};
 
 use super::{range, CutStatus, Density, DynamicsError};
 use crate::math::Vec3;
-use crate::model::backbone::spatial::{SpatialFrame, SpatialModal};
+use crate::model::backbone::spatial::{SpatialFrame, SpatialFrameJet, SpatialModal};
 use crate::model::backbone::Quadrature;
 
 /// A spatial cut wrench (DESIGN.md convention): force (N) and moment about x(i/n) (N·m), base frame.
@@ -213,11 +214,19 @@ pub struct SpatialDynamicsConfig {
     pub stewart: StewartConfig,
     /// Quadrature rule per unit s (every module ≥ 1 panel).
     pub quadrature: Quadrature,
-    /// Base time step of the ẍ differences (s), in (0, 1); default 2e-3.
+    /// Base time step (s), in (0, 1), of the finite-difference reference only
+    /// ([`SpatialDynamics::compute_finite_difference`]); default 2e-3. [`SpatialDynamics::compute`] is exact.
     pub fd_step: f64,
 }
 
 const SHIFTS: [f64; 5] = [0.0, 1.0, -1.0, 2.0, -2.0];
+
+/// Buffers of the finite-difference reference, allocated on its first use only.
+#[derive(Debug)]
+struct FdBuffers {
+    frames: [Vec<SpatialFrame>; 5],
+    node_x: [Vec<Vec3>; 5],
+}
 
 /// Pre-sized workspace of the spatial continuum dynamics: [`compute`](Self::compute) allocates nothing.
 #[derive(Debug)]
@@ -226,8 +235,11 @@ pub struct SpatialDynamics<const K: usize> {
     /// node s, weight·ρ, body force density per node
     nodes: Vec<(f64, f64, Vec3)>,
     node_start: Vec<usize>,
-    frames: [Vec<SpatialFrame>; 5],
-    node_x: [Vec<Vec3>; 5],
+    jets: Vec<SpatialFrameJet>,
+    frames: Vec<SpatialFrame>,
+    /// (x, ẍ) at every quadrature node.
+    node_xa: Vec<(Vec3, Vec3)>,
+    fd: Option<Box<FdBuffers>>,
     cuts: Vec<SpatialCutWrench>,
     legs: Vec<f64>,
     status: Vec<CutStatus>,
@@ -275,8 +287,10 @@ impl<const K: usize> SpatialDynamics<K> {
             cfg,
             nodes,
             node_start,
-            frames: std::array::from_fn(|_| vec![SpatialFrame::identity(); n + 1]),
-            node_x: std::array::from_fn(|_| vec![Vec3::zeros(); q]),
+            jets: vec![SpatialFrameJet::identity(); n + 1],
+            frames: vec![SpatialFrame::identity(); n + 1],
+            node_xa: vec![(Vec3::zeros(), Vec3::zeros()); q],
+            fd: None,
             cuts: vec![SpatialCutWrench::default(); n],
             legs: vec![0.0; 6 * n],
             status: vec![CutStatus::default(); n],
@@ -295,11 +309,31 @@ impl<const K: usize> SpatialDynamics<K> {
 
     /// The n + 1 module-boundary frames g(i/n) of the last compute.
     pub fn frames(&self) -> &[SpatialFrame] {
-        &self.frames[0]
+        &self.frames
     }
 
-    /// Cut wrenches and Stewart leg forces along (a, ȧ, ä); see the module docs. No allocation.
-    #[allow(clippy::needless_range_loop)] // frames[i], node_start[i..=i+1] and the node buffers together
+    /// The n + 1 module-boundary frame jets (R, Ṙ, R̈, x, ẋ, ẍ at s = i/n) of the last [`compute`](Self::compute).
+    pub fn frame_jets(&self) -> &[SpatialFrameJet] {
+        &self.jets
+    }
+
+    fn check(
+        a: &SVector<f64, K>,
+        ad: &SVector<f64, K>,
+        add: &SVector<f64, K>,
+    ) -> Result<(), DynamicsError> {
+        for (field, v) in [("a", a), ("rates", ad), ("accels", add)] {
+            if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+                return Err(range(field, *x, "finite"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Cut wrenches and Stewart leg forces along (a, ȧ, ä) with the exact ẍ (see the module docs): one Magnus
+    /// pass with second-order time jets ([`SpatialModal::module_frame_jets`]), node positions and accelerations
+    /// transported node to node from the module frame jets. No allocation.
+    #[allow(clippy::needless_range_loop)] // jets[i], node_start[i..=i+1] and the node buffers together
     pub fn compute(
         &mut self,
         backbone: &SpatialModal<K>,
@@ -307,21 +341,60 @@ impl<const K: usize> SpatialDynamics<K> {
         ad: &SVector<f64, K>,
         add: &SVector<f64, K>,
     ) -> Result<&[SpatialCutWrench], DynamicsError> {
-        for (field, v) in [("a", a), ("rates", ad), ("accels", add)] {
-            if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-                return Err(range(field, *x, "finite"));
+        Self::check(a, ad, add)?;
+        backbone.validate(a)?;
+        backbone.module_frame_jets(a, ad, add, &mut self.jets)?;
+        let n = self.cfg.modules;
+        for i in 0..n {
+            let mut g = self.jets[i];
+            let mut prev = i as f64 / n as f64;
+            for idx in self.node_start[i]..self.node_start[i + 1] {
+                let s = self.nodes[idx].0;
+                g = backbone.transport_jet(&g, prev, s, a, ad, add);
+                prev = s;
+                self.node_xa[idx] = (g.position.v, g.position.dd);
             }
         }
+        for (f, j) in self.frames.iter_mut().zip(&self.jets) {
+            *f = j.frame();
+        }
+        let tip_acc = self.jets[n].position.dd;
+        let xa = std::mem::take(&mut self.node_xa); // moved out and back: no allocation
+        self.sweep_and_project(tip_acc, |idx| xa[idx]);
+        self.node_xa = xa;
+        Ok(&self.cuts)
+    }
+
+    /// The previous ẍ, kept as an independent reference for tests: the second time derivative of x(s; a(t)) along
+    /// a(t) = a + ȧ t + ä t²/2 by Richardson-extrapolated central differences (4 D(h) − D(2h))/3,
+    /// D(h) = (x(h) − 2x(0) + x(−h))/h², error O(h⁴) plus rounding ~ε|x|/h², h = `fd_step`/(1 + |ȧ|∞ + √|ä|∞);
+    /// five Magnus passes. Allocates its buffers on the first call (not for the control loop).
+    #[allow(clippy::needless_range_loop)] // frames[i], node_start[i..=i+1] and the node buffers together
+    pub fn compute_finite_difference(
+        &mut self,
+        backbone: &SpatialModal<K>,
+        a: &SVector<f64, K>,
+        ad: &SVector<f64, K>,
+        add: &SVector<f64, K>,
+    ) -> Result<&[SpatialCutWrench], DynamicsError> {
+        Self::check(a, ad, add)?;
         let n = self.cfg.modules;
+        let q = self.nodes.len();
+        let fd = self.fd.get_or_insert_with(|| {
+            Box::new(FdBuffers {
+                frames: std::array::from_fn(|_| vec![SpatialFrame::identity(); n + 1]),
+                node_x: std::array::from_fn(|_| vec![Vec3::zeros(); q]),
+            })
+        });
         let scale = 1.0 + ad.amax() + add.amax().sqrt();
         let h = self.cfg.fd_step / scale;
         for (j, &k) in SHIFTS.iter().enumerate() {
             let t = k * h;
             let aj = a + ad * t + add * (0.5 * t * t);
             backbone.validate(&aj)?;
-            backbone.module_frames(&aj, &mut self.frames[j])?;
-            let frames = &self.frames[j];
-            let xs = &mut self.node_x[j];
+            backbone.module_frames(&aj, &mut fd.frames[j])?;
+            let frames = &fd.frames[j];
+            let xs = &mut fd.node_x[j];
             for i in 0..n {
                 let mut g = frames[i];
                 let mut prev = i as f64 / n as f64;
@@ -338,23 +411,37 @@ impl<const K: usize> SpatialDynamics<K> {
             let d2 = (x[3] - x[0] * 2.0 + x[4]) / (4.0 * h * h);
             (d1 * 4.0 - d2) / 3.0
         };
+        let fd = self.fd.take().expect("allocated above");
+        self.frames.copy_from_slice(&fd.frames[0]);
+        let tip_acc = acc(std::array::from_fn(|j| &fd.frames[j][n].position));
+        let nx = &fd.node_x;
+        self.sweep_and_project(tip_acc, |idx| {
+            (nx[0][idx], acc(std::array::from_fn(|j| &nx[j][idx])))
+        });
+        self.fd = Some(fd);
+        Ok(&self.cuts)
+    }
+
+    /// The backward sweep (parallel-axis shifts from the tip down) from the node positions and accelerations
+    /// `node(idx) = (x, ẍ)` and the module frames in `self.frames`, then the Stewart projection.
+    fn sweep_and_project(&mut self, tip_acc: Vec3, node: impl Fn(usize) -> (Vec3, Vec3)) {
+        let n = self.cfg.modules;
         let fr = &self.frames;
-        let tip_acc = acc(std::array::from_fn(|j| &fr[j][n].position));
         let m = &self.cfg.mass;
         let mut f = (tip_acc - m.gravity) * m.payload_mass;
         let mut mom = Vec3::zeros();
         for i in (0..n).rev() {
-            let xi = fr[0][i].position;
+            let xi = fr[i].position;
             let mut fi = Vec3::zeros();
             let mut mi = Vec3::zeros();
             for idx in self.node_start[i]..self.node_start[i + 1] {
                 let (_, wr, wb) = self.nodes[idx];
-                let nx = &self.node_x;
-                let load = acc(std::array::from_fn(|j| &nx[j][idx])) * wr - wb;
+                let (x, xdd) = node(idx);
+                let load = xdd * wr - wb;
                 fi += load;
-                mi += (nx[0][idx] - xi).cross(&load);
+                mi += (x - xi).cross(&load);
             }
-            mom += (fr[0][i + 1].position - xi).cross(&f) + mi;
+            mom += (fr[i + 1].position - xi).cross(&f) + mi;
             f += fi;
             self.cuts[i] = SpatialCutWrench {
                 force: f,
@@ -362,13 +449,9 @@ impl<const K: usize> SpatialDynamics<K> {
             };
         }
         for i in 0..n {
-            let (l, s) = self
-                .cfg
-                .stewart
-                .project(&fr[0][i], &fr[0][i + 1], &self.cuts[i]);
+            let (l, s) = self.cfg.stewart.project(&fr[i], &fr[i + 1], &self.cuts[i]);
             self.legs[6 * i..6 * i + 6].copy_from_slice(&l);
             self.status[i] = s;
         }
-        Ok(&self.cuts)
     }
 }
