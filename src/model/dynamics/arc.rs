@@ -55,7 +55,7 @@ pub struct ArcPre {
 
 /// (Π(s) jets, s⁴K(u) jet, x̂(s)/s jets = (S(u), u C(u)), (sin u, cos u)) at u = a1 s.
 #[allow(clippy::type_complexity)]
-#[inline]
+#[inline(always)]
 fn pi_jets(u: Jet2, s: f64) -> ((Jet2, Jet2), Jet2, (Jet2, Jet2), (f64, f64)) {
     let f = arc_fns(u.v);
     let c = compose(u, f.c);
@@ -111,7 +111,7 @@ impl ArcPre {
     /// The wrench at the cut σ ∈ [0, 1] (pure; see the module docs for the formula), the exact jet
     /// (x, ẋ, ẍ, θ) at σ — x = a2 σ (S(u), u C(u)) pushed through the same function values — and the normal
     /// n(σ) = (−sin a1σ, cos a1σ).
-    #[inline]
+    #[inline(always)]
     pub fn cut_and_rates(&self, sigma: f64) -> (CutWrench, FrameJet, Vec2) {
         let u = self.a1 * sigma;
         let (pis, ks, (sj, ucj), (sin_u, cos_u)) = pi_jets(u, sigma);

@@ -278,7 +278,6 @@ impl DynamicsConfig {
 pub struct PlanarDynamics {
     cfg: DynamicsConfig,
     rates: Vec<FrameJet>,
-    normals: Vec<Vec2>,
     cuts: Vec<CutWrench>,
     modules: Vec<CutWrench>,
     legs: Vec<f64>,
@@ -310,7 +309,6 @@ impl PlanarDynamics {
         Ok(Self {
             cfg,
             rates: vec![FrameJet::default(); n + 1],
-            normals: vec![Vec2::zeros(); n + 1],
             cuts: vec![CutWrench::default(); n],
             modules: vec![CutWrench::default(); n],
             legs: vec![0.0; 3 * n],
@@ -387,48 +385,52 @@ impl PlanarDynamics {
                 })?;
         let pre = arc::ArcPre::new(arc, a, ad, add, rho, &self.cfg.mass);
         let n = self.cfg.modules;
-        let (_, tip, tip_n) = pre.cut_and_rates(1.0);
-        self.rates[n] = tip;
-        self.normals[n] = tip_n;
+        let tip = pre.cut_and_rates(1.0);
+        self.rates[n] = tip.1;
         {
+            // One fused pass: each chunk evaluates the closed form at its cuts lo..hi and at hi (the next chunk's
+            // first cut, or the tip), and projects cut i onto the truss as soon as the frame at i + 1 is known.
+            // Every value is a pure function of i, so any chunking gives the same bits.
             let cuts = pool::SharedMut::new(&mut self.cuts);
             let rates = pool::SharedMut::new(&mut self.rates[..n]);
-            let normals = pool::SharedMut::new(&mut self.normals[..n]);
+            let legs = pool::SharedMut::new(&mut self.legs);
+            let status = pool::SharedMut::new(&mut self.status);
+            let truss = &self.cfg.truss;
+            let nf = n as f64;
             let job = |lo: usize, hi: usize| {
                 // SAFETY: chunks [lo, hi) are disjoint across calls of one `run`.
-                let (c, r, nn) = unsafe {
+                let (c, r, l, st) = unsafe {
                     (
                         cuts.slice(lo, hi),
                         rates.slice(lo, hi),
-                        normals.slice(lo, hi),
+                        legs.slice(3 * lo, 3 * hi),
+                        status.slice(lo, hi),
                     )
                 };
-                for (k, i) in (lo..hi).enumerate() {
-                    (c[k], r[k], nn[k]) = pre.cut_and_rates(i as f64 / n as f64);
+                let mut prev = pre.cut_and_rates(lo as f64 / nf);
+                let outs = c.iter_mut().zip(r.iter_mut()).zip(st.iter_mut());
+                for (((ck, rk), sk), (lk, i)) in outs.zip(l.chunks_exact_mut(3).zip(lo + 1..)) {
+                    let next = if i == n {
+                        tip
+                    } else {
+                        pre.cut_and_rates(i as f64 / nf)
+                    };
+                    let (f, s) = truss.project_parts(
+                        &prev.1.position,
+                        &prev.2,
+                        &next.1.position,
+                        &next.2,
+                        &prev.0,
+                    );
+                    *ck = prev.0;
+                    *rk = prev.1;
+                    lk.copy_from_slice(&f);
+                    *sk = s;
+                    prev = next;
                 }
             };
             pool::run_maybe(self.pool.as_ref(), n, &job);
         }
-        let legs = pool::SharedMut::new(&mut self.legs);
-        let status = pool::SharedMut::new(&mut self.status);
-        let (rates, normals, cuts, truss) =
-            (&self.rates, &self.normals, &self.cuts, &self.cfg.truss);
-        let job = |lo: usize, hi: usize| {
-            // SAFETY: disjoint chunks.
-            let (l, st) = unsafe { (legs.slice(3 * lo, 3 * hi), status.slice(lo, hi)) };
-            for (k, i) in (lo..hi).enumerate() {
-                let (f, s) = truss.project_parts(
-                    &rates[i].position,
-                    &normals[i],
-                    &rates[i + 1].position,
-                    &normals[i + 1],
-                    &cuts[i],
-                );
-                l[3 * k..3 * k + 3].copy_from_slice(&f);
-                st[k] = s;
-            }
-        };
-        pool::run_maybe(self.pool.as_ref(), n, &job);
         Ok(&self.cuts)
     }
 

@@ -6,13 +6,13 @@
 //! * D(u) = (u − sin u)/u³ = Σ_{m≥0} (−1)^m u^{2m}/(2m+3)!,
 //! * K(u) = (u²/2 + 1 − cos u − u sin u)/u⁴ = Σ_{m≥0} (−1)^m (2m+3) u^{2m}/(2m+4)!.
 //!
-//! For |u| < 1 the even power series (Horner in v = u², 12 terms, truncation < 1e-20); beyond, the closed forms
+//! For |u| < 1 the even power series (Horner in v = u², 10 terms, truncation < 1e-19 in f, f′, f″); beyond, the closed forms
 //! and their exact derivatives (one `sin_cos`). Derivatives of an even series f = P(v): f′ = 2u P′(v),
 //! f″ = 2P′(v) + 4v P″(v).
 
 use crate::model::backbone::Jet2;
 
-const TERMS: usize = 12;
+const TERMS: usize = 10;
 
 const fn fact(k: usize) -> f64 {
     let mut f = 1.0;
@@ -46,16 +46,50 @@ const CK: [f64; TERMS] = coeffs(2);
 /// A value with its first two derivatives in u: (f, f′, f″).
 pub type D2 = [f64; 3];
 
-#[inline]
-fn even_series(c: &[f64; TERMS], u: f64) -> D2 {
-    let v = u * u;
-    let (mut p, mut p1, mut p2) = (0.0, 0.0, 0.0);
-    for &ck in c.iter().rev() {
-        p2 = p2 * v + 2.0 * p1;
-        p1 = p1 * v + p;
-        p = p * v + ck;
+/// Lanes of the fused Horner evaluation: P, P′, P″ of C, D, K (P′ = Σ (k+1) c_{k+1} v^k, P″ = Σ (k+2)(k+1)
+/// c_{k+2} v^k, so all nine are plain Horner chains in the same v; one padding lane for pairs of SIMD lanes).
+const LANES: usize = 10;
+
+const fn lane_table() -> [[f64; LANES]; TERMS] {
+    let fam = [CC, CD, CK];
+    let mut t = [[0.0; LANES]; TERMS];
+    let mut k = 0;
+    while k < TERMS {
+        let mut f = 0;
+        while f < 3 {
+            t[k][f] = fam[f][k];
+            if k + 1 < TERMS {
+                t[k][3 + f] = (k + 1) as f64 * fam[f][k + 1];
+            }
+            if k + 2 < TERMS {
+                t[k][6 + f] = ((k + 2) * (k + 1)) as f64 * fam[f][k + 2];
+            }
+            f += 1;
+        }
+        k += 1;
     }
-    [p, 2.0 * u * p1, 2.0 * p1 + 4.0 * v * p2]
+    t
+}
+
+const LANE_TABLE: [[f64; LANES]; TERMS] = lane_table();
+
+/// (C, D, K) as (f, f′, f″) in u from their even series: f = P(v), f′ = 2u P′(v), f″ = 2P′(v) + 4v P″(v).
+#[inline]
+fn even_series3(u: f64) -> [D2; 3] {
+    let v = u * u;
+    let mut p = [0.0; LANES];
+    for row in LANE_TABLE.iter().rev() {
+        for (pj, cj) in p.iter_mut().zip(row) {
+            *pj = *pj * v + cj;
+        }
+    }
+    std::array::from_fn(|f| {
+        [
+            p[f],
+            2.0 * u * p[3 + f],
+            2.0 * p[3 + f] + 4.0 * v * p[6 + f],
+        ]
+    })
 }
 
 /// C, D, K with derivatives and S (value) at u; see the module docs.
@@ -75,13 +109,12 @@ pub struct ArcFns {
 #[inline]
 pub fn arc_fns(u: f64) -> ArcFns {
     if u.abs() < 1.0 {
-        let c = even_series(&CC, u);
-        let d = even_series(&CD, u); // S(u) = 1 − u² D(u)
+        let [c, d, k] = even_series3(u);
         ArcFns {
             c,
             d,
-            k: even_series(&CK, u),
-            s: 1.0 - u * u * d[0],
+            k,
+            s: 1.0 - u * u * d[0], // S(u) = 1 − u² D(u)
         }
     } else {
         let (s, co) = u.sin_cos();

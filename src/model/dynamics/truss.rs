@@ -82,6 +82,13 @@ impl TrussConfig {
     }
 
     /// [`project`](Self::project) from the face centres x0, x1 and unit normals n0, n1 directly.
+    ///
+    /// Fast path (same solution, fewer divisions and roots): with the unnormalised leg vectors v_k, lengths
+    /// l_k and V = [(v_k, arm_k × v_k)], A′ = V·diag(1/l_k), so f = diag(l_k)·V⁻¹ξ′ (V⁻¹ by cofactors, one
+    /// division) and the Hadamard ratio is |det V| / Π_k √(l_k² + (arm_k × v_k)²) (one root for the product).
+    /// A zero-length leg or a ratio below `min_conditioning` falls back to [`solve3`] on A′ (damped least
+    /// squares), exactly as before.
+    #[inline]
     pub fn project_parts(
         &self,
         x0: &Vec2,
@@ -90,8 +97,58 @@ impl TrussConfig {
         n1: &Vec2,
         cut: &CutWrench,
     ) -> ([f64; 3], CutStatus) {
-        let (a, xi) = self.system(x0, n0, x1, n1, cut);
-        solve3(&a, &xi, self.min_conditioning, self.force_limit)
+        let h = 0.5 * self.width;
+        let d = x1 - x0;
+        let dn = (n1 - n0) * h;
+        let sn = (n1 + n0) * h;
+        // columns of V: (v_k, arm_k × v_k), arm_k = (P_k − x_σ)/h = ±n0
+        let v0 = d + dn;
+        let v1 = d - dn;
+        let v2 = d + sn;
+        let m0 = n0.x * v0.y - n0.y * v0.x;
+        let m1 = n0.y * v1.x - n0.x * v1.y;
+        let m2 = n0.y * v2.x - n0.x * v2.y;
+        let (q0, q1, q2) = (v0.norm_squared(), v1.norm_squared(), v2.norm_squared());
+        // cofactors of V (rows: x, y, moment)
+        let c00 = v1.y * m2 - m1 * v2.y;
+        let c01 = m0 * v2.y - v0.y * m2;
+        let c02 = v0.y * m1 - m0 * v1.y;
+        let det = v0.x * c00 + v1.x * c01 + v2.x * c02;
+        let norms2 = (q0 + m0 * m0) * (q1 + m1 * m1) * (q2 + m2 * m2);
+        let mc = self.min_conditioning;
+        // ratio ≥ min_conditioning without the root and the division on the branch's critical path
+        if !(q0 > 0.0 && q1 > 0.0 && q2 > 0.0 && det * det >= mc * mc * norms2) {
+            let (a, xi) = self.system(x0, n0, x1, n1, cut);
+            return solve3(&a, &xi, self.min_conditioning, self.force_limit);
+        }
+        let xi = Vector3::new(cut.force.x, cut.force.y, cut.moment / h);
+        let inv = 1.0 / det;
+        let cond = (det.abs() / norms2.sqrt()).min(1.0);
+        // V⁻¹ = adj(V)/det; adj rows = cofactor columns
+        let g0 = c00 * xi.x + (v2.x * m1 - v1.x * m2) * xi.y + (v1.x * v2.y - v2.x * v1.y) * xi.z;
+        let g1 = c01 * xi.x + (v0.x * m2 - v2.x * m0) * xi.y + (v2.x * v0.y - v0.x * v2.y) * xi.z;
+        let g2 = c02 * xi.x + (v1.x * m0 - v0.x * m1) * xi.y + (v0.x * v1.y - v1.x * v0.y) * xi.z;
+        let f = [
+            g0 * inv * q0.sqrt(),
+            g1 * inv * q1.sqrt(),
+            g2 * inv * q2.sqrt(),
+        ];
+        let mut out = [0.0; 3];
+        let mut saturated = false;
+        for k in 0..3 {
+            let v = if f[k].is_nan() { 0.0 } else { f[k] };
+            let c = v.clamp(-self.force_limit, self.force_limit);
+            saturated |= c != f[k];
+            out[k] = c;
+        }
+        (
+            out,
+            CutStatus {
+                conditioning: cond,
+                singular: false,
+                saturated,
+            },
+        )
     }
 
     /// (A′, ξ′): the dimensionless system (moment row divided by w/2), from the face centres and unit normals.
