@@ -27,7 +27,7 @@
 
 use nalgebra::SVector;
 
-use super::series::{arc_fns, compose};
+use super::series::{arc_fns, arc_fns2, compose, ArcFns};
 use super::{CutWrench, MassModel};
 use crate::model::backbone::arc::Arc;
 use crate::model::backbone::{jets_to_frame, FrameJet, Jet2, Vec2};
@@ -57,7 +57,12 @@ pub struct ArcPre {
 #[allow(clippy::type_complexity)]
 #[inline(always)]
 fn pi_jets(u: Jet2, s: f64) -> ((Jet2, Jet2), Jet2, (Jet2, Jet2), (f64, f64)) {
-    let f = arc_fns(u.v);
+    pi_jets_with(u, s, &arc_fns(u.v))
+}
+
+#[allow(clippy::type_complexity)]
+#[inline(always)]
+fn pi_jets_with(u: Jet2, s: f64, f: &ArcFns) -> ((Jet2, Jet2), Jet2, (Jet2, Jet2), (f64, f64)) {
     let c = compose(u, f.c);
     let d = compose(u, f.d);
     let k = compose(u, f.k);
@@ -113,8 +118,24 @@ impl ArcPre {
     /// n(σ) = (−sin a1σ, cos a1σ).
     #[inline(always)]
     pub fn cut_and_rates(&self, sigma: f64) -> (CutWrench, FrameJet, Vec2) {
+        self.cut_and_rates_with(sigma, &arc_fns(self.a1.v * sigma))
+    }
+
+    /// [`cut_and_rates`](Self::cut_and_rates) at two cuts, the series of both evaluated side by side
+    /// ([`arc_fns2`]); the same bits as two single calls.
+    #[inline(always)]
+    pub fn cut_and_rates2(&self, s0: f64, s1: f64) -> [(CutWrench, FrameJet, Vec2); 2] {
+        let [f0, f1] = arc_fns2([self.a1.v * s0, self.a1.v * s1]);
+        [
+            self.cut_and_rates_with(s0, &f0),
+            self.cut_and_rates_with(s1, &f1),
+        ]
+    }
+
+    #[inline(always)]
+    fn cut_and_rates_with(&self, sigma: f64, f: &ArcFns) -> (CutWrench, FrameJet, Vec2) {
         let u = self.a1 * sigma;
-        let (pis, ks, (sj, ucj), (sin_u, cos_u)) = pi_jets(u, sigma);
+        let (pis, ks, (sj, ucj), (sin_u, cos_u)) = pi_jets_with(u, sigma, f);
         let ls = self.a2 * sigma;
         let jet = jets_to_frame(ls * sj, ls * ucj, u);
         let px = self.a2 * (self.pi1.0 - pis.0);

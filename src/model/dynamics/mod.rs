@@ -408,13 +408,18 @@ impl PlanarDynamics {
                     )
                 };
                 let mut prev = pre.cut_and_rates(lo as f64 / nf);
-                let outs = c.iter_mut().zip(r.iter_mut()).zip(st.iter_mut());
-                for (((ck, rk), sk), (lk, i)) in outs.zip(l.chunks_exact_mut(3).zip(lo + 1..)) {
-                    let next = if i == n {
+                let eval = |i: usize| {
+                    if i == n {
                         tip
                     } else {
                         pre.cut_and_rates(i as f64 / nf)
-                    };
+                    }
+                };
+                let mut k = 0;
+                let len = hi - lo;
+                let mut emit = |k: usize,
+                                prev: &(CutWrench, FrameJet, Vec2),
+                                next: &(CutWrench, FrameJet, Vec2)| {
                     let (f, s) = truss.project_parts(
                         &prev.1.position,
                         &prev.2,
@@ -422,11 +427,25 @@ impl PlanarDynamics {
                         &next.2,
                         &prev.0,
                     );
-                    *ck = prev.0;
-                    *rk = prev.1;
-                    lk.copy_from_slice(&f);
-                    *sk = s;
+                    c[k] = prev.0;
+                    r[k] = prev.1;
+                    l[3 * k..3 * k + 3].copy_from_slice(&f);
+                    st[k] = s;
+                };
+                // two cuts per step (independent chains side by side), same values as one at a time
+                while k + 2 < len {
+                    let (i0, i1) = (lo + k + 1, lo + k + 2);
+                    let [n0, n1] = pre.cut_and_rates2(i0 as f64 / nf, i1 as f64 / nf);
+                    emit(k, &prev, &n0);
+                    emit(k + 1, &n0, &n1);
+                    prev = n1;
+                    k += 2;
+                }
+                while k < len {
+                    let next = eval(lo + k + 1);
+                    emit(k, &prev, &next);
                     prev = next;
+                    k += 1;
                 }
             };
             pool::run_maybe(self.pool.as_ref(), n, &job);

@@ -6,13 +6,11 @@
 //! * D(u) = (u − sin u)/u³ = Σ_{m≥0} (−1)^m u^{2m}/(2m+3)!,
 //! * K(u) = (u²/2 + 1 − cos u − u sin u)/u⁴ = Σ_{m≥0} (−1)^m (2m+3) u^{2m}/(2m+4)!.
 //!
-//! For |u| < 1 the even power series (Horner in v = u², 10 terms, truncation < 1e-19 in f, f′, f″); beyond, the closed forms
+//! For |u| < 1 the even power series (two Horner tails in v = u², the rest by exact recurrences, truncation < 1e-22); beyond, the closed forms
 //! and their exact derivatives (one `sin_cos`). Derivatives of an even series f = P(v): f′ = 2u P′(v),
 //! f″ = 2P′(v) + 4v P″(v).
 
 use crate::model::backbone::Jet2;
-
-const TERMS: usize = 10;
 
 const fn fact(k: usize) -> f64 {
     let mut f = 1.0;
@@ -24,72 +22,58 @@ const fn fact(k: usize) -> f64 {
     f
 }
 
-const fn coeffs(kind: u8) -> [f64; TERMS] {
-    let mut c = [0.0; TERMS];
+/// A value with its first two derivatives in u: (f, f′, f″).
+pub type D2 = [f64; 3];
+
+/// Terms of the two tail series F₇, F₈ below (first dropped term < 1/23! < 4e-23 for v < 1).
+const TAIL_TERMS: usize = 8;
+
+const fn tail(j: usize) -> [f64; TAIL_TERMS] {
+    let mut c = [0.0; TAIL_TERMS];
     let mut m = 0;
-    while m < TERMS {
+    while m < TAIL_TERMS {
         let sign = if m % 2 == 0 { 1.0 } else { -1.0 };
-        c[m] = match kind {
-            0 => sign / fact(2 * m + 2),
-            1 => sign / fact(2 * m + 3),
-            _ => sign * (2 * m + 3) as f64 / fact(2 * m + 4),
-        };
+        c[m] = sign / fact(2 * m + j);
         m += 1;
     }
     c
 }
 
-const CC: [f64; TERMS] = coeffs(0);
-const CD: [f64; TERMS] = coeffs(1);
-const CK: [f64; TERMS] = coeffs(2);
+const F7: [f64; TAIL_TERMS] = tail(7);
+const F8: [f64; TAIL_TERMS] = tail(8);
 
-/// A value with its first two derivatives in u: (f, f′, f″).
-pub type D2 = [f64; 3];
-
-/// Lanes of the fused Horner evaluation: P, P′, P″ of C, D, K (P′ = Σ (k+1) c_{k+1} v^k, P″ = Σ (k+2)(k+1)
-/// c_{k+2} v^k, so all nine are plain Horner chains in the same v; one padding lane for pairs of SIMD lanes).
-const LANES: usize = 10;
-
-const fn lane_table() -> [[f64; LANES]; TERMS] {
-    let fam = [CC, CD, CK];
-    let mut t = [[0.0; LANES]; TERMS];
-    let mut k = 0;
-    while k < TERMS {
-        let mut f = 0;
-        while f < 3 {
-            t[k][f] = fam[f][k];
-            if k + 1 < TERMS {
-                t[k][3 + f] = (k + 1) as f64 * fam[f][k + 1];
-            }
-            if k + 2 < TERMS {
-                t[k][6 + f] = ((k + 2) * (k + 1)) as f64 * fam[f][k + 2];
-            }
-            f += 1;
-        }
-        k += 1;
-    }
-    t
-}
-
-const LANE_TABLE: [[f64; LANES]; TERMS] = lane_table();
-
-/// (C, D, K) as (f, f′, f″) in u from their even series: f = P(v), f′ = 2u P′(v), f″ = 2P′(v) + 4v P″(v).
+/// (C, D, K) as (f, f′, f″) in u for |u| < 1, from F_j(v) = Σ_m (−v)^m/(2m+j)!, v = u² (C = F₂, D = F₃,
+/// K = F₃ − F₄, S = F₁). Only F₇ and F₈ are summed (Horner); the rest follow from F_j = 1/j! − v F_{j+2}
+/// (each step subtracts at most 1/12 of the value: no cancellation), and the v-derivatives from
+/// F_j′ = (j F_{j+2} − F_{j+1})/2 (from d/du[u^j F_j(u²)] = u^{j−1} F_{j−1}), hence
+/// F_j″ = (F_{j+2} − (2j+1) F_{j+3} + j(j+2) F_{j+4})/4. Then f′ = 2u P′(v), f″ = 2P′(v) + 4v P″(v).
 #[inline]
 fn even_series3(u: f64) -> [D2; 3] {
     let v = u * u;
-    let mut p = [0.0; LANES];
-    for row in LANE_TABLE.iter().rev() {
-        for (pj, cj) in p.iter_mut().zip(row) {
-            *pj = *pj * v + cj;
-        }
+    let (mut f7, mut f8) = (0.0, 0.0);
+    for k in (0..TAIL_TERMS).rev() {
+        f7 = f7 * v + F7[k];
+        f8 = f8 * v + F8[k];
     }
-    std::array::from_fn(|f| {
-        [
-            p[f],
-            2.0 * u * p[3 + f],
-            2.0 * p[3 + f] + 4.0 * v * p[6 + f],
-        ]
-    })
+    series_from_tails(u, v, f7, f8)
+}
+
+#[inline(always)]
+fn series_from_tails(u: f64, v: f64, f7: f64, f8: f64) -> [D2; 3] {
+    let f6 = 1.0 / 720.0 - v * f8;
+    let f5 = 1.0 / 120.0 - v * f7;
+    let f4 = 1.0 / 24.0 - v * f6;
+    let f3 = 1.0 / 6.0 - v * f5;
+    let f2 = 0.5 - v * f4;
+    // v-derivatives (P′, P″) of F₂, F₃, F₄
+    let d2 = (2.0 * f4 - f3) * 0.5;
+    let d3 = (3.0 * f5 - f4) * 0.5;
+    let d4 = (4.0 * f6 - f5) * 0.5;
+    let e2 = (f4 - 5.0 * f5 + 8.0 * f6) * 0.25;
+    let e3 = (f5 - 7.0 * f6 + 15.0 * f7) * 0.25;
+    let e4 = (f6 - 9.0 * f7 + 24.0 * f8) * 0.25;
+    let d = |p: f64, p1: f64, p2: f64| [p, 2.0 * u * p1, 2.0 * p1 + 4.0 * v * p2];
+    [d(f2, d2, e2), d(f3, d3, e3), d(f3 - f4, d3 - d4, e3 - e4)]
 }
 
 /// C, D, K with derivatives and S (value) at u; see the module docs.
@@ -103,6 +87,33 @@ pub struct ArcFns {
     pub k: D2,
     /// sin u / u.
     pub s: f64,
+}
+
+/// [`arc_fns`] at two arguments at once: when both are in the series range the two evaluations run lane by lane
+/// (two independent dependency chains side by side, same arithmetic and bits as [`arc_fns`]).
+#[inline]
+pub fn arc_fns2(u: [f64; 2]) -> [ArcFns; 2] {
+    if u[0].abs() < 1.0 && u[1].abs() < 1.0 {
+        let v = [u[0] * u[0], u[1] * u[1]];
+        let (mut f7, mut f8) = ([0.0; 2], [0.0; 2]);
+        for k in (0..TAIL_TERMS).rev() {
+            for l in 0..2 {
+                f7[l] = f7[l] * v[l] + F7[k];
+                f8[l] = f8[l] * v[l] + F8[k];
+            }
+        }
+        std::array::from_fn(|l| {
+            let [c, d, k] = series_from_tails(u[l], v[l], f7[l], f8[l]);
+            ArcFns {
+                c,
+                d,
+                k,
+                s: 1.0 - u[l] * u[l] * d[0],
+            }
+        })
+    } else {
+        [arc_fns(u[0]), arc_fns(u[1])]
+    }
 }
 
 /// Evaluates [`ArcFns`] at u.
