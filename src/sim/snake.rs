@@ -426,6 +426,172 @@ fn leg(p: V2, q: V2, vp: V2, vq: V2, fa: f64, rest: f64, lim: (f64, f64), law: &
     u * f
 }
 
+#[inline(always)]
+fn sin_cos(theta: f64) -> V2 {
+    let (s, c) = theta.sin_cos();
+    V2::new(s, c)
+}
+
+/// Constants of one substep's force passes.
+struct Kernel {
+    half: f64,
+    side: (f64, f64),
+    diag: (f64, f64),
+    law: Law,
+    g: V2,
+    /// 1/m, 1/J.
+    im: f64,
+    ij: f64,
+}
+
+/// The substep-start state and the held inputs, read by every stage.
+struct StageIo<'a> {
+    q0: &'a [Pose],
+    v0: &'a [Pose],
+    sc0: &'a [V2],
+    cmd: &'a [f64],
+    rest: &'a [f64],
+}
+
+/// Which RK4 stage a fused pass evaluates.
+#[derive(Clone, Copy, PartialEq)]
+enum Stage {
+    /// k1: starts the weighted sums.
+    First,
+    /// k2, k3.
+    Mid,
+    /// k4: writes the substep's result (and decays the lag residuals by `decay` once used).
+    Last { h: f64, decay: f64 },
+}
+
+/// One RK4 stage as a single pass over the modules (paper 000 §2.3.2 geometry, the Newton–Euler equations of the
+/// module docs): the three leg forces of module i (actuator force = cmd + lag·`lag_factor`), the acceleration of
+/// plate i − 1 once both of its modules are summed, and that plate's RK4 bookkeeping — accumulate `b`·(rate,
+/// acceleration), then for k1-k3 the next stage state `q0 + c·rate`, `v0 + c·acc` (sin/cos by [`rotate_sc`]), for
+/// k4 the substep result `q0 + h·Σ`, `v0 + h·Σ` (sin/cos exact). Plate i − 1 is no longer read by the pass when it
+/// is written, and the input and output sets are different buffers. The arithmetic is that of
+/// [`SnakePlant::accelerations`] followed by the classic stage update. Returns whether the result is finite (k4).
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn fused_stage(
+    k: &Kernel,
+    io: &StageIo<'_>,
+    stage: Stage,
+    (qs, vs, sc): (&[Pose], &[Pose], &[V2]),
+    (q_out, v_out, sc_out): (&mut [Pose], &mut [Pose], &mut [V2]),
+    accq: &mut [Pose],
+    accv: &mut [Pose],
+    lag: &mut [f64],
+    lag_factor: f64,
+    b: f64,
+    c: f64,
+) -> bool {
+    let n = qs.len() - 1;
+    assert!(
+        vs.len() == n + 1
+            && sc.len() == n + 1
+            && q_out.len() == n + 1
+            && v_out.len() == n + 1
+            && sc_out.len() == n + 1
+            && accq.len() == n + 1
+            && accv.len() == n + 1
+            && io.q0.len() == n + 1
+            && io.v0.len() == n + 1
+            && io.sc0.len() == n + 1
+            && io.cmd.len() == 3 * n
+            && io.rest.len() == 3 * n
+            && lag.len() == 3 * n
+    );
+    let (q0, v0, sc0) = (io.q0, io.v0, io.sc0);
+    let mut finite = true;
+    let mut update = |i: usize, w: Pose| {
+        let a = Pose::new(w.x * k.im + k.g.x, w.y * k.im + k.g.y, w.z * k.ij);
+        let vsi = vs[i];
+        match stage {
+            Stage::First => {
+                accq[i] = vsi * b;
+                accv[i] = a * b;
+            }
+            Stage::Mid => {
+                accq[i] += vsi * b;
+                accv[i] += a * b;
+            }
+            Stage::Last { h, .. } => {
+                let qn = q0[i] + (accq[i] + vsi * b) * h;
+                let vn = v0[i] + (accv[i] + a * b) * h;
+                finite &= qn.iter().chain(vn.iter()).all(|x| x.is_finite());
+                q_out[i] = qn;
+                v_out[i] = vn;
+                sc_out[i] = sin_cos(qn.z);
+                return;
+            }
+        }
+        let qn = q0[i] + vsi * c;
+        q_out[i] = qn;
+        sc_out[i] = rotate_sc(sc0[i], qn.z, vsi.z * c);
+        v_out[i] = v0[i] + a * c;
+    };
+    let mut prev = verts_sc(&qs[0], &vs[0], sc[0], k.half);
+    // wrench (Fx, Fy, M) accumulated on plate i from its proximal module i, completed by module i + 1
+    let mut pending = Pose::zeros();
+    for i in 1..=n {
+        let cur = verts_sc(&qs[i], &vs[i], sc[i], k.half);
+        let j = 3 * (i - 1);
+        let (c0, c1, c2) = (io.cmd[j], io.cmd[j + 1], io.cmd[j + 2]);
+        let (l0, l1, l2) = (lag[j], lag[j + 1], lag[j + 2]);
+        let (r0, r1, r2) = (io.rest[j], io.rest[j + 1], io.rest[j + 2]);
+        let f1 = leg(
+            prev.a,
+            cur.a,
+            prev.va,
+            cur.va,
+            c0 + l0 * lag_factor,
+            r0,
+            k.side,
+            &k.law,
+        );
+        let f2 = leg(
+            prev.b,
+            cur.b,
+            prev.vb,
+            cur.vb,
+            c1 + l1 * lag_factor,
+            r1,
+            k.side,
+            &k.law,
+        );
+        let f3 = leg(
+            prev.b,
+            cur.a,
+            prev.vb,
+            cur.va,
+            c2 + l2 * lag_factor,
+            r2,
+            k.diag,
+            &k.law,
+        );
+        if let Stage::Last { decay, .. } = stage {
+            lag[j] = l0 * decay;
+            lag[j + 1] = l1 * decay;
+            lag[j + 2] = l2 * decay;
+        }
+        // proximal plate i−1 (not the base): −f1 at A, −(f2 + f3) at B (offset −r)
+        if i > 1 {
+            let fb = f2 + f3;
+            let fp = -(f1 + fb);
+            let mp = -cross(&prev.r, &f1) + cross(&prev.r, &fb);
+            update(i - 1, pending + Pose::new(fp.x, fp.y, mp));
+        }
+        // distal plate i: f1 + f3 at A (offset r), f2 at B (offset −r)
+        let fa_sum = f1 + f3;
+        let ft = fa_sum + f2;
+        pending = Pose::new(ft.x, ft.y, cross(&cur.r, &fa_sum) - cross(&cur.r, &f2));
+        prev = cur;
+    }
+    update(n, pending);
+    finite
+}
+
 /// The simulated truss snake. Deterministic for a seed; no allocation after [`SnakePlant::new`].
 #[derive(Debug, Clone)]
 pub struct SnakePlant {
@@ -440,16 +606,18 @@ pub struct SnakePlant {
     /// Plate poses / rates, index 0 = the fixed base.
     q: Vec<Pose>,
     v: Vec<Pose>,
-    q0: Vec<Pose>,
-    v0: Vec<Pose>,
-    qs: Vec<Pose>,
-    vs: Vec<Pose>,
-    acc: Vec<Pose>,
+    /// (sin θ, cos θ) of `q` (kept in step with it).
+    sc: Vec<V2>,
+    /// Two ping-pong sets of RK4 stage states (pose, rate, sin/cos; index 0 the base, never written).
+    qa: Vec<Pose>,
+    va: Vec<Pose>,
+    sca: Vec<V2>,
+    qb: Vec<Pose>,
+    vb: Vec<Pose>,
+    scb: Vec<V2>,
+    /// RK4 weighted sums of the stage rates and accelerations.
     accq: Vec<Pose>,
     accv: Vec<Pose>,
-    /// (sin θ, cos θ) of the plates at the substep start and at the current stage.
-    sc0: Vec<V2>,
-    sc: Vec<V2>,
     /// Held (saturated) commands f_cmd and lag residual f_a − f_cmd per leg.
     cmd: Vec<f64>,
     lag: Vec<f64>,
@@ -499,15 +667,15 @@ impl SnakePlant {
                 stop_c: cfg.stop_damping,
             },
             v: vec![Pose::zeros(); n + 1],
-            q0: q.clone(),
-            v0: vec![Pose::zeros(); n + 1],
-            qs: q.clone(),
-            vs: vec![Pose::zeros(); n + 1],
-            acc: vec![Pose::zeros(); n + 1],
+            sc: q.iter().map(|p| sin_cos(p.z)).collect(),
+            qa: q.clone(),
+            va: vec![Pose::zeros(); n + 1],
+            sca: q.iter().map(|p| sin_cos(p.z)).collect(),
+            qb: q.clone(),
+            vb: vec![Pose::zeros(); n + 1],
+            scb: q.iter().map(|p| sin_cos(p.z)).collect(),
             accq: vec![Pose::zeros(); n + 1],
             accv: vec![Pose::zeros(); n + 1],
-            sc0: vec![V2::zeros(); n + 1],
-            sc: vec![V2::zeros(); n + 1],
             q,
             cmd: vec![0.0; 3 * n],
             lag: vec![0.0; 3 * n],
@@ -611,6 +779,9 @@ impl SnakePlant {
         }
         self.q[1..].copy_from_slice(poses);
         self.v[1..].copy_from_slice(rates);
+        for (sc, q) in self.sc.iter_mut().zip(&self.q) {
+            *sc = sin_cos(q.z);
+        }
         self.update_outputs();
         Ok(())
     }
@@ -660,80 +831,106 @@ impl SnakePlant {
         }
         for _ in 0..subs {
             self.rk4(h, e_half, e_one);
-            for l in self.lag.iter_mut() {
-                *l *= e_one;
-            }
         }
         self.time += period;
         self.update_outputs();
         Ok(())
     }
 
-    /// One RK4 substep of length h; `e_half`, `e_one` = e^(−h/2τ), e^(−h/τ) for the exact actuator lag.
+    /// One RK4 substep of length h; `e_half`, `e_one` = e^(−h/2τ), e^(−h/τ) for the exact actuator lag (the lag
+    /// residuals are decayed by e_one during the last stage). Each stage is one fused pass over the modules
+    /// ([`fused_stage`]): the leg forces, each plate's acceleration as soon as both of its modules are done, and at
+    /// once that plate's RK4 update — the stage states ping-pong between the `a` and `b` buffers and the substep's
+    /// result is swapped into `q`, `v`, `sc` if finite.
     fn rk4(&mut self, h: f64, e_half: f64, e_one: f64) {
-        self.q0.copy_from_slice(&self.q);
-        self.v0.copy_from_slice(&self.v);
-        self.qs.copy_from_slice(&self.q);
-        self.vs.copy_from_slice(&self.v);
-        for (sc, q) in self.sc0.iter_mut().zip(&self.q) {
-            let (s, c) = q.z.sin_cos();
-            *sc = V2::new(s, c);
-        }
-        self.sc.copy_from_slice(&self.sc0);
-        let stages = [
-            (1.0, 1.0 / 6.0),
-            (e_half, 2.0 / 6.0),
-            (e_half, 2.0 / 6.0),
-            (e_one, 1.0 / 6.0),
-        ];
-        let next_c = [0.5, 0.5, 1.0];
-        for (s, &(lag_factor, b)) in stages.iter().enumerate() {
-            Self::accelerations_into(
-                &self.qs,
-                &self.vs,
-                &self.sc,
-                &self.cmd,
-                &self.lag,
-                lag_factor,
-                &self.rest,
-                self.half,
-                self.side_lim,
-                self.diag_lim,
-                &self.law,
-                self.gravity,
-                self.cfg.plate_mass,
-                self.cfg.plate_inertia,
-                &mut self.acc,
-            );
-            for i in 1..=self.n {
-                if s == 0 {
-                    self.accq[i] = self.vs[i] * b;
-                    self.accv[i] = self.acc[i] * b;
-                } else {
-                    self.accq[i] += self.vs[i] * b;
-                    self.accv[i] += self.acc[i] * b;
-                }
-                if s < 3 {
-                    let c = next_c[s] * h;
-                    self.qs[i] = self.q0[i] + self.vs[i] * c;
-                    self.sc[i] = rotate_sc(self.sc0[i], self.qs[i].z, self.vs[i].z * c);
-                    self.vs[i] = self.v0[i] + self.acc[i] * c;
-                }
-            }
-        }
-        let mut finite = true;
-        for i in 1..=self.n {
-            self.q[i] = self.q0[i] + self.accq[i] * h;
-            self.v[i] = self.v0[i] + self.accv[i] * h;
-            finite &= self.q[i]
-                .iter()
-                .chain(self.v[i].iter())
-                .all(|x| x.is_finite());
-        }
-        if !finite {
-            self.q.copy_from_slice(&self.q0);
+        let k = self.kernel();
+        let (q0, v0, sc0) = (&self.q[..], &self.v[..], &self.sc[..]);
+        let (cmd, rest) = (&self.cmd[..], &self.rest[..]);
+        let (accq, accv, lag) = (&mut self.accq[..], &mut self.accv[..], &mut self.lag[..]);
+        let base = StageIo {
+            q0,
+            v0,
+            sc0,
+            cmd,
+            rest,
+        };
+        let (qa, va, sca) = (&mut self.qa, &mut self.va, &mut self.sca);
+        let (qb, vb, scb) = (&mut self.qb, &mut self.vb, &mut self.scb);
+        let third = 1.0 / 6.0;
+        let two = 2.0 / 6.0;
+        fused_stage(
+            &k,
+            &base,
+            Stage::First,
+            (q0, v0, sc0),
+            (qa, va, sca),
+            accq,
+            accv,
+            lag,
+            1.0,
+            third,
+            0.5 * h,
+        );
+        fused_stage(
+            &k,
+            &base,
+            Stage::Mid,
+            (qa, va, sca),
+            (qb, vb, scb),
+            accq,
+            accv,
+            lag,
+            e_half,
+            two,
+            0.5 * h,
+        );
+        fused_stage(
+            &k,
+            &base,
+            Stage::Mid,
+            (qb, vb, scb),
+            (qa, va, sca),
+            accq,
+            accv,
+            lag,
+            e_half,
+            two,
+            h,
+        );
+        let last = Stage::Last { h, decay: e_one };
+        let finite = fused_stage(
+            &k,
+            &base,
+            last,
+            (qa, va, sca),
+            (qb, vb, scb),
+            accq,
+            accv,
+            lag,
+            e_one,
+            third,
+            h,
+        );
+        if finite {
+            std::mem::swap(&mut self.q, &mut self.qb);
+            std::mem::swap(&mut self.v, &mut self.vb);
+            std::mem::swap(&mut self.sc, &mut self.scb);
+        } else {
             self.v.iter_mut().for_each(|x| *x = Pose::zeros());
             self.guard_trips += 1;
+        }
+    }
+
+    /// The per-substep constants of the force pass.
+    fn kernel(&self) -> Kernel {
+        Kernel {
+            half: self.half,
+            side: self.side_lim,
+            diag: self.diag_lim,
+            law: self.law,
+            g: self.gravity,
+            im: 1.0 / self.cfg.plate_mass,
+            ij: 1.0 / self.cfg.plate_inertia,
         }
     }
 
