@@ -384,8 +384,12 @@ fn rotate_sc(sc0: V2, theta: f64, delta: f64) -> V2 {
         return V2::new(s, c);
     }
     let d2 = delta * delta;
-    let sd = delta * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)));
-    let cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)));
+    // (reciprocals as constants: a division is ~5× a multiplication and these were a fifth of a stage)
+    let sd =
+        delta * (1.0 - d2 * (1.0 / 6.0) * (1.0 - d2 * (1.0 / 20.0) * (1.0 - d2 * (1.0 / 42.0))));
+    let cd = 1.0
+        - d2 * 0.5
+            * (1.0 - d2 * (1.0 / 12.0) * (1.0 - d2 * (1.0 / 30.0) * (1.0 - d2 * (1.0 / 56.0))));
     V2::new(sc0.x * cd + sc0.y * sd, sc0.y * cd - sc0.x * sd)
 }
 
@@ -411,19 +415,34 @@ fn leg(p: V2, q: V2, vp: V2, vq: V2, fa: f64, rest: f64, lim: (f64, f64), law: &
     let l = d.norm();
     let u = d * (1.0 / l);
     let ld = u.dot(&(vq - vp));
-    let mut f = fa - law.damping * ld + law.spring * (rest - l);
-    if l < lim.0 {
-        let s = law.stop_k * (lim.0 - l) - law.stop_c * ld;
-        if s > 0.0 {
-            f += s;
-        }
-    } else if l > lim.1 {
-        let s = law.stop_k * (l - lim.1) + law.stop_c * ld;
-        if s > 0.0 {
-            f -= s;
+    let f = fa - law.damping * ld + law.spring * (rest - l);
+    // the stops as selects, not branches (whether a leg touches a stop is data-dependent and mispredicts): f + 0
+    // and f − 0 are f, so this is the branchy `if l < l_min { if s > 0 { f += s } } else if …` to the bit
+    let lo = law.stop_k * (lim.0 - l) - law.stop_c * ld;
+    let hi = law.stop_k * (l - lim.1) + law.stop_c * ld;
+    let push = if l < lim.0 && lo > 0.0 { lo } else { 0.0 };
+    let pull = if l > lim.1 && hi > 0.0 { hi } else { 0.0 };
+    u * (f + push - pull)
+}
+
+/// DESIGN.md leg order (3i + t) → leg-type-major (t·n + i).
+fn transpose_legs(src: &[f64], dst: &mut [f64]) {
+    let n = src.len() / 3;
+    for (i, c) in src.chunks_exact(3).enumerate() {
+        for (t, &x) in c.iter().enumerate() {
+            dst[t * n + i] = x;
         }
     }
-    u * f
+}
+
+/// Leg-type-major (t·n + i) → DESIGN.md leg order (3i + t).
+fn untranspose_legs(src: &[f64], dst: &mut [f64]) {
+    let n = src.len() / 3;
+    for (i, c) in dst.chunks_exact_mut(3).enumerate() {
+        for (t, x) in c.iter_mut().enumerate() {
+            *x = src[t * n + i];
+        }
+    }
 }
 
 #[inline(always)]
@@ -464,13 +483,80 @@ enum Stage {
     Last { h: f64, decay: f64 },
 }
 
-/// One RK4 stage as a single pass over the modules (paper 000 §2.3.2 geometry, the Newton–Euler equations of the
-/// module docs): the three leg forces of module i (actuator force = cmd + lag·`lag_factor`), the acceleration of
-/// plate i − 1 once both of its modules are summed, and that plate's RK4 bookkeeping — accumulate `b`·(rate,
-/// acceleration), then for k1-k3 the next stage state `q0 + c·rate`, `v0 + c·acc` (sin/cos by [`rotate_sc`]), for
-/// k4 the substep result `q0 + h·Σ`, `v0 + h·Σ` (sin/cos exact). Plate i − 1 is no longer read by the pass when it
-/// is written, and the input and output sets are different buffers. The arithmetic is that of
-/// [`SnakePlant::accelerations`] followed by the classic stage update. Returns whether the result is finite (k4).
+/// Structure-of-arrays scratch of a stage: per plate (n + 1) the vertices A, B, their velocities and the offset r
+/// of A; per module (n) the force on the distal vertex of each of its three legs.
+#[derive(Debug, Clone)]
+struct Soa {
+    ax: Vec<f64>,
+    ay: Vec<f64>,
+    bx: Vec<f64>,
+    by: Vec<f64>,
+    vax: Vec<f64>,
+    vay: Vec<f64>,
+    vbx: Vec<f64>,
+    vby: Vec<f64>,
+    rx: Vec<f64>,
+    ry: Vec<f64>,
+    /// f1x, f1y, f2x, f2y, f3x, f3y.
+    f: [Vec<f64>; 6],
+}
+
+impl Soa {
+    fn new(n: usize) -> Self {
+        let p = || vec![0.0; n + 1];
+        let m = || vec![0.0; n];
+        Self {
+            ax: p(),
+            ay: p(),
+            bx: p(),
+            by: p(),
+            vax: p(),
+            vay: p(),
+            vbx: p(),
+            vby: p(),
+            rx: p(),
+            ry: p(),
+            f: [m(), m(), m(), m(), m(), m()],
+        }
+    }
+}
+
+/// Leg P→Q of [`leg`] on scalars (the same operations in the same order): the force (x, y) on Q.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn leg_xy(
+    (px, py, qx, qy): (f64, f64, f64, f64),
+    (vpx, vpy, vqx, vqy): (f64, f64, f64, f64),
+    fa: f64,
+    rest: f64,
+    lim: (f64, f64),
+    law: &Law,
+) -> (f64, f64) {
+    let (dx, dy) = (qx - px, qy - py);
+    let l = (dx * dx + dy * dy).sqrt();
+    let inv = 1.0 / l;
+    let (ux, uy) = (dx * inv, dy * inv);
+    let ld = ux * (vqx - vpx) + uy * (vqy - vpy);
+    let f = fa - law.damping * ld + law.spring * (rest - l);
+    // the stops as selects (whether a leg touches a stop is data-dependent): f + 0 and f − 0 are f, so this is
+    // `if l < l_min { if s > 0 { f += s } } else if l > l_max { … }` to the bit, and the loop stays vectorisable
+    let lo = law.stop_k * (lim.0 - l) - law.stop_c * ld;
+    let hi = law.stop_k * (l - lim.1) + law.stop_c * ld;
+    let push = if l < lim.0 && lo > 0.0 { lo } else { 0.0 };
+    let pull = if l > lim.1 && hi > 0.0 { hi } else { 0.0 };
+    let f = f + push - pull;
+    (ux * f, uy * f)
+}
+
+/// One RK4 stage (paper 000 §2.3.2 geometry, the Newton–Euler equations of the module docs) in three passes over
+/// structure-of-arrays data: (0) every plate's vertices and vertex velocities; (1) the three leg forces of every
+/// module — independent across modules and branch-free, so successive modules' square roots and divisions
+/// overlap (and vectorise); (2) every plate's wrench from its proximal and distal modules, its acceleration and
+/// its RK4 bookkeeping — accumulate `b`·(rate, acceleration), then for k1-k3 the next stage state `q0 + c·rate`,
+/// `v0 + c·acc` (sin/cos by [`rotate_sc`]), for k4 the substep result `q0 + h·Σ`, `v0 + h·Σ` (sin/cos exact).
+/// Actuator force = cmd + lag·`lag_factor`; `cmd`, `rest` and `lag` are leg-type-major (index t·n + i). The
+/// arithmetic is that of [`SnakePlant::accelerations`] followed by the classic stage update. Returns whether the
+/// result is finite (k4).
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
 fn fused_stage(
@@ -482,6 +568,7 @@ fn fused_stage(
     accq: &mut [Pose],
     accv: &mut [Pose],
     lag: &mut [f64],
+    soa: &mut Soa,
     lag_factor: f64,
     b: f64,
     c: f64,
@@ -501,10 +588,119 @@ fn fused_stage(
             && io.cmd.len() == 3 * n
             && io.rest.len() == 3 * n
             && lag.len() == 3 * n
+            && soa.ax.len() == n + 1
     );
+    // pass 0: vertices (verts_sc)
+    {
+        let Soa {
+            ax,
+            ay,
+            bx,
+            by,
+            vax,
+            vay,
+            vbx,
+            vby,
+            rx,
+            ry,
+            ..
+        } = soa;
+        for i in 0..=n {
+            let (q, v, s) = (&qs[i], &vs[i], sc[i]);
+            let (r_x, r_y) = (-s.x * k.half, s.y * k.half);
+            let (wx, wy) = (-r_y * v.z, r_x * v.z);
+            ax[i] = q.x + r_x;
+            ay[i] = q.y + r_y;
+            bx[i] = q.x - r_x;
+            by[i] = q.y - r_y;
+            vax[i] = v.x + wx;
+            vay[i] = v.y + wy;
+            vbx[i] = v.x - wx;
+            vby[i] = v.y - wy;
+            rx[i] = r_x;
+            ry[i] = r_y;
+        }
+    }
+    // pass 1: leg forces, module i between plates i and i + 1 (0-based)
+    {
+        let [f1x, f1y, f2x, f2y, f3x, f3y] = &mut soa.f;
+        let (f1x, f1y, f2x, f2y) = (&mut f1x[..n], &mut f1y[..n], &mut f2x[..n], &mut f2y[..n]);
+        let (f3x, f3y) = (&mut f3x[..n], &mut f3y[..n]);
+        let (ax, ay, bx, by) = (&soa.ax[..], &soa.ay[..], &soa.bx[..], &soa.by[..]);
+        let (vax, vay, vbx, vby) = (&soa.vax[..], &soa.vay[..], &soa.vbx[..], &soa.vby[..]);
+        let (ax0, ay0, bx0, by0) = (&ax[..n], &ay[..n], &bx[..n], &by[..n]);
+        let (ax1, ay1, bx1, by1) = (&ax[1..=n], &ay[1..=n], &bx[1..=n], &by[1..=n]);
+        let (vax0, vay0, vbx0, vby0) = (&vax[..n], &vay[..n], &vbx[..n], &vby[..n]);
+        let (vax1, vay1, vbx1, vby1) = (&vax[1..=n], &vay[1..=n], &vbx[1..=n], &vby[1..=n]);
+        let (c1, c2, c3) = (&io.cmd[..n], &io.cmd[n..2 * n], &io.cmd[2 * n..3 * n]);
+        let (r1, r2, r3) = (&io.rest[..n], &io.rest[n..2 * n], &io.rest[2 * n..3 * n]);
+        let (l1, rest_l) = lag.split_at(n);
+        let (l2, l3) = rest_l.split_at(n);
+        let (l2, l3) = (&l2[..n], &l3[..n]);
+        for i in 0..n {
+            let g1 = leg_xy(
+                (ax0[i], ay0[i], ax1[i], ay1[i]),
+                (vax0[i], vay0[i], vax1[i], vay1[i]),
+                c1[i] + l1[i] * lag_factor,
+                r1[i],
+                k.side,
+                &k.law,
+            );
+            let g2 = leg_xy(
+                (bx0[i], by0[i], bx1[i], by1[i]),
+                (vbx0[i], vby0[i], vbx1[i], vby1[i]),
+                c2[i] + l2[i] * lag_factor,
+                r2[i],
+                k.side,
+                &k.law,
+            );
+            let g3 = leg_xy(
+                (bx0[i], by0[i], ax1[i], ay1[i]),
+                (vbx0[i], vby0[i], vax1[i], vay1[i]),
+                c3[i] + l3[i] * lag_factor,
+                r3[i],
+                k.diag,
+                &k.law,
+            );
+            f1x[i] = g1.0;
+            f1y[i] = g1.1;
+            f2x[i] = g2.0;
+            f2y[i] = g2.1;
+            f3x[i] = g3.0;
+            f3y[i] = g3.1;
+        }
+    }
+    if let Stage::Last { decay, .. } = stage {
+        lag.iter_mut().for_each(|l| *l *= decay);
+    }
+    // pass 2: plate i (1..n) is the distal plate of module i − 1 and the proximal plate of module i (0-based)
     let (q0, v0, sc0) = (io.q0, io.v0, io.sc0);
+    let [f1x, f1y, f2x, f2y, f3x, f3y] = &soa.f;
     let mut finite = true;
-    let mut update = |i: usize, w: Pose| {
+    for i in 1..=n {
+        let r = V2::new(soa.rx[i], soa.ry[i]);
+        let m = i - 1;
+        let (f1, f2, f3) = (
+            V2::new(f1x[m], f1y[m]),
+            V2::new(f2x[m], f2y[m]),
+            V2::new(f3x[m], f3y[m]),
+        );
+        // distal: f1 + f3 at A (offset r), f2 at B (offset −r)
+        let fa_sum = f1 + f3;
+        let ft = fa_sum + f2;
+        let mut w = Pose::new(ft.x, ft.y, cross(&r, &fa_sum) - cross(&r, &f2));
+        if i < n {
+            // proximal: −f1 at A, −(f2 + f3) at B (offset −r)
+            let (f1, f2, f3) = (
+                V2::new(f1x[i], f1y[i]),
+                V2::new(f2x[i], f2y[i]),
+                V2::new(f3x[i], f3y[i]),
+            );
+            let fb = f2 + f3;
+            let fp = -(f1 + fb);
+            let mp = -cross(&r, &f1) + cross(&r, &fb);
+            w += Pose::new(fp.x, fp.y, mp);
+        }
         let a = Pose::new(w.x * k.im + k.g.x, w.y * k.im + k.g.y, w.z * k.ij);
         let vsi = vs[i];
         match stage {
@@ -523,72 +719,14 @@ fn fused_stage(
                 q_out[i] = qn;
                 v_out[i] = vn;
                 sc_out[i] = sin_cos(qn.z);
-                return;
+                continue;
             }
         }
         let qn = q0[i] + vsi * c;
         q_out[i] = qn;
         sc_out[i] = rotate_sc(sc0[i], qn.z, vsi.z * c);
         v_out[i] = v0[i] + a * c;
-    };
-    let mut prev = verts_sc(&qs[0], &vs[0], sc[0], k.half);
-    // wrench (Fx, Fy, M) accumulated on plate i from its proximal module i, completed by module i + 1
-    let mut pending = Pose::zeros();
-    for i in 1..=n {
-        let cur = verts_sc(&qs[i], &vs[i], sc[i], k.half);
-        let j = 3 * (i - 1);
-        let (c0, c1, c2) = (io.cmd[j], io.cmd[j + 1], io.cmd[j + 2]);
-        let (l0, l1, l2) = (lag[j], lag[j + 1], lag[j + 2]);
-        let (r0, r1, r2) = (io.rest[j], io.rest[j + 1], io.rest[j + 2]);
-        let f1 = leg(
-            prev.a,
-            cur.a,
-            prev.va,
-            cur.va,
-            c0 + l0 * lag_factor,
-            r0,
-            k.side,
-            &k.law,
-        );
-        let f2 = leg(
-            prev.b,
-            cur.b,
-            prev.vb,
-            cur.vb,
-            c1 + l1 * lag_factor,
-            r1,
-            k.side,
-            &k.law,
-        );
-        let f3 = leg(
-            prev.b,
-            cur.a,
-            prev.vb,
-            cur.va,
-            c2 + l2 * lag_factor,
-            r2,
-            k.diag,
-            &k.law,
-        );
-        if let Stage::Last { decay, .. } = stage {
-            lag[j] = l0 * decay;
-            lag[j + 1] = l1 * decay;
-            lag[j + 2] = l2 * decay;
-        }
-        // proximal plate i−1 (not the base): −f1 at A, −(f2 + f3) at B (offset −r)
-        if i > 1 {
-            let fb = f2 + f3;
-            let fp = -(f1 + fb);
-            let mp = -cross(&prev.r, &f1) + cross(&prev.r, &fb);
-            update(i - 1, pending + Pose::new(fp.x, fp.y, mp));
-        }
-        // distal plate i: f1 + f3 at A (offset r), f2 at B (offset −r)
-        let fa_sum = f1 + f3;
-        let ft = fa_sum + f2;
-        pending = Pose::new(ft.x, ft.y, cross(&cur.r, &fa_sum) - cross(&cur.r, &f2));
-        prev = cur;
     }
-    update(n, pending);
     finite
 }
 
@@ -618,6 +756,13 @@ pub struct SnakePlant {
     /// RK4 weighted sums of the stage rates and accelerations.
     accq: Vec<Pose>,
     accv: Vec<Pose>,
+    /// Scratch of a stage.
+    soa: Soa,
+    /// Leg-type-major (index t·n + i, t = 0, 1, 2 for legs 3i+1, 3i+2, 3i+3) copies of the held commands, lag
+    /// residuals (during a step) and rest lengths, for the structure-of-arrays force pass.
+    cmd_t: Vec<f64>,
+    lag_t: Vec<f64>,
+    rest_t: Vec<f64>,
     /// Held (saturated) commands f_cmd and lag residual f_a − f_cmd per leg.
     cmd: Vec<f64>,
     lag: Vec<f64>,
@@ -676,6 +821,10 @@ impl SnakePlant {
             scb: q.iter().map(|p| sin_cos(p.z)).collect(),
             accq: vec![Pose::zeros(); n + 1],
             accv: vec![Pose::zeros(); n + 1],
+            soa: Soa::new(n),
+            cmd_t: vec![0.0; 3 * n],
+            lag_t: vec![0.0; 3 * n],
+            rest_t: vec![0.0; 3 * n],
             q,
             cmd: vec![0.0; 3 * n],
             lag: vec![0.0; 3 * n],
@@ -693,6 +842,7 @@ impl SnakePlant {
         };
         p.update_outputs();
         p.rest.copy_from_slice(&p.lengths);
+        transpose_legs(&p.rest, &mut p.rest_t);
         for (k, &l) in p.lengths.iter().enumerate() {
             let (lo, hi) = p.limits(k);
             if !(lo..=hi).contains(&l) {
@@ -829,9 +979,12 @@ impl SnakePlant {
         if tau <= 0.0 {
             self.lag.iter_mut().for_each(|x| *x = 0.0);
         }
+        transpose_legs(&self.cmd, &mut self.cmd_t);
+        transpose_legs(&self.lag, &mut self.lag_t);
         for _ in 0..subs {
             self.rk4(h, e_half, e_one);
         }
+        untranspose_legs(&self.lag_t, &mut self.lag);
         self.time += period;
         self.update_outputs();
         Ok(())
@@ -845,8 +998,9 @@ impl SnakePlant {
     fn rk4(&mut self, h: f64, e_half: f64, e_one: f64) {
         let k = self.kernel();
         let (q0, v0, sc0) = (&self.q[..], &self.v[..], &self.sc[..]);
-        let (cmd, rest) = (&self.cmd[..], &self.rest[..]);
-        let (accq, accv, lag) = (&mut self.accq[..], &mut self.accv[..], &mut self.lag[..]);
+        let (cmd, rest) = (&self.cmd_t[..], &self.rest_t[..]);
+        let (accq, accv, lag) = (&mut self.accq[..], &mut self.accv[..], &mut self.lag_t[..]);
+        let soa = &mut self.soa;
         let base = StageIo {
             q0,
             v0,
@@ -867,6 +1021,7 @@ impl SnakePlant {
             accq,
             accv,
             lag,
+            &mut *soa,
             1.0,
             third,
             0.5 * h,
@@ -880,6 +1035,7 @@ impl SnakePlant {
             accq,
             accv,
             lag,
+            &mut *soa,
             e_half,
             two,
             0.5 * h,
@@ -893,6 +1049,7 @@ impl SnakePlant {
             accq,
             accv,
             lag,
+            &mut *soa,
             e_half,
             two,
             h,
@@ -907,6 +1064,7 @@ impl SnakePlant {
             accq,
             accv,
             lag,
+            &mut *soa,
             e_one,
             third,
             h,
