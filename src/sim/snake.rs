@@ -461,6 +461,8 @@ struct Kernel {
     /// 1/m, 1/J.
     im: f64,
     ij: f64,
+    /// The CPU has AVX (x86-64): run the four-lane build of the stage kernel.
+    avx: bool,
 }
 
 /// The substep-start state and the held inputs, read by every stage.
@@ -558,8 +560,8 @@ fn leg_xy(
 /// arithmetic is that of [`SnakePlant::accelerations`] followed by the classic stage update. Returns whether the
 /// result is finite (k4).
 #[allow(clippy::too_many_arguments)]
-#[inline(never)]
-fn fused_stage(
+#[inline(always)]
+fn fused_stage_body(
     k: &Kernel,
     io: &StageIo<'_>,
     stage: Stage,
@@ -728,6 +730,83 @@ fn fused_stage(
         v_out[i] = v0[i] + a * c;
     }
     finite
+}
+
+/// [`fused_stage_body`] compiled for the baseline target (x86-64: SSE2, two lanes).
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn fused_stage_base(
+    k: &Kernel,
+    io: &StageIo<'_>,
+    stage: Stage,
+    src: (&[Pose], &[Pose], &[V2]),
+    dst: (&mut [Pose], &mut [Pose], &mut [V2]),
+    accq: &mut [Pose],
+    accv: &mut [Pose],
+    lag: &mut [f64],
+    soa: &mut Soa,
+    lag_factor: f64,
+    b: f64,
+    c: f64,
+) -> bool {
+    fused_stage_body(
+        k, io, stage, src, dst, accq, accv, lag, soa, lag_factor, b, c,
+    )
+}
+
+/// [`fused_stage_body`] compiled with AVX (four lanes). AVX adds wider registers, not other arithmetic: the same
+/// IEEE operations in the same order (no FMA contraction), so the results are bitwise those of the baseline.
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+#[target_feature(enable = "avx")]
+fn fused_stage_avx(
+    k: &Kernel,
+    io: &StageIo<'_>,
+    stage: Stage,
+    src: (&[Pose], &[Pose], &[V2]),
+    dst: (&mut [Pose], &mut [Pose], &mut [V2]),
+    accq: &mut [Pose],
+    accv: &mut [Pose],
+    lag: &mut [f64],
+    soa: &mut Soa,
+    lag_factor: f64,
+    b: f64,
+    c: f64,
+) -> bool {
+    fused_stage_body(
+        k, io, stage, src, dst, accq, accv, lag, soa, lag_factor, b, c,
+    )
+}
+
+/// One RK4 stage ([`fused_stage_body`]) on the widest vector unit the CPU has (detected once per substep).
+#[allow(clippy::too_many_arguments)]
+fn fused_stage(
+    k: &Kernel,
+    io: &StageIo<'_>,
+    stage: Stage,
+    src: (&[Pose], &[Pose], &[V2]),
+    dst: (&mut [Pose], &mut [Pose], &mut [V2]),
+    accq: &mut [Pose],
+    accv: &mut [Pose],
+    lag: &mut [f64],
+    soa: &mut Soa,
+    lag_factor: f64,
+    b: f64,
+    c: f64,
+) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if k.avx {
+        // SAFETY: `k.avx` is `is_x86_feature_detected!("avx")`, so the CPU executes the AVX instructions.
+        return unsafe {
+            fused_stage_avx(
+                k, io, stage, src, dst, accq, accv, lag, soa, lag_factor, b, c,
+            )
+        };
+    }
+    fused_stage_base(
+        k, io, stage, src, dst, accq, accv, lag, soa, lag_factor, b, c,
+    )
 }
 
 /// The simulated truss snake. Deterministic for a seed; no allocation after [`SnakePlant::new`].
@@ -1089,6 +1168,10 @@ impl SnakePlant {
             g: self.gravity,
             im: 1.0 / self.cfg.plate_mass,
             ij: 1.0 / self.cfg.plate_inertia,
+            #[cfg(target_arch = "x86_64")]
+            avx: std::arch::is_x86_feature_detected!("avx"),
+            #[cfg(not(target_arch = "x86_64"))]
+            avx: false,
         }
     }
 
