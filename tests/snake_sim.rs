@@ -131,7 +131,8 @@ fn statics_gravity_balancing_forces_hold_the_arc() {
         f.iter().any(|x| x.abs() > 10.0 * weight),
         "the test loads the truss"
     );
-    for step in [2.5e-4, 1.25e-4] {
+    // (the default step and its half: with the 20 N·s/m passive damping 0.25 ms is outside the stability bound)
+    for step in [2e-4, 1e-4] {
         let mut p = SnakePlant::new(SnakePlantConfig { step, ..cfg }).unwrap();
         p.set_actuator_forces(&f).unwrap();
         // the residual: every plate's Newton–Euler acceleration with the hand-computed forces
@@ -275,6 +276,9 @@ fn single_plate_newton_euler_in_closed_form() {
         length: 0.1,
         gravity: [1.5, -9.81],
         force_time_constant: 0.0,
+        // no passive damping: the ½at² check below is for the given forces alone (with the default 20 N·s/m the
+        // damping force −c·l̇ of the moving legs is itself ~2 % of the acceleration after 0.1 ms)
+        leg_damping: 0.0,
         ..Default::default()
     });
     let mut p = SnakePlant::new(cfg).unwrap();
