@@ -42,13 +42,22 @@
 //! The defaults (m = 0.2 kg, J = 1.7e-4 kg·m², w = 0.1 m, c = 20 N·s/m, k_s = 2e4 N/m, c_s = 20 N·s/m,
 //! F_max = 1000 N, L/n = 0.1 m) give |s| ≤ 1.04e4 1/s, so h ≤ 0.24 ms; the default 0.2 ms (5 substeps per 1 ms
 //! control period, 20 force evaluations) leaves margin. (The passive leg damping was 5 N·s/m with a 0.25 ms step
-//! when the costs below were measured; 20 N·s/m is delay-free damping that keeps a 1 kHz loop with 1-2 periods
-//! of transport delay stable, see `tests/snake_closed_loop.rs`.) Cost is O(n) per evaluation: `benches/snake_sim.rs` measured
-//! 13 µs per 1 ms period at n = 10, 0.13 ms at n = 100 and 1.1–1.4 ms at n = 1000 (≈ 80 ns per module and force
-//! evaluation) on the shared, loaded 2-core development box — so n = 1000 is not real time there at the default
-//! step; a quiet core, or `step` = 1/3 ms (3 substeps, still inside the bound for the defaults), is needed.
-//! The stiffness bound grows as the modules get shorter (F_max/l_min): n = 1000 on a 1 m backbone needs h ≤ 0.1 ms,
-//! so scale `length` with n (0.1 m modules keep the default step valid).
+//! before; 20 N·s/m is delay-free damping that keeps a 1 kHz loop with 1-2 periods of transport delay stable, see
+//! `tests/snake_closed_loop.rs`.) The damping term dominates the bound at the defaults (λ_c = 9.6e3 vs
+//! ω = 3.0e3 1/s).
+//!
+//! Module length and the bound: only L/n enters (through F_max/l_min; the width cancels when J = m w²/12, since
+//! then (w/2)²/J = 3/m). On the 1 m backbone the setpoint and torque nodes assume: n = 100 → |s| ≤ 1.30e4 1/s,
+//! h ≤ 0.19 ms (6 substeps); n = 1000 (1 mm modules) → |s| ≤ 2.55e4 1/s, h ≤ 98 µs (11 substeps, 44 force
+//! evaluations per period). 0.1 m modules keep the default step valid at any n.
+//!
+//! Cost: O(n) per force evaluation. Each RK4 stage is one kernel (`fused_stage_body`) in three
+//! structure-of-arrays passes (vertices; branch-free leg forces, vectorised — AVX when the CPU has it, picked at
+//! run time, bitwise-identical to the SSE2 build; per-plate wrench, acceleration and RK4 update), ≈ 31 ns per
+//! module and evaluation at n = 1000 with AVX. `benches/snake_sim.rs` (criterion, same run, loaded 2-core box,
+//! medians per 1 ms period at 0.1 m modules, before → after): n = 10 11.8 → 10.7 µs, n = 100 112 → 65 µs,
+//! n = 1000 1.15 → 0.66 ms (1.7×). On the 1 m backbone at the bound's step n = 1000 costs 1.31 ms per period —
+//! not real time.
 //!
 //! # Outputs
 //! Leg lengths (m), rates (m/s) and actuator forces (N) — the true values ([`SnakePlant::leg_lengths`],
