@@ -42,13 +42,22 @@
 //! The defaults (m = 0.2 kg, J = 1.7e-4 kg·m², w = 0.1 m, c = 20 N·s/m, k_s = 2e4 N/m, c_s = 20 N·s/m,
 //! F_max = 1000 N, L/n = 0.1 m) give |s| ≤ 1.04e4 1/s, so h ≤ 0.24 ms; the default 0.2 ms (5 substeps per 1 ms
 //! control period, 20 force evaluations) leaves margin. (The passive leg damping was 5 N·s/m with a 0.25 ms step
-//! when the costs below were measured; 20 N·s/m is delay-free damping that keeps a 1 kHz loop with 1-2 periods
-//! of transport delay stable, see `tests/snake_closed_loop.rs`.) Cost is O(n) per evaluation: `benches/snake_sim.rs` measured
-//! 13 µs per 1 ms period at n = 10, 0.13 ms at n = 100 and 1.1–1.4 ms at n = 1000 (≈ 80 ns per module and force
-//! evaluation) on the shared, loaded 2-core development box — so n = 1000 is not real time there at the default
-//! step; a quiet core, or `step` = 1/3 ms (3 substeps, still inside the bound for the defaults), is needed.
-//! The stiffness bound grows as the modules get shorter (F_max/l_min): n = 1000 on a 1 m backbone needs h ≤ 0.1 ms,
-//! so scale `length` with n (0.1 m modules keep the default step valid).
+//! before; 20 N·s/m is delay-free damping that keeps a 1 kHz loop with 1-2 periods of transport delay stable, see
+//! `tests/snake_closed_loop.rs`.) The damping term dominates the bound at the defaults (λ_c = 9.6e3 vs
+//! ω = 3.0e3 1/s).
+//!
+//! Module length and the bound: only L/n enters (through F_max/l_min; the width cancels when J = m w²/12, since
+//! then (w/2)²/J = 3/m). On the 1 m backbone the setpoint and torque nodes assume: n = 100 → |s| ≤ 1.30e4 1/s,
+//! h ≤ 0.19 ms (6 substeps); n = 1000 (1 mm modules) → |s| ≤ 2.55e4 1/s, h ≤ 98 µs (11 substeps, 44 force
+//! evaluations per period). 0.1 m modules keep the default step valid at any n.
+//!
+//! Cost: O(n) per force evaluation. Each RK4 stage is one kernel (`fused_stage_body`) in three
+//! structure-of-arrays passes (vertices; branch-free leg forces, vectorised — AVX when the CPU has it, picked at
+//! run time, bitwise-identical to the SSE2 build; per-plate wrench, acceleration and RK4 update), ≈ 31 ns per
+//! module and evaluation at n = 1000 with AVX. `benches/snake_sim.rs` (criterion, same run, loaded 2-core box,
+//! medians per 1 ms period at 0.1 m modules, before → after): n = 10 11.8 → 10.7 µs, n = 100 112 → 65 µs,
+//! n = 1000 1.15 → 0.66 ms (1.7×). On the 1 m backbone at the bound's step n = 1000 costs 1.31 ms per period —
+//! not real time.
 //!
 //! # Outputs
 //! Leg lengths (m), rates (m/s) and actuator forces (N) — the true values ([`SnakePlant::leg_lengths`],
@@ -384,8 +393,12 @@ fn rotate_sc(sc0: V2, theta: f64, delta: f64) -> V2 {
         return V2::new(s, c);
     }
     let d2 = delta * delta;
-    let sd = delta * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)));
-    let cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)));
+    // (reciprocals as constants: a division is ~5× a multiplication and these were a fifth of a stage)
+    let sd =
+        delta * (1.0 - d2 * (1.0 / 6.0) * (1.0 - d2 * (1.0 / 20.0) * (1.0 - d2 * (1.0 / 42.0))));
+    let cd = 1.0
+        - d2 * 0.5
+            * (1.0 - d2 * (1.0 / 12.0) * (1.0 - d2 * (1.0 / 30.0) * (1.0 - d2 * (1.0 / 56.0))));
     V2::new(sc0.x * cd + sc0.y * sd, sc0.y * cd - sc0.x * sd)
 }
 
@@ -411,19 +424,398 @@ fn leg(p: V2, q: V2, vp: V2, vq: V2, fa: f64, rest: f64, lim: (f64, f64), law: &
     let l = d.norm();
     let u = d * (1.0 / l);
     let ld = u.dot(&(vq - vp));
-    let mut f = fa - law.damping * ld + law.spring * (rest - l);
-    if l < lim.0 {
-        let s = law.stop_k * (lim.0 - l) - law.stop_c * ld;
-        if s > 0.0 {
-            f += s;
-        }
-    } else if l > lim.1 {
-        let s = law.stop_k * (l - lim.1) + law.stop_c * ld;
-        if s > 0.0 {
-            f -= s;
+    let f = fa - law.damping * ld + law.spring * (rest - l);
+    // the stops as selects, not branches (whether a leg touches a stop is data-dependent and mispredicts): f + 0
+    // and f − 0 are f, so this is the branchy `if l < l_min { if s > 0 { f += s } } else if …` to the bit
+    let lo = law.stop_k * (lim.0 - l) - law.stop_c * ld;
+    let hi = law.stop_k * (l - lim.1) + law.stop_c * ld;
+    let push = if l < lim.0 && lo > 0.0 { lo } else { 0.0 };
+    let pull = if l > lim.1 && hi > 0.0 { hi } else { 0.0 };
+    u * (f + push - pull)
+}
+
+/// DESIGN.md leg order (3i + t) → leg-type-major (t·n + i).
+fn transpose_legs(src: &[f64], dst: &mut [f64]) {
+    let n = src.len() / 3;
+    for (i, c) in src.chunks_exact(3).enumerate() {
+        for (t, &x) in c.iter().enumerate() {
+            dst[t * n + i] = x;
         }
     }
-    u * f
+}
+
+/// Leg-type-major (t·n + i) → DESIGN.md leg order (3i + t).
+fn untranspose_legs(src: &[f64], dst: &mut [f64]) {
+    let n = src.len() / 3;
+    for (i, c) in dst.chunks_exact_mut(3).enumerate() {
+        for (t, x) in c.iter_mut().enumerate() {
+            *x = src[t * n + i];
+        }
+    }
+}
+
+#[inline(always)]
+fn sin_cos(theta: f64) -> V2 {
+    let (s, c) = theta.sin_cos();
+    V2::new(s, c)
+}
+
+/// Constants of one substep's force passes.
+struct Kernel {
+    half: f64,
+    side: (f64, f64),
+    diag: (f64, f64),
+    law: Law,
+    g: V2,
+    /// 1/m, 1/J.
+    im: f64,
+    ij: f64,
+    /// The CPU has AVX (x86-64): run the four-lane build of the stage kernel.
+    avx: bool,
+}
+
+/// The substep-start state and the held inputs, read by every stage.
+struct StageIo<'a> {
+    q0: &'a [Pose],
+    v0: &'a [Pose],
+    sc0: &'a [V2],
+    cmd: &'a [f64],
+    rest: &'a [f64],
+}
+
+/// Which RK4 stage a fused pass evaluates.
+#[derive(Clone, Copy, PartialEq)]
+enum Stage {
+    /// k1: starts the weighted sums.
+    First,
+    /// k2, k3.
+    Mid,
+    /// k4: writes the substep's result (and decays the lag residuals by `decay` once used).
+    Last { h: f64, decay: f64 },
+}
+
+/// Structure-of-arrays scratch of a stage: per plate (n + 1) the vertices A, B, their velocities and the offset r
+/// of A; per module (n) the force on the distal vertex of each of its three legs.
+#[derive(Debug, Clone)]
+struct Soa {
+    ax: Vec<f64>,
+    ay: Vec<f64>,
+    bx: Vec<f64>,
+    by: Vec<f64>,
+    vax: Vec<f64>,
+    vay: Vec<f64>,
+    vbx: Vec<f64>,
+    vby: Vec<f64>,
+    rx: Vec<f64>,
+    ry: Vec<f64>,
+    /// f1x, f1y, f2x, f2y, f3x, f3y.
+    f: [Vec<f64>; 6],
+}
+
+impl Soa {
+    fn new(n: usize) -> Self {
+        let p = || vec![0.0; n + 1];
+        let m = || vec![0.0; n];
+        Self {
+            ax: p(),
+            ay: p(),
+            bx: p(),
+            by: p(),
+            vax: p(),
+            vay: p(),
+            vbx: p(),
+            vby: p(),
+            rx: p(),
+            ry: p(),
+            f: [m(), m(), m(), m(), m(), m()],
+        }
+    }
+}
+
+/// Leg P→Q of [`leg`] on scalars (the same operations in the same order): the force (x, y) on Q.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn leg_xy(
+    (px, py, qx, qy): (f64, f64, f64, f64),
+    (vpx, vpy, vqx, vqy): (f64, f64, f64, f64),
+    fa: f64,
+    rest: f64,
+    lim: (f64, f64),
+    law: &Law,
+) -> (f64, f64) {
+    let (dx, dy) = (qx - px, qy - py);
+    let l = (dx * dx + dy * dy).sqrt();
+    let inv = 1.0 / l;
+    let (ux, uy) = (dx * inv, dy * inv);
+    let ld = ux * (vqx - vpx) + uy * (vqy - vpy);
+    let f = fa - law.damping * ld + law.spring * (rest - l);
+    // the stops as selects (whether a leg touches a stop is data-dependent): f + 0 and f − 0 are f, so this is
+    // `if l < l_min { if s > 0 { f += s } } else if l > l_max { … }` to the bit, and the loop stays vectorisable
+    let lo = law.stop_k * (lim.0 - l) - law.stop_c * ld;
+    let hi = law.stop_k * (l - lim.1) + law.stop_c * ld;
+    let push = if l < lim.0 && lo > 0.0 { lo } else { 0.0 };
+    let pull = if l > lim.1 && hi > 0.0 { hi } else { 0.0 };
+    let f = f + push - pull;
+    (ux * f, uy * f)
+}
+
+/// One RK4 stage (paper 000 §2.3.2 geometry, the Newton–Euler equations of the module docs) in three passes over
+/// structure-of-arrays data: (0) every plate's vertices and vertex velocities; (1) the three leg forces of every
+/// module — independent across modules and branch-free, so successive modules' square roots and divisions
+/// overlap (and vectorise); (2) every plate's wrench from its proximal and distal modules, its acceleration and
+/// its RK4 bookkeeping — accumulate `b`·(rate, acceleration), then for k1-k3 the next stage state `q0 + c·rate`,
+/// `v0 + c·acc` (sin/cos by [`rotate_sc`]), for k4 the substep result `q0 + h·Σ`, `v0 + h·Σ` (sin/cos exact).
+/// Actuator force = cmd + lag·`lag_factor`; `cmd`, `rest` and `lag` are leg-type-major (index t·n + i). The
+/// arithmetic is that of [`SnakePlant::accelerations`] followed by the classic stage update. Returns whether the
+/// result is finite (k4).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn fused_stage_body(
+    k: &Kernel,
+    io: &StageIo<'_>,
+    stage: Stage,
+    (qs, vs, sc): (&[Pose], &[Pose], &[V2]),
+    (q_out, v_out, sc_out): (&mut [Pose], &mut [Pose], &mut [V2]),
+    accq: &mut [Pose],
+    accv: &mut [Pose],
+    lag: &mut [f64],
+    soa: &mut Soa,
+    lag_factor: f64,
+    b: f64,
+    c: f64,
+) -> bool {
+    let n = qs.len() - 1;
+    assert!(
+        vs.len() == n + 1
+            && sc.len() == n + 1
+            && q_out.len() == n + 1
+            && v_out.len() == n + 1
+            && sc_out.len() == n + 1
+            && accq.len() == n + 1
+            && accv.len() == n + 1
+            && io.q0.len() == n + 1
+            && io.v0.len() == n + 1
+            && io.sc0.len() == n + 1
+            && io.cmd.len() == 3 * n
+            && io.rest.len() == 3 * n
+            && lag.len() == 3 * n
+            && soa.ax.len() == n + 1
+    );
+    // pass 0: vertices (verts_sc)
+    {
+        let Soa {
+            ax,
+            ay,
+            bx,
+            by,
+            vax,
+            vay,
+            vbx,
+            vby,
+            rx,
+            ry,
+            ..
+        } = soa;
+        for i in 0..=n {
+            let (q, v, s) = (&qs[i], &vs[i], sc[i]);
+            let (r_x, r_y) = (-s.x * k.half, s.y * k.half);
+            let (wx, wy) = (-r_y * v.z, r_x * v.z);
+            ax[i] = q.x + r_x;
+            ay[i] = q.y + r_y;
+            bx[i] = q.x - r_x;
+            by[i] = q.y - r_y;
+            vax[i] = v.x + wx;
+            vay[i] = v.y + wy;
+            vbx[i] = v.x - wx;
+            vby[i] = v.y - wy;
+            rx[i] = r_x;
+            ry[i] = r_y;
+        }
+    }
+    // pass 1: leg forces, module i between plates i and i + 1 (0-based)
+    {
+        let [f1x, f1y, f2x, f2y, f3x, f3y] = &mut soa.f;
+        let (f1x, f1y, f2x, f2y) = (&mut f1x[..n], &mut f1y[..n], &mut f2x[..n], &mut f2y[..n]);
+        let (f3x, f3y) = (&mut f3x[..n], &mut f3y[..n]);
+        let (ax, ay, bx, by) = (&soa.ax[..], &soa.ay[..], &soa.bx[..], &soa.by[..]);
+        let (vax, vay, vbx, vby) = (&soa.vax[..], &soa.vay[..], &soa.vbx[..], &soa.vby[..]);
+        let (ax0, ay0, bx0, by0) = (&ax[..n], &ay[..n], &bx[..n], &by[..n]);
+        let (ax1, ay1, bx1, by1) = (&ax[1..=n], &ay[1..=n], &bx[1..=n], &by[1..=n]);
+        let (vax0, vay0, vbx0, vby0) = (&vax[..n], &vay[..n], &vbx[..n], &vby[..n]);
+        let (vax1, vay1, vbx1, vby1) = (&vax[1..=n], &vay[1..=n], &vbx[1..=n], &vby[1..=n]);
+        let (c1, c2, c3) = (&io.cmd[..n], &io.cmd[n..2 * n], &io.cmd[2 * n..3 * n]);
+        let (r1, r2, r3) = (&io.rest[..n], &io.rest[n..2 * n], &io.rest[2 * n..3 * n]);
+        let (l1, rest_l) = lag.split_at(n);
+        let (l2, l3) = rest_l.split_at(n);
+        let (l2, l3) = (&l2[..n], &l3[..n]);
+        for i in 0..n {
+            let g1 = leg_xy(
+                (ax0[i], ay0[i], ax1[i], ay1[i]),
+                (vax0[i], vay0[i], vax1[i], vay1[i]),
+                c1[i] + l1[i] * lag_factor,
+                r1[i],
+                k.side,
+                &k.law,
+            );
+            let g2 = leg_xy(
+                (bx0[i], by0[i], bx1[i], by1[i]),
+                (vbx0[i], vby0[i], vbx1[i], vby1[i]),
+                c2[i] + l2[i] * lag_factor,
+                r2[i],
+                k.side,
+                &k.law,
+            );
+            let g3 = leg_xy(
+                (bx0[i], by0[i], ax1[i], ay1[i]),
+                (vbx0[i], vby0[i], vax1[i], vay1[i]),
+                c3[i] + l3[i] * lag_factor,
+                r3[i],
+                k.diag,
+                &k.law,
+            );
+            f1x[i] = g1.0;
+            f1y[i] = g1.1;
+            f2x[i] = g2.0;
+            f2y[i] = g2.1;
+            f3x[i] = g3.0;
+            f3y[i] = g3.1;
+        }
+    }
+    if let Stage::Last { decay, .. } = stage {
+        lag.iter_mut().for_each(|l| *l *= decay);
+    }
+    // pass 2: plate i (1..n) is the distal plate of module i − 1 and the proximal plate of module i (0-based)
+    let (q0, v0, sc0) = (io.q0, io.v0, io.sc0);
+    let [f1x, f1y, f2x, f2y, f3x, f3y] = &soa.f;
+    let mut finite = true;
+    for i in 1..=n {
+        let r = V2::new(soa.rx[i], soa.ry[i]);
+        let m = i - 1;
+        let (f1, f2, f3) = (
+            V2::new(f1x[m], f1y[m]),
+            V2::new(f2x[m], f2y[m]),
+            V2::new(f3x[m], f3y[m]),
+        );
+        // distal: f1 + f3 at A (offset r), f2 at B (offset −r)
+        let fa_sum = f1 + f3;
+        let ft = fa_sum + f2;
+        let mut w = Pose::new(ft.x, ft.y, cross(&r, &fa_sum) - cross(&r, &f2));
+        if i < n {
+            // proximal: −f1 at A, −(f2 + f3) at B (offset −r)
+            let (f1, f2, f3) = (
+                V2::new(f1x[i], f1y[i]),
+                V2::new(f2x[i], f2y[i]),
+                V2::new(f3x[i], f3y[i]),
+            );
+            let fb = f2 + f3;
+            let fp = -(f1 + fb);
+            let mp = -cross(&r, &f1) + cross(&r, &fb);
+            w += Pose::new(fp.x, fp.y, mp);
+        }
+        let a = Pose::new(w.x * k.im + k.g.x, w.y * k.im + k.g.y, w.z * k.ij);
+        let vsi = vs[i];
+        match stage {
+            Stage::First => {
+                accq[i] = vsi * b;
+                accv[i] = a * b;
+            }
+            Stage::Mid => {
+                accq[i] += vsi * b;
+                accv[i] += a * b;
+            }
+            Stage::Last { h, .. } => {
+                let qn = q0[i] + (accq[i] + vsi * b) * h;
+                let vn = v0[i] + (accv[i] + a * b) * h;
+                finite &= qn.iter().chain(vn.iter()).all(|x| x.is_finite());
+                q_out[i] = qn;
+                v_out[i] = vn;
+                sc_out[i] = sin_cos(qn.z);
+                continue;
+            }
+        }
+        let qn = q0[i] + vsi * c;
+        q_out[i] = qn;
+        sc_out[i] = rotate_sc(sc0[i], qn.z, vsi.z * c);
+        v_out[i] = v0[i] + a * c;
+    }
+    finite
+}
+
+/// [`fused_stage_body`] compiled for the baseline target (x86-64: SSE2, two lanes).
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn fused_stage_base(
+    k: &Kernel,
+    io: &StageIo<'_>,
+    stage: Stage,
+    src: (&[Pose], &[Pose], &[V2]),
+    dst: (&mut [Pose], &mut [Pose], &mut [V2]),
+    accq: &mut [Pose],
+    accv: &mut [Pose],
+    lag: &mut [f64],
+    soa: &mut Soa,
+    lag_factor: f64,
+    b: f64,
+    c: f64,
+) -> bool {
+    fused_stage_body(
+        k, io, stage, src, dst, accq, accv, lag, soa, lag_factor, b, c,
+    )
+}
+
+/// [`fused_stage_body`] compiled with AVX (four lanes). AVX adds wider registers, not other arithmetic: the same
+/// IEEE operations in the same order (no FMA contraction), so the results are bitwise those of the baseline.
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+#[target_feature(enable = "avx")]
+fn fused_stage_avx(
+    k: &Kernel,
+    io: &StageIo<'_>,
+    stage: Stage,
+    src: (&[Pose], &[Pose], &[V2]),
+    dst: (&mut [Pose], &mut [Pose], &mut [V2]),
+    accq: &mut [Pose],
+    accv: &mut [Pose],
+    lag: &mut [f64],
+    soa: &mut Soa,
+    lag_factor: f64,
+    b: f64,
+    c: f64,
+) -> bool {
+    fused_stage_body(
+        k, io, stage, src, dst, accq, accv, lag, soa, lag_factor, b, c,
+    )
+}
+
+/// One RK4 stage ([`fused_stage_body`]) on the widest vector unit the CPU has (detected once per substep).
+#[allow(clippy::too_many_arguments)]
+fn fused_stage(
+    k: &Kernel,
+    io: &StageIo<'_>,
+    stage: Stage,
+    src: (&[Pose], &[Pose], &[V2]),
+    dst: (&mut [Pose], &mut [Pose], &mut [V2]),
+    accq: &mut [Pose],
+    accv: &mut [Pose],
+    lag: &mut [f64],
+    soa: &mut Soa,
+    lag_factor: f64,
+    b: f64,
+    c: f64,
+) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if k.avx {
+        // SAFETY: `k.avx` is `is_x86_feature_detected!("avx")`, so the CPU executes the AVX instructions.
+        return unsafe {
+            fused_stage_avx(
+                k, io, stage, src, dst, accq, accv, lag, soa, lag_factor, b, c,
+            )
+        };
+    }
+    fused_stage_base(
+        k, io, stage, src, dst, accq, accv, lag, soa, lag_factor, b, c,
+    )
 }
 
 /// The simulated truss snake. Deterministic for a seed; no allocation after [`SnakePlant::new`].
@@ -440,16 +832,25 @@ pub struct SnakePlant {
     /// Plate poses / rates, index 0 = the fixed base.
     q: Vec<Pose>,
     v: Vec<Pose>,
-    q0: Vec<Pose>,
-    v0: Vec<Pose>,
-    qs: Vec<Pose>,
-    vs: Vec<Pose>,
-    acc: Vec<Pose>,
+    /// (sin θ, cos θ) of `q` (kept in step with it).
+    sc: Vec<V2>,
+    /// Two ping-pong sets of RK4 stage states (pose, rate, sin/cos; index 0 the base, never written).
+    qa: Vec<Pose>,
+    va: Vec<Pose>,
+    sca: Vec<V2>,
+    qb: Vec<Pose>,
+    vb: Vec<Pose>,
+    scb: Vec<V2>,
+    /// RK4 weighted sums of the stage rates and accelerations.
     accq: Vec<Pose>,
     accv: Vec<Pose>,
-    /// (sin θ, cos θ) of the plates at the substep start and at the current stage.
-    sc0: Vec<V2>,
-    sc: Vec<V2>,
+    /// Scratch of a stage.
+    soa: Soa,
+    /// Leg-type-major (index t·n + i, t = 0, 1, 2 for legs 3i+1, 3i+2, 3i+3) copies of the held commands, lag
+    /// residuals (during a step) and rest lengths, for the structure-of-arrays force pass.
+    cmd_t: Vec<f64>,
+    lag_t: Vec<f64>,
+    rest_t: Vec<f64>,
     /// Held (saturated) commands f_cmd and lag residual f_a − f_cmd per leg.
     cmd: Vec<f64>,
     lag: Vec<f64>,
@@ -499,15 +900,19 @@ impl SnakePlant {
                 stop_c: cfg.stop_damping,
             },
             v: vec![Pose::zeros(); n + 1],
-            q0: q.clone(),
-            v0: vec![Pose::zeros(); n + 1],
-            qs: q.clone(),
-            vs: vec![Pose::zeros(); n + 1],
-            acc: vec![Pose::zeros(); n + 1],
+            sc: q.iter().map(|p| sin_cos(p.z)).collect(),
+            qa: q.clone(),
+            va: vec![Pose::zeros(); n + 1],
+            sca: q.iter().map(|p| sin_cos(p.z)).collect(),
+            qb: q.clone(),
+            vb: vec![Pose::zeros(); n + 1],
+            scb: q.iter().map(|p| sin_cos(p.z)).collect(),
             accq: vec![Pose::zeros(); n + 1],
             accv: vec![Pose::zeros(); n + 1],
-            sc0: vec![V2::zeros(); n + 1],
-            sc: vec![V2::zeros(); n + 1],
+            soa: Soa::new(n),
+            cmd_t: vec![0.0; 3 * n],
+            lag_t: vec![0.0; 3 * n],
+            rest_t: vec![0.0; 3 * n],
             q,
             cmd: vec![0.0; 3 * n],
             lag: vec![0.0; 3 * n],
@@ -525,6 +930,7 @@ impl SnakePlant {
         };
         p.update_outputs();
         p.rest.copy_from_slice(&p.lengths);
+        transpose_legs(&p.rest, &mut p.rest_t);
         for (k, &l) in p.lengths.iter().enumerate() {
             let (lo, hi) = p.limits(k);
             if !(lo..=hi).contains(&l) {
@@ -611,6 +1017,9 @@ impl SnakePlant {
         }
         self.q[1..].copy_from_slice(poses);
         self.v[1..].copy_from_slice(rates);
+        for (sc, q) in self.sc.iter_mut().zip(&self.q) {
+            *sc = sin_cos(q.z);
+        }
         self.update_outputs();
         Ok(())
     }
@@ -658,82 +1067,120 @@ impl SnakePlant {
         if tau <= 0.0 {
             self.lag.iter_mut().for_each(|x| *x = 0.0);
         }
+        transpose_legs(&self.cmd, &mut self.cmd_t);
+        transpose_legs(&self.lag, &mut self.lag_t);
         for _ in 0..subs {
             self.rk4(h, e_half, e_one);
-            for l in self.lag.iter_mut() {
-                *l *= e_one;
-            }
         }
+        untranspose_legs(&self.lag_t, &mut self.lag);
         self.time += period;
         self.update_outputs();
         Ok(())
     }
 
-    /// One RK4 substep of length h; `e_half`, `e_one` = e^(−h/2τ), e^(−h/τ) for the exact actuator lag.
+    /// One RK4 substep of length h; `e_half`, `e_one` = e^(−h/2τ), e^(−h/τ) for the exact actuator lag (the lag
+    /// residuals are decayed by e_one during the last stage). Each stage is one fused pass over the modules
+    /// ([`fused_stage`]): the leg forces, each plate's acceleration as soon as both of its modules are done, and at
+    /// once that plate's RK4 update — the stage states ping-pong between the `a` and `b` buffers and the substep's
+    /// result is swapped into `q`, `v`, `sc` if finite.
     fn rk4(&mut self, h: f64, e_half: f64, e_one: f64) {
-        self.q0.copy_from_slice(&self.q);
-        self.v0.copy_from_slice(&self.v);
-        self.qs.copy_from_slice(&self.q);
-        self.vs.copy_from_slice(&self.v);
-        for (sc, q) in self.sc0.iter_mut().zip(&self.q) {
-            let (s, c) = q.z.sin_cos();
-            *sc = V2::new(s, c);
-        }
-        self.sc.copy_from_slice(&self.sc0);
-        let stages = [
-            (1.0, 1.0 / 6.0),
-            (e_half, 2.0 / 6.0),
-            (e_half, 2.0 / 6.0),
-            (e_one, 1.0 / 6.0),
-        ];
-        let next_c = [0.5, 0.5, 1.0];
-        for (s, &(lag_factor, b)) in stages.iter().enumerate() {
-            Self::accelerations_into(
-                &self.qs,
-                &self.vs,
-                &self.sc,
-                &self.cmd,
-                &self.lag,
-                lag_factor,
-                &self.rest,
-                self.half,
-                self.side_lim,
-                self.diag_lim,
-                &self.law,
-                self.gravity,
-                self.cfg.plate_mass,
-                self.cfg.plate_inertia,
-                &mut self.acc,
-            );
-            for i in 1..=self.n {
-                if s == 0 {
-                    self.accq[i] = self.vs[i] * b;
-                    self.accv[i] = self.acc[i] * b;
-                } else {
-                    self.accq[i] += self.vs[i] * b;
-                    self.accv[i] += self.acc[i] * b;
-                }
-                if s < 3 {
-                    let c = next_c[s] * h;
-                    self.qs[i] = self.q0[i] + self.vs[i] * c;
-                    self.sc[i] = rotate_sc(self.sc0[i], self.qs[i].z, self.vs[i].z * c);
-                    self.vs[i] = self.v0[i] + self.acc[i] * c;
-                }
-            }
-        }
-        let mut finite = true;
-        for i in 1..=self.n {
-            self.q[i] = self.q0[i] + self.accq[i] * h;
-            self.v[i] = self.v0[i] + self.accv[i] * h;
-            finite &= self.q[i]
-                .iter()
-                .chain(self.v[i].iter())
-                .all(|x| x.is_finite());
-        }
-        if !finite {
-            self.q.copy_from_slice(&self.q0);
+        let k = self.kernel();
+        let (q0, v0, sc0) = (&self.q[..], &self.v[..], &self.sc[..]);
+        let (cmd, rest) = (&self.cmd_t[..], &self.rest_t[..]);
+        let (accq, accv, lag) = (&mut self.accq[..], &mut self.accv[..], &mut self.lag_t[..]);
+        let soa = &mut self.soa;
+        let base = StageIo {
+            q0,
+            v0,
+            sc0,
+            cmd,
+            rest,
+        };
+        let (qa, va, sca) = (&mut self.qa, &mut self.va, &mut self.sca);
+        let (qb, vb, scb) = (&mut self.qb, &mut self.vb, &mut self.scb);
+        let third = 1.0 / 6.0;
+        let two = 2.0 / 6.0;
+        fused_stage(
+            &k,
+            &base,
+            Stage::First,
+            (q0, v0, sc0),
+            (qa, va, sca),
+            accq,
+            accv,
+            lag,
+            &mut *soa,
+            1.0,
+            third,
+            0.5 * h,
+        );
+        fused_stage(
+            &k,
+            &base,
+            Stage::Mid,
+            (qa, va, sca),
+            (qb, vb, scb),
+            accq,
+            accv,
+            lag,
+            &mut *soa,
+            e_half,
+            two,
+            0.5 * h,
+        );
+        fused_stage(
+            &k,
+            &base,
+            Stage::Mid,
+            (qb, vb, scb),
+            (qa, va, sca),
+            accq,
+            accv,
+            lag,
+            &mut *soa,
+            e_half,
+            two,
+            h,
+        );
+        let last = Stage::Last { h, decay: e_one };
+        let finite = fused_stage(
+            &k,
+            &base,
+            last,
+            (qa, va, sca),
+            (qb, vb, scb),
+            accq,
+            accv,
+            lag,
+            &mut *soa,
+            e_one,
+            third,
+            h,
+        );
+        if finite {
+            std::mem::swap(&mut self.q, &mut self.qb);
+            std::mem::swap(&mut self.v, &mut self.vb);
+            std::mem::swap(&mut self.sc, &mut self.scb);
+        } else {
             self.v.iter_mut().for_each(|x| *x = Pose::zeros());
             self.guard_trips += 1;
+        }
+    }
+
+    /// The per-substep constants of the force pass.
+    fn kernel(&self) -> Kernel {
+        Kernel {
+            half: self.half,
+            side: self.side_lim,
+            diag: self.diag_lim,
+            law: self.law,
+            g: self.gravity,
+            im: 1.0 / self.cfg.plate_mass,
+            ij: 1.0 / self.cfg.plate_inertia,
+            #[cfg(target_arch = "x86_64")]
+            avx: std::arch::is_x86_feature_detected!("avx"),
+            #[cfg(not(target_arch = "x86_64"))]
+            avx: false,
         }
     }
 
