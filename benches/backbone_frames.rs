@@ -9,8 +9,8 @@ use continuum_control::model::backbone::bessel::Bessel;
 use continuum_control::model::backbone::fit::{
     module_frames_parallel, truss_leg_lengths, truss_leg_lengths_parallel,
 };
-use continuum_control::model::pool::WorkerPool;
 use continuum_control::model::backbone::{Frame2, PlanarBackbone, Vec2};
+use continuum_control::model::pool::WorkerPool;
 use nalgebra::{Isometry2, SVector};
 use std::hint::black_box;
 use std::time::Instant;

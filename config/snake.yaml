@@ -81,6 +81,7 @@ continuum_torques:
     model: continuum
     kp: 4000.0
     kd: 20.0
-    actuator_lag: 0.005
+    # lead through the actuator lag: off over DDS (asynchronous setpoints make its difference spiky)
+    actuator_lag: 0.0
     state_timeout: 0.02
     setpoint_timeout: 0.1

@@ -5,7 +5,6 @@
 //! slithering figure data to `$CARGO_TARGET_DIR/plots/tunnel.json` (default `target/plots/`), which
 //! `launch_scripts/plot_tunnel.py` turns into a PNG.
 
-use continuum_control::model::pool::WorkerPool;
 use continuum_control::model::backbone::fit::{
     truss_forward, truss_leg_lengths, truss_leg_lengths_parallel, truss_module_legs,
     truss_module_top_frame, ChainFit, ChainFitOptions, FitError,
@@ -13,6 +12,7 @@ use continuum_control::model::backbone::fit::{
 use continuum_control::model::backbone::tunnel::{
     exterior_amplitude, Tunnel, TunnelConfig, TunnelError, TunnelShape,
 };
+use continuum_control::model::pool::WorkerPool;
 use continuum_control::model::special::j0;
 use nalgebra::{Isometry2, Vector2, Vector3};
 use proptest::prelude::*;

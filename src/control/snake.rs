@@ -73,7 +73,9 @@ pub struct SnakeControllerConfig {
     pub threads: usize,
     /// Time constant τ of the actuators' first-order force lag (s, ≥ 0): the feed-forward is led by
     /// f + τ·ḟ (ḟ by the difference over one control period of the model forces), which the lag turns back
-    /// into f; 0 = no lead.
+    /// into f; 0 = no lead. Only for a setpoint that advances every control period (in process, lock-step):
+    /// over DDS the setpoint arrives asynchronously and the difference would turn arrival jitter into force
+    /// spikes amplified by τ/period — the node's default is 0.
     pub actuator_lag: f64,
     /// Control period (s, > 0), for the lead.
     pub period: f64,
@@ -171,7 +173,13 @@ pub fn module_leg_jets(p: &FrameJet, d: &FrameJet, w: f64) -> ([f64; 3], [f64; 3
     let leg = |from: (Vec2, Vec2), to: (Vec2, Vec2)| {
         let r = to.0 - from.0;
         let l = r.norm();
-        (l, r.dot(&(to.1 - from.1)) / l)
+        // a zero-length leg (a degenerate setpoint) has no direction: rate 0 instead of 0/0
+        let rate = if l > 0.0 {
+            r.dot(&(to.1 - from.1)) / l
+        } else {
+            0.0
+        };
+        (l, rate)
     };
     let (l1, r1) = leg(a0, a1);
     let (l2, r2) = leg(b0, b1);
@@ -244,6 +252,10 @@ impl SnakeController {
 
     /// Switches the feed-forward, its model and the PD gains at run time (sizes, masses fixed).
     pub fn set_gains(&mut self, kp: f64, kd: f64, feedforward: bool, model: FeedforwardModel) {
+        if feedforward != self.cfg.feedforward || model != self.cfg.model {
+            // the feed-forward steps: no lead across the step
+            self.have_prev = false;
+        }
         if kp.is_finite() && kp >= 0.0 && kd.is_finite() && kd >= 0.0 {
             self.cfg.kp = kp;
             self.cfg.kd = kd;
@@ -351,7 +363,10 @@ impl SnakeController {
                 return Err(SnakeControlError::Size { what, got, want: m });
             }
         }
-        self.evaluate(shape, sp)?;
+        if let Err(e) = self.evaluate(shape, sp) {
+            self.have_prev = false;
+            return Err(e);
+        }
         let (kp, kd, lim) = (self.cfg.kp, self.cfg.kd, self.cfg.force_limit);
         let ff_on = if self.cfg.feedforward { 1.0 } else { 0.0 };
         let lead = if self.have_prev {
@@ -399,5 +414,51 @@ impl SnakeController {
             *o = f.clamp(-lim, lim);
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::backbone::arc::Arc;
+    use crate::model::backbone::fit::truss_leg_lengths;
+    use crate::model::backbone::PlanarBackbone;
+    use nalgebra::{Isometry2, Vector2};
+
+    /// The desired legs from the boundary jets equal the fitted truss of DESIGN.md (computed by `fit`, from the
+    /// frames alone), and their rates equal finite differences of those lengths along a coefficient trajectory.
+    #[test]
+    fn module_leg_jets_are_the_truss_legs_and_their_rates() {
+        let arc = Arc::new();
+        let n = 7;
+        let w = 0.08;
+        let a = |t: f64| Vector2::new(0.9 + 0.4 * t, 0.95 - 0.1 * t * t);
+        let (t, h) = (0.3, 1e-6);
+        let (ad, add) = (Vector2::new(0.4, -0.2 * t), Vector2::new(0.0, -0.2));
+        let mut jets = vec![FrameJet::default(); n + 1];
+        arc.module_rates(&a(t), &ad, &add, &mut jets).unwrap();
+        let legs_at = |tt: f64| {
+            let mut f = vec![crate::model::backbone::Frame2::default(); n + 1];
+            arc.module_frames(&a(tt), &mut f).unwrap();
+            let iso: Vec<Isometry2<f64>> = f.iter().map(|x| x.isometry()).collect();
+            let mut l = vec![0.0; 3 * n];
+            truss_leg_lengths(&iso, w, &mut l).unwrap();
+            l
+        };
+        let (l0, lm, lp) = (legs_at(t), legs_at(t - h), legs_at(t + h));
+        for i in 0..n {
+            let (l, r) = module_leg_jets(&jets[i], &jets[i + 1], w);
+            for k in 0..3 {
+                let j = 3 * i + k;
+                assert!((l[k] - l0[j]).abs() < 1e-14, "length of leg {}", j + 1);
+                let fd = (lp[j] - lm[j]) / (2.0 * h);
+                assert!(
+                    (r[k] - fd).abs() < 1e-7,
+                    "rate of leg {}: {} vs {fd}",
+                    j + 1,
+                    r[k]
+                );
+            }
+        }
     }
 }

@@ -371,6 +371,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         let mut legs = vec![0.0; 3 * n];
         let mut last_goal = goal_slot.load().map(|g| g.stamp);
         let mut last_status = String::new();
+        let mut last_index = 0u64;
         let mut last_err = None;
         let warn = Throttle::new(Duration::from_secs(2));
         move |tick: &crate::bus::rt::Tick| {
@@ -393,7 +394,14 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                     }
                 }
             }
-            let sp = *gen.step(tick.dt);
+            // advance by the deadlines that passed (the runner skips missed ones after an overrun)
+            let periods = tick.index.saturating_sub(last_index).max(1) as f64;
+            last_index = tick.index;
+            let sp = *gen.step(if tick.index == 0 {
+                0.0
+            } else {
+                periods * tick.dt
+            });
             let k = gen.shape().len();
             let feasible = gen.status().is_none();
             let mut frames_ok = gen.shape().module_frames(&sp.a, &mut frames).is_ok();

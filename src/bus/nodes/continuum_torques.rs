@@ -33,7 +33,7 @@ use crate::model::backbone::tunnel::{Tunnel, TunnelConfig, TunnelSegment};
 use crate::model::backbone::{Quadrature, Vec2};
 use crate::model::dynamics::Payload;
 use crate::sim::snake::SnakePlantConfig;
-use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -77,9 +77,10 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::double("kd", 20.0, 0.0..=1e6, "leg-rate damping, N·s/m"),
         ParamSpec::double(
             "actuator_lag",
-            p.force_time_constant,
+            0.0,
             0.0..=1.0,
-            "actuator force-lag time constant the feed-forward leads, s",
+            "actuator force-lag time constant the feed-forward leads, s (0 = off: over DDS the setpoint arrives \
+             asynchronously and the lead's difference turns its jitter into force spikes)",
         ),
         ParamSpec::double("state_timeout", 0.02, 0.001..=1.0, "age of leg states that trips the watchdog, s"),
         ParamSpec::double(
@@ -220,11 +221,29 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     )?;
     let sp_slot = Arc::new(Latest::<SetpointIn>::new());
     let tunnel_box = Arc::new(Mutex::new(TunnelBox::default()));
+    // version of the tunnel shape in the box (0 = none yet), read by the loop without locking
+    let tunnel_version = Arc::new(AtomicU64::new(0));
     {
         let (slot, counters, tb) = (sp_slot.clone(), counters.clone(), tunnel_box.clone());
+        let tver_w = tunnel_version.clone();
+        let width = cfg.width;
+        let (arc_check, bessel_check) = (Shape::Arc(ArcCurve::new()), Shape::Bessel(Bessel::new()));
         let warn = Throttle::new(Duration::from_secs(2));
         node.spawn_subscription::<BackboneSetpoint, _>(topics::BACKBONE_SETPOINT, move |m, _| {
             let checked = check_setpoint(&m, n).and_then(|sp| {
+                if (m.module_width - width).abs() > 1e-9 * width {
+                    return Err(format!(
+                        "module_width {} m differs from this node's `module_width` {width} m",
+                        m.module_width
+                    ));
+                }
+                match sp.code {
+                    param_code::ARC => arc_check.validate(&sp.jet.a).map_err(|e| e.to_string())?,
+                    param_code::BESSEL => bessel_check
+                        .validate(&sp.jet.a)
+                        .map_err(|e| e.to_string())?,
+                    _ => {}
+                }
                 if sp.code == param_code::TUNNEL {
                     let mut key = vec![m.tunnel_h];
                     key.extend(&m.tunnel_segment_lengths);
@@ -250,6 +269,10 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                         b.shape = Some(Shape::Slither(Slither::new(t, q)));
                         b.key = key;
                         b.version += 1;
+                        tver_w.store(b.version, Ordering::Release);
+                    }
+                    if let Some(sh) = &b.shape {
+                        sh.validate(&sp.jet.a).map_err(|e| e.to_string())?;
                     }
                 }
                 Ok(sp)
@@ -284,6 +307,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         let safe = vec![0.0; 3 * n];
         let mut shape: Option<(u8, u64, Shape)> = None;
         let mut last_sp: Option<SetpointIn> = None;
+        let mut last_good: Option<SetpointIn> = None;
         let leg_names: Vec<String> = names.names().to_vec();
         let warn = Throttle::new(Duration::from_secs(2));
         let model_name = |m: FeedforwardModel| match m {
@@ -313,7 +337,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             if let Some(s) = &sp {
                 last_sp = Some(s.value);
                 // the shape of this parametrization (tunnel: the latest geometry)
-                let tver = tunnel_box.try_lock().map(|b| b.version).unwrap_or(0);
+                let tver = tunnel_version.load(Ordering::Acquire);
                 let stale_shape = match &shape {
                     Some((c, v, _)) => {
                         *c != s.value.code || (*c == param_code::TUNNEL && *v != tver)
@@ -324,7 +348,9 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                     let new = match s.value.code {
                         param_code::ARC => Some(Shape::Arc(ArcCurve::new())),
                         param_code::BESSEL => Some(Shape::Bessel(Bessel::new())),
-                        _ => tunnel_box.try_lock().ok().and_then(|b| b.shape.clone()),
+                        // (a tunnel shape is cloned out of the box only when its version changed)
+                        _ if tver > 0 => tunnel_box.try_lock().ok().and_then(|b| b.shape.clone()),
+                        _ => None,
                     };
                     if let Some(sh) = new {
                         shape = Some((s.value.code, tver, sh));
@@ -336,39 +362,59 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             let sp_fresh = matches!(&sp, Some(s) if tick.now.saturating_duration_since(s.stamp) <= lv.setpoint_timeout);
             let mut info = Default::default();
             let mode = match (&shape, last_sp, state_stamp) {
-                (Some((_, _, sh)), Some(last), Some(_)) => {
+                (Some((code, _, sh)), Some(last), Some(_)) => {
                     let run = |ctl: &mut SnakeController, jet: &SetpointJet, out: &mut [f64]| {
                         ctl.update(sh, jet, &len, &rate, out)
                     };
-                    let result = match gm {
-                        GuardMode::Active if sp_fresh => {
-                            run(&mut ctl, &last.jet, &mut cmd).map(|i| (i, snake_mode::ACTIVE))
+                    let result = if *code != last.code {
+                        // the shape of this setpoint's parametrization is not built yet
+                        Err(None)
+                    } else {
+                        match gm {
+                            GuardMode::Active if sp_fresh => {
+                                run(&mut ctl, &last.jet, &mut cmd).map(|i| (i, snake_mode::ACTIVE))
+                            }
+                            GuardMode::Active => {
+                                let still = SetpointJet {
+                                    a: last.jet.a,
+                                    ..SetpointJet::default()
+                                };
+                                run(&mut ctl, &still, &mut cmd).map(|i| (i, snake_mode::HOLD))
+                            }
+                            g => ctl.safe_command(sh, &last.jet, &mut cmd).map(|()| {
+                                (
+                                    Default::default(),
+                                    if g == GuardMode::Disabled {
+                                        snake_mode::DISABLED
+                                    } else {
+                                        snake_mode::SAFE
+                                    },
+                                )
+                            }),
                         }
-                        GuardMode::Active => {
-                            let still = SetpointJet {
-                                a: last.jet.a,
-                                ..SetpointJet::default()
-                            };
-                            run(&mut ctl, &still, &mut cmd).map(|i| (i, snake_mode::HOLD))
-                        }
-                        g => ctl.safe_command(sh, &last.jet, &mut cmd).map(|()| {
-                            (
-                                Default::default(),
-                                if g == GuardMode::Disabled {
-                                    snake_mode::DISABLED
-                                } else {
-                                    snake_mode::SAFE
-                                },
-                            )
-                        }),
+                        .map_err(Some)
                     };
                     match result {
                         Ok((i, m)) => {
                             info = i;
+                            last_good = Some(last);
                             m
                         }
                         Err(e) => {
-                            warn.warn(|| format!("model refused the setpoint: {e}"));
+                            if let Some(e) = e {
+                                warn.warn(|| format!("model refused the setpoint: {e}"));
+                            }
+                            // never the previous command: the static load of the last setpoint that evaluated,
+                            // else zero force
+                            let held = match last_good {
+                                Some(g) if g.code == *code => {
+                                    ctl.safe_command(sh, &g.jet, &mut cmd).is_ok()
+                                }
+                                _ => false,
+                            };
+                            if !held {
+                                cmd.copy_from_slice(&safe);
+                            }
                             snake_mode::SAFE
                         }
                     }
@@ -443,7 +489,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                 let mode = counters.mode.load(Ordering::Relaxed);
                 let sing = singular.load(Ordering::Relaxed);
                 Extra {
-                    level: if mode == snake_mode::SAFE || sing > 0 {
+                    level: if mode == snake_mode::SAFE || mode == snake_mode::HOLD || sing > 0 {
                         diag_level::WARN
                     } else {
                         diag_level::OK

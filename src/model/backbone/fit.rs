@@ -190,7 +190,9 @@ pub fn module_frames_parallel<B: PlanarBackbone<K> + Sync, const K: usize>(
 ) -> Result<(), BackboneError> {
     let n = module_count(out.len())?;
     if segments.len() != n {
-        return Err(BackboneError::Buffer { len: segments.len() + 1 });
+        return Err(BackboneError::Buffer {
+            len: segments.len() + 1,
+        });
     }
     let seg = SharedMut::new(segments);
     pool.run(n, &|lo, hi| {

@@ -330,8 +330,13 @@ impl TipSolver for Bessel {
     }
 }
 
+/// Smallest singular value of J over the largest below which [`coeffs_from_tip`] refuses: near a singular shape
+/// (the straight inextensible backbone, |tip| → 1) ȧ = J⁻¹ṗ grows without bound, and such rates must not reach a
+/// feed-forward.
+pub const MIN_TIP_CONDITIONING: f64 = 1e-3;
+
 /// Coefficients and their exact rates for a tip jet: a = IK(p), ȧ = J⁻¹ṗ, ä = J⁻¹(p̈ − ȧᵀ∂²x(1)/∂a²ȧ).
-/// A singular J (relative |det J| below 1e-10 of |J|²) is refused ([`BackboneError::SingularJacobian`]).
+/// A J with σ_min/σ_max < [`MIN_TIP_CONDITIONING`] is refused ([`BackboneError::SingularJacobian`]).
 pub fn coeffs_from_tip<B: TipSolver>(
     bb: &B,
     tip: &TipJet,
@@ -341,7 +346,12 @@ pub fn coeffs_from_tip<B: TipSolver>(
     bb.validate(&a)?;
     let j = bb.tip_jacobian(&a);
     let det = j.determinant();
-    if det.is_nan() || det.abs() <= 1e-10 * j.norm_squared() {
+    // σ² are the eigenvalues of JᵀJ: tr/2 ± √((tr/2)² − det²)
+    let half = 0.5 * j.norm_squared();
+    let root = (half * half - det * det).max(0.0).sqrt();
+    let (smax2, smin2) = (half + root, (half - root).max(0.0));
+    if det.is_nan() || smin2.is_nan() || smin2 < MIN_TIP_CONDITIONING * MIN_TIP_CONDITIONING * smax2
+    {
         return Err(BackboneError::SingularJacobian { det: det.abs() });
     }
     let ji = j
@@ -650,8 +660,14 @@ impl Generator {
     }
 
     /// Advances the source by `dt` s and returns the setpoint. An infeasible evaluation holds the last feasible
-    /// coefficients with zero rates and records the reason ([`status`](Self::status)).
+    /// coefficients with zero rates and records the reason ([`status`](Self::status)); the generator then keeps
+    /// holding (the source is not evaluated again: resuming it would jump to where it has got to meanwhile) until
+    /// a new goal ([`set_goal`](Self::set_goal)) starts a smooth transition from the held pose.
     pub fn step(&mut self, dt: f64) -> &SetpointJet {
+        if self.error.is_some() {
+            self.holding_ticks += 1;
+            return &self.current;
+        }
         self.t += dt;
         match self.evaluate(self.t, &self.current) {
             Ok(j) => {
@@ -662,9 +678,7 @@ impl Generator {
                 self.current.ad = [0.0; 2];
                 self.current.add = [0.0; 2];
                 self.holding_ticks += 1;
-                if self.error.as_ref() != Some(&e) {
-                    self.error = Some(e);
-                }
+                self.error = Some(e);
             }
         }
         if let Source::Goal(q) = &self.source {
@@ -753,6 +767,7 @@ impl Generator {
             Ok(q) => {
                 self.source = Source::Goal(q);
                 self.t = 0.0;
+                self.error = None;
                 self.goals_accepted += 1;
                 Ok(())
             }
@@ -945,9 +960,11 @@ mod tests {
         )
         .unwrap();
         let mut held = None;
+        let mut max_rate = 0.0f64;
         for _ in 0..1000 {
             let j = *g.step(1e-3);
             assert!(j.a.iter().chain(&j.ad).chain(&j.add).all(|v| v.is_finite()));
+            max_rate = max_rate.max(j.ad[0].abs()).max(j.ad[1].abs());
             if g.status().is_some() && held.is_none() {
                 held = Some(j);
             }
@@ -956,11 +973,32 @@ mod tests {
         assert_eq!(held.ad, [0.0; 2]);
         assert_eq!(g.current().a, held.a);
         assert!(g.holding_ticks() > 0);
-        assert!(g.tip().p.norm() <= 1.0 + 1e-12);
-        assert!(g
-            .status()
-            .unwrap()
-            .to_string()
-            .contains("exceeds the inextensible length"));
+        // held at the last feasible pose: at the reachable boundary |tip| = 1, or where J became ill-conditioned
+        assert!(
+            matches!(
+                g.status(),
+                Some(BackboneError::SingularJacobian { .. } | BackboneError::BeyondLength { .. })
+            ),
+            "{:?}",
+            g.status()
+        );
+        assert!(
+            max_rate < 2e3,
+            "rates published before the hold stay bounded: {max_rate}"
+        );
+        eprintln!(
+            "infeasible line: held ({:?}), max |ȧ| before {max_rate:.1}",
+            g.status()
+        );
+        // it keeps holding (no jump back onto the path) until a goal starts a transition from the held pose
+        let held_tip = g.tip();
+        for _ in 0..100 {
+            g.step(1e-3);
+        }
+        assert_eq!(g.tip(), held_tip);
+        g.set_goal(Vec2::new(0.6, 0.1)).unwrap();
+        assert!(g.status().is_none());
+        g.step(1e-3);
+        assert!((g.tip().p - held_tip.p).norm() < 1e-5);
     }
 }
