@@ -99,8 +99,12 @@ fn max_dev(a: &[f64], b: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// The DDS tests of this file run one after the other (each starts real-time processes; 2 cores).
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 #[test]
 fn snake_states_commands_statics_and_passive_legs_over_dds() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let domain = private_domain();
     let mut procs = Procs::new(domain);
     let cfg = config("snake.yaml");
@@ -295,4 +299,130 @@ fn snake_states_commands_statics_and_passive_legs_over_dds() {
         Some(0),
         "clean exit on SIGINT"
     );
+}
+
+/// `continuum_torques` against the snake hardware, fed by setpoints from this test (the straight arc a = (0, 1)):
+/// no command before the first setpoint (MODE_WAITING, the hardware stays braked); ACTIVE with setpoints; a setpoint
+/// its model refuses (arc a2 < 0) dropped and counted while the loop goes on; HOLD when setpoints stop; SAFE when the
+/// leg states stop (hardware stopped), where the command is the static gravity load of the last pose without
+/// feedback — with `model: newton_euler` exactly the hand-computed balancing forces of the lumped plates.
+#[test]
+fn torques_modes_refused_setpoints_and_the_safe_gravity_command_over_dds() {
+    use continuum_control::bus::msgs::{snake_mode, BackboneSetpoint, Header, ModuleWrenches};
+    const TQ: &str = env!("CARGO_BIN_EXE_continuum_torques");
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let domain = private_domain();
+    let mut procs = Procs::new(domain);
+    let cfg = config("snake.yaml");
+    procs.spawn(
+        "snake_hardware",
+        HW,
+        &[
+            "--ros-args",
+            "-r",
+            "__node:=snake_hardware",
+            "--params-file",
+            &cfg,
+            "-p",
+            "snake.initial_coeffs:=[0.0, 1.0]",
+        ],
+    );
+    procs.spawn(
+        "continuum_torques",
+        TQ,
+        &[
+            "--ros-args",
+            "-r",
+            "__node:=continuum_torques",
+            "--params-file",
+            &cfg,
+            "-p",
+            "model:=newton_euler",
+        ],
+    );
+    let mut node = test_node(domain, "torques_test");
+    let wrenches = subscribe::<ModuleWrenches>(&mut node, "/snake/module_wrenches");
+    let commands = subscribe::<JointState>(&mut node, "/snake/actuator_commands");
+    let diags = subscribe::<DiagnosticArray>(&mut node, "/diagnostics");
+    let sp_pub = publisher::<BackboneSetpoint>(&mut node, "/snake/backbone_setpoint");
+    let (_, balance) = straight_statics();
+    let setpoint = |a2: f64| BackboneSetpoint {
+        header: Header::now("snake_base"),
+        parametrization: 0,
+        parametrization_name: "arc".into(),
+        coefficients: vec![0.0, a2],
+        rates: vec![0.0, 0.0],
+        accelerations: vec![0.0, 0.0],
+        module_count: N as u32,
+        module_width: W,
+        ..Default::default()
+    };
+    let mode_is =
+        |want: u8, secs: u64| take_until(&wrenches, Duration::from_secs(secs), |m| m.mode == want);
+    // 1. no setpoint yet: waiting, and no command at all
+    assert!(
+        mode_is(snake_mode::WAITING, 20),
+        "MODE_WAITING before the first setpoint"
+    );
+    while let Ok(Some(_)) = commands.take() {}
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(
+        matches!(commands.take(), Ok(None)),
+        "no command may be written before a setpoint"
+    );
+    // 2. setpoints at 200 Hz (with 5 refused ones among them): active
+    let t0 = Instant::now();
+    let mut sent_bad = 0;
+    let mut k = 0u64;
+    while t0.elapsed() < Duration::from_secs(3) {
+        let bad = k % 50 == 25 && sent_bad < 5;
+        sp_pub
+            .publish(setpoint(if bad { -1.0 } else { 1.0 }))
+            .unwrap();
+        sent_bad += u64::from(bad) as i32;
+        k += 1;
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(mode_is(snake_mode::ACTIVE, 2), "MODE_ACTIVE with setpoints");
+    let mut dropped = 0.0;
+    let counted = take_until(&diags, Duration::from_secs(5), |d| {
+        dropped = d
+            .status
+            .iter()
+            .find(|s| s.name.contains("continuum_torques"))
+            .and_then(|s| s.values.iter().find(|kv| kv.key == "inputs_dropped"))
+            .and_then(|kv| kv.value.parse().ok())
+            .unwrap_or(0.0);
+        dropped >= 5.0
+    });
+    assert!(counted, "5 refused setpoints counted (got {dropped})");
+    // 3. setpoints stop: the last pose is held (after setpoint_timeout = 0.1 s)
+    assert!(
+        mode_is(snake_mode::HOLD, 3),
+        "MODE_HOLD when the setpoints stop"
+    );
+    // 4. the hardware stops: states go stale → SAFE, command = static load of the last pose, no feedback
+    procs.interrupt("snake_hardware");
+    assert!(
+        mode_is(snake_mode::SAFE, 5),
+        "MODE_SAFE when the leg states stop"
+    );
+    while let Ok(Some(_)) = commands.take() {}
+    let mut worst = f64::INFINITY;
+    take_until(&commands, Duration::from_secs(3), |m| {
+        worst = m
+            .effort
+            .iter()
+            .zip(&balance)
+            .map(|(c, b)| (c - b).abs())
+            .fold(0.0, f64::max);
+        true
+    });
+    let scale = balance.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    println!("torques over DDS: {dropped} refused setpoints counted; SAFE command vs hand statics: {worst:.2e} N (of {scale:.1} N)");
+    assert!(
+        worst < 1e-9 * scale,
+        "SAFE command {worst:e} N off the gravity load"
+    );
+    procs.interrupt("continuum_torques");
 }

@@ -367,6 +367,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         let loop_stop = loop_stop.clone();
         let mut pgen = params.generation();
         let mut frames = vec![Frame2::default(); n + 1];
+        let mut curve = vec![Frame2::default(); samples];
         let mut iso = vec![Isometry2::identity(); n + 1];
         let mut legs = vec![0.0; 3 * n];
         let mut last_goal = goal_slot.load().map(|g| g.stamp);
@@ -427,14 +428,15 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             counters.mode.store(u8::from(!feasible), Ordering::Relaxed);
             let header = Header::now("snake_base");
             if tick.index.is_multiple_of(marker_every) {
-                let points = (0..samples)
-                    .map(|j| {
-                        let p = gen.shape().point(j as f64 / (samples - 1) as f64, &sp.a);
-                        Point {
-                            x: p.x,
-                            y: p.y,
-                            z: 0.0,
-                        }
+                // the curve at s = j/(samples − 1) in one cumulative pass (module frames of samples − 1 pieces)
+                let ok = gen.shape().module_frames(&sp.a, &mut curve).is_ok();
+                let points = curve
+                    .iter()
+                    .filter(|_| ok)
+                    .map(|f| Point {
+                        x: f.position.x,
+                        y: f.position.y,
+                        z: 0.0,
                     })
                     .collect();
                 let m = Marker {
