@@ -183,6 +183,29 @@ SYSTEMS = {
 }
 
 
+def _silent_topics(node, topics, timeout):
+    """Subscribe to each topic (its advertised type) and return those on which nothing arrived within timeout."""
+    import importlib
+
+    from harness import PRODUCT_QOS, topic_types
+
+    got = {t: 0 for t in topics}
+    types = topic_types(node)
+    subs = []
+    for t in topics:
+        pkg, _, name = types[t][0].split("/")
+        cls = getattr(importlib.import_module(f"{pkg}.msg"), name)
+        subs.append(node.create_subscription(cls, t, lambda m, t=t: got.__setitem__(t, got[t] + 1), PRODUCT_QOS))
+    deadline = time.monotonic() + timeout
+    try:
+        while time.monotonic() < deadline and not all(got.values()):
+            time.sleep(0.02)
+        return [t for t, c in got.items() if not c]
+    finally:
+        for sub in subs:
+            node.destroy_subscription(sub)
+
+
 def _wait_ready(node, sut, log, nodes, topics):
     """Wait until the endpoints the tests use are discovered: the nodes' parameter services and their topics.
     Node *names* (`ros_discovery_info`) are not waited for here, only recorded by the caller."""
@@ -203,7 +226,16 @@ def _wait_ready(node, sut, log, nodes, topics):
         services = {name for name, _ in node.get_service_names_and_types()}
         topics = set(topic_types(node))
         if want_services <= services and want_topics <= topics:
-            return True, ""
+            # the same interop issue also shows as a topic in the graph (its subscribers were discovered) whose
+            # writer rclpy never matched: no data ever arrives. Ready means data flows on every topic.
+            silent = _silent_topics(node, sorted(want_topics), max(5.0, deadline - time.monotonic()))
+            if not silent:
+                return True, ""
+            return False, (
+                f"no data arrived on {silent} within {DISCOVERY_TIMEOUT:.0f} s although the topics are in the graph "
+                f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')}), twice\n--- last lines of {log} ---\n"
+                f"{sut.log_tail()}"
+            )
         if time.monotonic() > deadline:
             return False, (
                 f"the system's endpoints did not appear within {DISCOVERY_TIMEOUT:.0f} s, twice "
