@@ -2,7 +2,9 @@
 //! arc closed form serial, closed form on the persistent pool (2 threads = this machine's cores), generic
 //! quadrature (same arc, 8×8 rule per unit s, ≥ 1 panel per module), and the Newton–Euler reference. Criterion
 //! measures each case; a summary table (medians of `CONTINUUM_BENCH_REPS` timed repetitions, default 200) then
-//! prints ns per module, the ratios continuum/Newton–Euler and serial/parallel, and the continuum-vs-chain error.
+//! prints ns per module, the ratios continuum/Newton–Euler and serial/parallel, and the continuum-vs-chain error;
+//! then the spatial form (paper 002 §2.3.2: a 4-coefficient modal SE(3) backbone, exact jets, Stewart projection)
+//! against its finite-difference reference (five frame passes), same run.
 
 use continuum_control::model::backbone::arc::Arc;
 use continuum_control::model::dynamics::{DynamicsConfig, MassModel, Payload, PlanarDynamics};
@@ -155,5 +157,67 @@ fn main() {
             ef / sf,
             em / sm
         );
+    }
+    spatial_table();
+}
+
+/// Spatial dynamics per cycle: exact jets (`compute`) vs the five-pass finite-difference reference.
+fn spatial_table() {
+    use continuum_control::model::backbone::modal::ModeFamily;
+    use continuum_control::model::backbone::spatial::SpatialModal;
+    use continuum_control::model::backbone::Quadrature;
+    use continuum_control::model::dynamics::spatial::{
+        SpatialDynamics, SpatialDynamicsConfig, SpatialMassModel, StewartConfig,
+    };
+    use continuum_control::model::dynamics::Density;
+    use nalgebra::Vector3;
+    let reps: usize = std::env::var("CONTINUUM_BENCH_REPS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(200);
+    println!("\nspatial (4 modal coefficients, Stewart modules): µs per cycle (ns per module)");
+    println!(
+        "{:>6} {:>20} {:>20} {:>8}",
+        "n", "exact jets", "FD reference", "FD/exact"
+    );
+    for n in [10usize, 100, 1000] {
+        let sp = SpatialModal::<4>::new(ModeFamily::Legendre, 1, ModeFamily::Legendre, 64).unwrap();
+        let mut s = SpatialDynamics::<4>::new(SpatialDynamicsConfig {
+            modules: n,
+            mass: SpatialMassModel {
+                density: Density::uniform(2.0).unwrap(),
+                payload_mass: 0.1,
+                gravity: Vector3::new(0.0, 0.0, -9.81),
+                external_load: Vector3::zeros(),
+            },
+            stewart: StewartConfig::default(),
+            quadrature: Quadrature::new(8, 4).unwrap(),
+            fd_step: 2e-3,
+        })
+        .unwrap();
+        let v = |x: f64| SVector::<f64, 4>::new(0.3 * x, -0.2 * x, 0.5 * x, 0.05 * x);
+        let mut time = |fd: bool| {
+            let mut t = Vec::with_capacity(reps);
+            for k in 0..reps + 5 {
+                let a = v(1.0 + 1e-6 * k as f64);
+                let t0 = Instant::now();
+                if fd {
+                    black_box(
+                        s.compute_finite_difference(&sp, &a, &v(0.5), &v(2.0))
+                            .unwrap(),
+                    );
+                } else {
+                    black_box(s.compute(&sp, &a, &v(0.5), &v(2.0)).unwrap());
+                }
+                if k >= 5 {
+                    t.push(t0.elapsed().as_secs_f64() * 1e6);
+                }
+            }
+            t.sort_by(f64::total_cmp);
+            t[t.len() / 2]
+        };
+        let (ex, fd) = (time(false), time(true));
+        let per = |us: f64| format!("{us:>9.2} ({:>7.1})", us * 1e3 / n as f64);
+        println!("{n:>6} {:>20} {:>20} {:>8.2}", per(ex), per(fd), fd / ex);
     }
 }
