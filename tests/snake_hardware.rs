@@ -99,6 +99,23 @@ fn max_dev(a: &[f64], b: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// Starts the snake fake hardware of config/snake.yaml braked at the straight pose (the statics above).
+fn spawn_straight_hardware(procs: &mut Procs, cfg: &str) {
+    procs.spawn(
+        "snake_hardware",
+        HW,
+        &[
+            "--ros-args",
+            "-r",
+            "__node:=snake_hardware",
+            "--params-file",
+            cfg,
+            "-p",
+            "snake.initial_coeffs:=[0.0, 1.0]",
+        ],
+    );
+}
+
 /// The DDS tests of this file run one after the other (each starts real-time processes; 2 cores).
 static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
@@ -108,19 +125,7 @@ fn snake_states_commands_statics_and_passive_legs_over_dds() {
     let domain = private_domain();
     let mut procs = Procs::new(domain);
     let cfg = config("snake.yaml");
-    procs.spawn(
-        "snake_hardware",
-        HW,
-        &[
-            "--ros-args",
-            "-r",
-            "__node:=snake_hardware",
-            "--params-file",
-            &cfg,
-            "-p",
-            "snake.initial_coeffs:=[0.0, 1.0]",
-        ],
-    );
+    spawn_straight_hardware(&mut procs, &cfg);
     let mut node = test_node(domain, "snake_test");
     let states = subscribe::<JointState>(&mut node, "/snake/actuator_states");
     let diags = subscribe::<DiagnosticArray>(&mut node, "/diagnostics");
@@ -314,19 +319,7 @@ fn torques_modes_refused_setpoints_and_the_safe_gravity_command_over_dds() {
     let domain = private_domain();
     let mut procs = Procs::new(domain);
     let cfg = config("snake.yaml");
-    procs.spawn(
-        "snake_hardware",
-        HW,
-        &[
-            "--ros-args",
-            "-r",
-            "__node:=snake_hardware",
-            "--params-file",
-            &cfg,
-            "-p",
-            "snake.initial_coeffs:=[0.0, 1.0]",
-        ],
-    );
+    spawn_straight_hardware(&mut procs, &cfg);
     procs.spawn(
         "continuum_torques",
         TQ,
