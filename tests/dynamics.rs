@@ -645,3 +645,111 @@ fn spatial_exact_jets_equal_finite_difference_dynamics() {
     assert!(dyn_part > 0.3 * sf, "inertial part {dyn_part} vs {sf}");
     assert!(ef < 1e-7 && em < 1e-7 && el < 1e-6, "{ef:e} {em:e} {el:e}");
 }
+
+/// The closed form projects every cut with one matrix per cycle (`truss::CongruentProjector`: the arc's modules
+/// are congruent). Its leg forces and flags must equal the general per-cut projection of the same cut wrench
+/// between the same two module frames (`TrussConfig::project`), in both branches (regular; damped least squares
+/// when `min_conditioning` declares every module singular) and with saturation.
+#[test]
+fn congruent_projection_equals_the_per_cut_projection() {
+    let arc = Arc::new();
+    let cases = [
+        (V2::new(1.3, 1.1), 7, 1e-6, 1e6),
+        (V2::new(-2.5, 0.6), 5, 1e-6, 1e6),
+        (V2::new(0.0, 1.0), 3, 1e-6, 1e6),
+        (V2::new(4.0, 0.9), 40, 1e-6, 1e6),
+        (V2::new(1.3, 1.1), 7, 0.99, 1e6),
+        (V2::new(1.3, 1.1), 7, 1e-6, 2.0),
+    ];
+    for (a, n, min_cond, limit) in cases {
+        let mut w = workspace(n, full_mass(), 1);
+        let cfg = TrussConfig {
+            width: 0.08,
+            force_limit: limit,
+            min_conditioning: min_cond,
+        };
+        let mut dc = *w.config();
+        dc.truss = cfg;
+        w = PlanarDynamics::new(dc).unwrap();
+        let (ad, add) = (V2::new(0.7, -0.4), V2::new(2.0, 1.5));
+        w.compute_arc(&arc, &a, &ad, &add).unwrap();
+        let (cuts, rates) = (w.wrenches().to_vec(), w.module_rates().to_vec());
+        let scale = w
+            .member_forces()
+            .iter()
+            .fold(1e-300f64, |m, f| m.max(f.abs()));
+        for i in 0..n {
+            let (f, st) = cfg.project(&rates[i], &rates[i + 1], &cuts[i]);
+            let got = &w.member_forces()[3 * i..3 * i + 3];
+            for k in 0..3 {
+                assert!(
+                    (f[k] - got[k]).abs() <= 1e-12 * scale,
+                    "a {a:?} n {n} cut {i} leg {k}: {} vs per-cut {}",
+                    got[k],
+                    f[k]
+                );
+            }
+            let s = w.status()[i];
+            assert_eq!(
+                (s.singular, s.saturated),
+                (st.singular, st.saturated),
+                "a {a:?} n {n} cut {i}"
+            );
+            assert!((s.conditioning - st.conditioning).abs() < 1e-9);
+        }
+        if min_cond > 0.5 {
+            assert!(w.status().iter().all(|s| s.singular));
+        }
+        if limit < 10.0 {
+            assert!(w.status().iter().any(|s| s.saturated));
+        }
+    }
+}
+
+/// The closed form runs four cuts per step in vector lanes (`ArcPre::cut_block`): every cut wrench and module jet
+/// must carry the bits of the scalar `ArcPre::cut_and_rates` at σ = i/n, whatever block the cut falls in
+/// (n not a multiple of the lane count; u = a1σ on both sides of the series/closed-form switch at |u| = 1).
+#[test]
+fn lane_kernel_equals_the_scalar_closed_form_bitwise() {
+    use continuum_control::model::dynamics::arc::ArcPre;
+    let arc = Arc::new();
+    for (a, n) in [
+        (V2::new(1.3, 1.1), 1003),
+        (V2::new(-0.6, 0.9), 7),
+        (V2::new(0.0, 1.0), 5),
+    ] {
+        for threads in [1, 3] {
+            let mass = full_mass();
+            let mut w = workspace(n, mass, threads);
+            let (ad, add) = (V2::new(0.7, -0.4), V2::new(2.0, 1.5));
+            w.compute_arc(&arc, &a, &ad, &add).unwrap();
+            let pre = ArcPre::new(&arc, &a, &ad, &add, 2.5, &mass);
+            for i in 0..n {
+                let (cut, jet, _) = pre.cut_and_rates(i as f64 / n as f64);
+                let got = (w.wrenches()[i], w.module_rates()[i]);
+                let bits = |c: &CutWrench, j: &FrameJet| {
+                    [
+                        c.force.x,
+                        c.force.y,
+                        c.moment,
+                        j.position.x,
+                        j.position.y,
+                        j.velocity.x,
+                        j.velocity.y,
+                        j.acceleration.x,
+                        j.acceleration.y,
+                        j.theta.v,
+                        j.theta.d,
+                        j.theta.dd,
+                    ]
+                    .map(f64::to_bits)
+                };
+                assert_eq!(
+                    bits(&got.0, &got.1),
+                    bits(&cut, &jet),
+                    "a {a:?} n {n} cut {i}"
+                );
+            }
+        }
+    }
+}

@@ -27,7 +27,9 @@
 
 use nalgebra::SVector;
 
-use super::series::{arc_fns, arc_fns2, compose, ArcFns};
+pub use super::series::LANES;
+use super::series::{arc_fns, arc_fns2, arc_fns_lanes, compose, ArcFns, Lanes};
+use super::truss::{CongruentProjector, CutStatus};
 use super::{CutWrench, MassModel};
 use crate::model::backbone::arc::Arc;
 use crate::model::backbone::{jets_to_frame, FrameJet, Jet2, Vec2};
@@ -160,4 +162,237 @@ impl ArcPre {
     pub fn cut(&self, sigma: f64) -> CutWrench {
         self.cut_and_rates(sigma).0
     }
+}
+
+/// A [`Jet2`] per lane, with the operations of [`Jet2`] written in the same order (the same bits per lane).
+#[derive(Clone, Copy)]
+struct JetL {
+    v: Lanes,
+    d: Lanes,
+    dd: Lanes,
+}
+
+impl JetL {
+    #[inline(always)]
+    fn splat(j: Jet2) -> Self {
+        Self {
+            v: Lanes::splat(j.v),
+            d: Lanes::splat(j.d),
+            dd: Lanes::splat(j.dd),
+        }
+    }
+    /// Jet2 × Jet2.
+    #[inline(always)]
+    fn mul(self, o: JetL) -> JetL {
+        JetL {
+            v: self.v * o.v,
+            d: self.d * o.v + self.v * o.d,
+            dd: self.dd * o.v + 2.0 * self.d * o.d + self.v * o.dd,
+        }
+    }
+    /// Jet2 × f64 (per lane).
+    #[inline(always)]
+    fn scale(self, k: Lanes) -> JetL {
+        JetL {
+            v: self.v * k,
+            d: self.d * k,
+            dd: self.dd * k,
+        }
+    }
+    #[inline(always)]
+    fn sub(self, o: JetL) -> JetL {
+        JetL {
+            v: self.v - o.v,
+            d: self.d - o.d,
+            dd: self.dd - o.dd,
+        }
+    }
+    /// f(u) from (f, f′, f″), as [`Jet2::compose`].
+    #[inline(always)]
+    fn compose(self, f: &[Lanes; 3]) -> JetL {
+        JetL {
+            v: f[0],
+            d: f[1] * self.d,
+            dd: f[1] * self.dd + f[2] * self.d * self.d,
+        }
+    }
+}
+
+/// Output slices of one block of cuts (cut k of the block at index k).
+pub struct BlockOut<'a> {
+    /// Cut wrenches.
+    pub cuts: &'a mut [CutWrench],
+    /// Module-boundary jets at the cuts.
+    pub rates: &'a mut [FrameJet],
+    /// 3 leg forces per cut.
+    pub legs: &'a mut [f64],
+    /// Projection flags per cut.
+    pub status: &'a mut [CutStatus],
+}
+
+impl ArcPre {
+    /// [`cut_and_rates`](Self::cut_and_rates) and the congruent projection for the cuts i0 .. i0 + len
+    /// (len ≤ [`LANES`]) of n, lane by lane: the operations of the scalar path in the same order, so each cut's
+    /// bits do not depend on the block it falls in (lanes past `len` repeat the last cut and are dropped).
+    #[inline(always)]
+    pub fn cut_block(
+        &self,
+        proj: &CongruentProjector,
+        i0: usize,
+        len: usize,
+        nf: f64,
+        out: BlockOut<'_>,
+    ) {
+        debug_assert!((1..=LANES).contains(&len));
+        let sigma = Lanes(std::array::from_fn(|l| (i0 + l.min(len - 1)) as f64 / nf));
+        let a1 = JetL::splat(self.a1);
+        let a2 = JetL::splat(self.a2);
+        let u = a1.scale(sigma);
+        let f = arc_fns_lanes(u.v);
+        // pi_jets_with
+        let c = u.compose(&f.c);
+        let d = u.compose(&f.d);
+        let k = u.compose(&f.k);
+        let s2 = sigma * sigma;
+        let ud = u.mul(d);
+        let uc = u.mul(c);
+        let one = JetL {
+            v: Lanes::splat(1.0),
+            d: Lanes::splat(0.0),
+            dd: Lanes::splat(0.0),
+        };
+        let sj = one.sub(u.mul(ud));
+        let sin_u = u.v * f.s;
+        let cos_u = 1.0 - u.v * uc.v;
+        let pis0 = c.scale(s2);
+        let pis1 = ud.scale(s2);
+        let ks = k.scale(s2 * s2);
+        // cut_and_rates_with
+        let ls = a2.scale(sigma);
+        let x = ls.mul(sj);
+        let y = ls.mul(uc);
+        let px = a2.mul(JetL::splat(self.pi1.0).sub(pis0));
+        let py = a2.mul(JetL::splat(self.pi1.1).sub(pis1));
+        let g = JetL::splat(self.k1).sub(ks);
+        let gg = JetL::splat(self.a2 * self.a2).mul(g);
+        let ldot = self.a1.dd * gg.v + self.a1.d * gg.d;
+        let rest = 1.0 - sigma;
+        let fx = px.dd * self.rho - self.body.x * rest + self.payload_force.x;
+        let fy = py.dd * self.rho - self.body.y * rest + self.payload_force.y;
+        let cross_xs_pdd = x.v * py.dd - y.v * px.dd;
+        let qx = px.v - x.v * rest;
+        let qy = py.v - y.v * rest;
+        let jterm = self.j * self.a1.dd * 0.5 * (1.0 - sigma * sigma);
+        let tx = self.tip.x - x.v;
+        let ty = self.tip.y - y.v;
+        let moment = self.rho * (ldot - cross_xs_pdd) - (qx * self.body.y - qy * self.body.x)
+            + jterm
+            + (tx * self.payload_force.y - ty * self.payload_force.x)
+            + self.payload_moment;
+        // congruent projection (truss::CongruentProjector::project, same order)
+        let (w, inv_h, limit, conditioning, singular) = proj.parts();
+        let xi0 = cos_u * fx + sin_u * fy;
+        let xi1 = cos_u * fy - sin_u * fx;
+        let xi2 = moment * inv_h;
+        let fr: [Lanes; 3] = std::array::from_fn(|r| w[r][0] * xi0 + w[r][1] * xi1 + w[r][2] * xi2);
+        for l in 0..len {
+            out.cuts[l] = CutWrench {
+                force: Vec2::new(fx.0[l], fy.0[l]),
+                moment: moment.0[l],
+            };
+            out.rates[l] = FrameJet {
+                position: Vec2::new(x.v.0[l], y.v.0[l]),
+                velocity: Vec2::new(x.d.0[l], y.d.0[l]),
+                acceleration: Vec2::new(x.dd.0[l], y.dd.0[l]),
+                theta: Jet2::new(u.v.0[l], u.d.0[l], u.dd.0[l]),
+            };
+            let mut saturated = false;
+            for (r, fl) in fr.iter().enumerate() {
+                let f = fl.0[l];
+                let v = if f.is_nan() { 0.0 } else { f };
+                let cl = v.clamp(-limit, limit);
+                saturated |= cl != f;
+                out.legs[3 * l + r] = cl;
+            }
+            out.status[l] = CutStatus {
+                conditioning,
+                singular,
+                saturated,
+            };
+        }
+    }
+}
+
+/// Cuts lo .. hi in blocks of [`LANES`] ([`ArcPre::cut_block`]); outputs indexed from lo.
+#[inline(always)]
+fn chunk_body(
+    pre: &ArcPre,
+    proj: &CongruentProjector,
+    lo: usize,
+    hi: usize,
+    nf: f64,
+    out: BlockOut<'_>,
+) {
+    let mut k = 0;
+    while k < hi - lo {
+        let len = (hi - lo - k).min(LANES);
+        pre.cut_block(
+            proj,
+            lo + k,
+            len,
+            nf,
+            BlockOut {
+                cuts: &mut out.cuts[k..k + len],
+                rates: &mut out.rates[k..k + len],
+                legs: &mut out.legs[3 * k..3 * (k + len)],
+                status: &mut out.status[k..k + len],
+            },
+        );
+        k += len;
+    }
+}
+
+#[inline(never)]
+fn chunk_base(
+    pre: &ArcPre,
+    proj: &CongruentProjector,
+    lo: usize,
+    hi: usize,
+    nf: f64,
+    out: BlockOut<'_>,
+) {
+    chunk_body(pre, proj, lo, hi, nf, out)
+}
+
+/// [`chunk_body`] compiled with AVX (four lanes in one register). AVX adds wider registers, not other
+/// arithmetic: the same IEEE operations in the same order (no FMA contraction), so the bits of the baseline.
+#[cfg(target_arch = "x86_64")]
+#[inline(never)]
+#[target_feature(enable = "avx")]
+fn chunk_avx(
+    pre: &ArcPre,
+    proj: &CongruentProjector,
+    lo: usize,
+    hi: usize,
+    nf: f64,
+    out: BlockOut<'_>,
+) {
+    chunk_body(pre, proj, lo, hi, nf, out)
+}
+
+/// The cuts lo .. hi of n (closed form + congruent projection) on the widest vector unit the CPU has.
+pub fn cut_chunk(
+    pre: &ArcPre,
+    proj: &CongruentProjector,
+    lo: usize,
+    hi: usize,
+    nf: f64,
+    out: BlockOut<'_>,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx") {
+        // SAFETY: the CPU was just found to execute AVX instructions.
+        return unsafe { chunk_avx(pre, proj, lo, hi, nf, out) };
+    }
+    chunk_base(pre, proj, lo, hi, nf, out)
 }

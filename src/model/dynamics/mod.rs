@@ -385,18 +385,25 @@ impl PlanarDynamics {
                 })?;
         let pre = arc::ArcPre::new(arc, a, ad, add, rho, &self.cfg.mass);
         let n = self.cfg.modules;
-        let tip = pre.cut_and_rates(1.0);
-        self.rates[n] = tip.1;
+        let nf = n as f64;
+        self.rates[n] = pre.cut_and_rates(1.0).1;
+        // Every module of the arc is module 1 rotated by R(a1 σ_i) (truss::CongruentProjector): one 3 × 3 map
+        // per cycle, then each cut is evaluated and projected on its own.
+        let first = pre.cut_and_rates(0.0);
+        let second = pre.cut_and_rates(1.0 / nf);
+        let proj = truss::CongruentProjector::new(
+            &self.cfg.truss,
+            &first.1.position,
+            &first.2,
+            &second.1.position,
+            &second.2,
+        );
         {
-            // One fused pass: each chunk evaluates the closed form at its cuts lo..hi and at hi (the next chunk's
-            // first cut, or the tip), and projects cut i onto the truss as soon as the frame at i + 1 is known.
             // Every value is a pure function of i, so any chunking gives the same bits.
             let cuts = pool::SharedMut::new(&mut self.cuts);
             let rates = pool::SharedMut::new(&mut self.rates[..n]);
             let legs = pool::SharedMut::new(&mut self.legs);
             let status = pool::SharedMut::new(&mut self.status);
-            let truss = &self.cfg.truss;
-            let nf = n as f64;
             let job = |lo: usize, hi: usize| {
                 // SAFETY: chunks [lo, hi) are disjoint across calls of one `run`.
                 let (c, r, l, st) = unsafe {
@@ -407,46 +414,19 @@ impl PlanarDynamics {
                         status.slice(lo, hi),
                     )
                 };
-                let mut prev = pre.cut_and_rates(lo as f64 / nf);
-                let eval = |i: usize| {
-                    if i == n {
-                        tip
-                    } else {
-                        pre.cut_and_rates(i as f64 / nf)
-                    }
-                };
-                let mut k = 0;
-                let len = hi - lo;
-                let mut emit = |k: usize,
-                                prev: &(CutWrench, FrameJet, Vec2),
-                                next: &(CutWrench, FrameJet, Vec2)| {
-                    let (f, s) = truss.project_parts(
-                        &prev.1.position,
-                        &prev.2,
-                        &next.1.position,
-                        &next.2,
-                        &prev.0,
-                    );
-                    c[k] = prev.0;
-                    r[k] = prev.1;
-                    l[3 * k..3 * k + 3].copy_from_slice(&f);
-                    st[k] = s;
-                };
-                // two cuts per step (independent chains side by side), same values as one at a time
-                while k + 2 < len {
-                    let (i0, i1) = (lo + k + 1, lo + k + 2);
-                    let [n0, n1] = pre.cut_and_rates2(i0 as f64 / nf, i1 as f64 / nf);
-                    emit(k, &prev, &n0);
-                    emit(k + 1, &n0, &n1);
-                    prev = n1;
-                    k += 2;
-                }
-                while k < len {
-                    let next = eval(lo + k + 1);
-                    emit(k, &prev, &next);
-                    prev = next;
-                    k += 1;
-                }
+                arc::cut_chunk(
+                    &pre,
+                    &proj,
+                    lo,
+                    hi,
+                    nf,
+                    arc::BlockOut {
+                        cuts: c,
+                        rates: r,
+                        legs: l,
+                        status: st,
+                    },
+                );
             };
             pool::run_maybe(self.pool.as_ref(), n, &job);
         }

@@ -158,6 +158,112 @@ pub fn arc_fns(u: f64) -> ArcFns {
     }
 }
 
+/// Lanes of [`arc_fns_lanes`] (and of the block kernel of [`super::arc`]).
+pub const LANES: usize = 4;
+
+/// One f64 per lane; the operators act lane by lane (plain loops that the compiler turns into vector
+/// instructions: the same IEEE operations in the same order as the scalar code, so the same bits).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lanes(pub [f64; LANES]);
+
+impl Lanes {
+    /// Every lane = x.
+    #[inline(always)]
+    pub fn splat(x: f64) -> Self {
+        Self([x; LANES])
+    }
+
+    /// f applied to every lane.
+    #[inline(always)]
+    pub fn map(self, f: impl Fn(f64) -> f64) -> Self {
+        Self(std::array::from_fn(|l| f(self.0[l])))
+    }
+}
+
+macro_rules! lane_op {
+    ($tr:ident, $f:ident, $op:tt) => {
+        impl std::ops::$tr for Lanes {
+            type Output = Lanes;
+            #[inline(always)]
+            fn $f(self, o: Lanes) -> Lanes {
+                Lanes(std::array::from_fn(|l| self.0[l] $op o.0[l]))
+            }
+        }
+        impl std::ops::$tr<f64> for Lanes {
+            type Output = Lanes;
+            #[inline(always)]
+            fn $f(self, o: f64) -> Lanes {
+                Lanes(std::array::from_fn(|l| self.0[l] $op o))
+            }
+        }
+        impl std::ops::$tr<Lanes> for f64 {
+            type Output = Lanes;
+            #[inline(always)]
+            fn $f(self, o: Lanes) -> Lanes {
+                Lanes(std::array::from_fn(|l| self $op o.0[l]))
+            }
+        }
+    };
+}
+lane_op!(Add, add, +);
+lane_op!(Sub, sub, -);
+lane_op!(Mul, mul, *);
+
+/// [`ArcFns`] of [`LANES`] arguments, lane-wise.
+#[derive(Clone, Copy, Debug)]
+pub struct ArcFnsLanes {
+    /// C and derivatives.
+    pub c: [Lanes; 3],
+    /// D and derivatives.
+    pub d: [Lanes; 3],
+    /// K and derivatives.
+    pub k: [Lanes; 3],
+    /// S.
+    pub s: Lanes,
+}
+
+/// [`arc_fns`] at [`LANES`] arguments: when every |u| < 1 the series runs lane by lane (the operations of
+/// `even_series3` in the same order: the same bits), otherwise each lane calls [`arc_fns`].
+#[inline(always)]
+pub fn arc_fns_lanes(u: Lanes) -> ArcFnsLanes {
+    if u.0.iter().all(|x| x.abs() < 1.0) {
+        let v = u * u;
+        let (mut f7, mut f8) = (Lanes::splat(0.0), Lanes::splat(0.0));
+        for k in (0..TAIL_TERMS).rev() {
+            f7 = f7 * v + F7[k];
+            f8 = f8 * v + F8[k];
+        }
+        let f6 = 1.0 / 720.0 - v * f8;
+        let f5 = 1.0 / 120.0 - v * f7;
+        let f4 = 1.0 / 24.0 - v * f6;
+        let f3 = 1.0 / 6.0 - v * f5;
+        let f2 = 0.5 - v * f4;
+        let d2 = (2.0 * f4 - f3) * 0.5;
+        let d3 = (3.0 * f5 - f4) * 0.5;
+        let d4 = (4.0 * f6 - f5) * 0.5;
+        let e2 = (f4 - 5.0 * f5 + 8.0 * f6) * 0.25;
+        let e3 = (f5 - 7.0 * f6 + 15.0 * f7) * 0.25;
+        let e4 = (f6 - 9.0 * f7 + 24.0 * f8) * 0.25;
+        let d = |p: Lanes, p1: Lanes, p2: Lanes| [p, 2.0 * u * p1, 2.0 * p1 + 4.0 * v * p2];
+        let dd = d(f3, d3, e3);
+        ArcFnsLanes {
+            c: d(f2, d2, e2),
+            d: dd,
+            k: d(f3 - f4, d3 - d4, e3 - e4),
+            s: 1.0 - u * u * dd[0],
+        }
+    } else {
+        let f: [ArcFns; LANES] = std::array::from_fn(|l| arc_fns(u.0[l]));
+        let g = |pick: &dyn Fn(&ArcFns) -> f64| Lanes(std::array::from_fn(|l| pick(&f[l])));
+        ArcFnsLanes {
+            c: [g(&|a| a.c[0]), g(&|a| a.c[1]), g(&|a| a.c[2])],
+            d: [g(&|a| a.d[0]), g(&|a| a.d[1]), g(&|a| a.d[2])],
+            k: [g(&|a| a.k[0]), g(&|a| a.k[1]), g(&|a| a.k[2])],
+            s: g(&|a| a.s),
+        }
+    }
+}
+
 /// f(u(t)) as a jet from (f, f′, f″) at u.
 #[inline]
 pub fn compose(u: Jet2, f: D2) -> Jet2 {
@@ -195,6 +301,29 @@ mod tests {
         // limits at 0
         let z = arc_fns(0.0);
         assert_eq!((z.c[0], z.d[0], z.k[0], z.s), (0.5, 1.0 / 6.0, 0.125, 1.0));
+    }
+
+    /// The lane-wise evaluation gives the bits of the scalar one, whichever branch each block takes.
+    #[test]
+    fn lanes_equal_scalar_bitwise() {
+        let us = [
+            [0.0, 0.3, -0.7, 0.999],
+            [0.1, 1.5, -0.2, 0.5],
+            [-3.0, 2.5, 6.0, 1.0],
+            [1e-9, -1e-300, 0.75, -0.999_999],
+        ];
+        for u in us {
+            let l = arc_fns_lanes(Lanes(u));
+            for (k, &uk) in u.iter().enumerate() {
+                let s = arc_fns(uk);
+                for j in 0..3 {
+                    assert_eq!(l.c[j].0[k].to_bits(), s.c[j].to_bits(), "c{j} at {uk}");
+                    assert_eq!(l.d[j].0[k].to_bits(), s.d[j].to_bits(), "d{j} at {uk}");
+                    assert_eq!(l.k[j].0[k].to_bits(), s.k[j].to_bits(), "k{j} at {uk}");
+                }
+                assert_eq!(l.s.0[k].to_bits(), s.s.to_bits());
+            }
+        }
     }
 
     /// f′ and f″ against central differences of f (both branches).

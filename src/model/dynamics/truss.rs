@@ -180,6 +180,115 @@ impl TrussConfig {
     }
 }
 
+/// The projection of every module of a backbone whose modules are congruent — each module's pair of faces is
+/// module 1's pair rotated by R(θ_i) and translated, as for the constant-curvature arc sampled at equal steps of s
+/// (x(σ + Δ) − x(σ) = R(a1σ)(x(Δ) − x(0)), n(σ) = R(a1σ) n(0)). Then A_i = diag(R_i, 1) A_0 exactly, and both
+/// branches of [`solve3`] are equivariant: A_i⁻¹ = A_0⁻¹ diag(R_iᵀ, 1), and for the damped least squares
+/// A_iᵀ(A_iA_iᵀ + λ²I)⁻¹ = A_0ᵀ(A_0A_0ᵀ + λ²I)⁻¹ diag(R_iᵀ, 1) (diag(R_i, 1) is orthogonal). So one 3 × 3
+/// matrix W per cycle gives every cut's leg forces as f_i = W (R_iᵀF_i, M_i/h): 13 multiplications instead of a
+/// 3 × 3 solve with four roots per cut. Same conditioning for every cut; saturation per cut.
+#[derive(Clone, Copy, Debug)]
+pub struct CongruentProjector {
+    w: Matrix3<f64>,
+    inv_h: f64,
+    limit: f64,
+    conditioning: f64,
+    singular: bool,
+}
+
+impl CongruentProjector {
+    /// From the faces of the first module: centres x0, x1 and unit normals n0, n1 (n0 = R(θ_0)(0, 1)).
+    pub fn new(cfg: &TrussConfig, x0: &Vec2, n0: &Vec2, x1: &Vec2, n1: &Vec2) -> Self {
+        // express module 1 in its own base frame so that R_i below is the absolute rotation of face i
+        let (s0, c0) = (-n0.x, n0.y);
+        let rt = |v: &Vec2| Vec2::new(c0 * v.x + s0 * v.y, -s0 * v.x + c0 * v.y);
+        let d = rt(&(x1 - x0));
+        let (a, _) = cfg.system(
+            &Vec2::zeros(),
+            &Vec2::new(0.0, 1.0),
+            &d,
+            &rt(n1),
+            &CutWrench::default(),
+        );
+        let (w, conditioning, singular) = solve3_matrix(&a, cfg.min_conditioning);
+        Self {
+            w,
+            inv_h: 2.0 / cfg.width,
+            limit: cfg.force_limit,
+            conditioning,
+            singular,
+        }
+    }
+
+    /// Leg forces of the module distal of the cut whose base face has normal (−sin θ_i, cos θ_i) = `normal`.
+    #[inline(always)]
+    pub fn project(&self, normal: &Vec2, cut: &CutWrench) -> ([f64; 3], CutStatus) {
+        let (s, c) = (-normal.x, normal.y);
+        let xi = Vector3::new(
+            c * cut.force.x + s * cut.force.y,
+            c * cut.force.y - s * cut.force.x,
+            cut.moment * self.inv_h,
+        );
+        let w = &self.w;
+        let f: [f64; 3] =
+            std::array::from_fn(|r| w[(r, 0)] * xi.x + w[(r, 1)] * xi.y + w[(r, 2)] * xi.z);
+        let mut out = [0.0; 3];
+        let mut saturated = false;
+        for k in 0..3 {
+            let v = if f[k].is_nan() { 0.0 } else { f[k] };
+            let cl = v.clamp(-self.limit, self.limit);
+            saturated |= cl != f[k];
+            out[k] = cl;
+        }
+        (
+            out,
+            CutStatus {
+                conditioning: self.conditioning,
+                singular: self.singular,
+                saturated,
+            },
+        )
+    }
+}
+
+impl CongruentProjector {
+    /// (W by rows, 2/w, force limit, conditioning, singular) for lane-wise evaluations of [`Self::project`].
+    #[inline(always)]
+    pub fn parts(&self) -> ([[f64; 3]; 3], f64, f64, f64, bool) {
+        let w = &self.w;
+        (
+            std::array::from_fn(|r| [w[(r, 0)], w[(r, 1)], w[(r, 2)]]),
+            self.inv_h,
+            self.limit,
+            self.conditioning,
+            self.singular,
+        )
+    }
+}
+
+/// The linear map ξ ↦ f of [`solve3`] before clamping: A⁻¹, or the damped least-squares A ᵀ(AAᵀ + λ²I)⁻¹ when
+/// the Hadamard ratio is below `min_cond` (zero if even that is not invertible); with the ratio and the flag.
+pub fn solve3_matrix(a: &Matrix3<f64>, min_cond: f64) -> (Matrix3<f64>, f64, bool) {
+    let det = a.determinant();
+    let norms = a.column(0).norm() * a.column(1).norm() * a.column(2).norm();
+    let cond = if norms > 0.0 {
+        (det.abs() / norms).min(1.0)
+    } else {
+        0.0
+    };
+    let singular = cond.is_nan() || cond < min_cond;
+    let w = if singular {
+        let m = a * a.transpose() + Matrix3::identity() * min_cond;
+        match m.try_inverse() {
+            Some(mi) => a.transpose() * mi,
+            None => Matrix3::zeros(),
+        }
+    } else {
+        a.try_inverse().unwrap_or_else(Matrix3::zeros)
+    };
+    (w, if cond.is_nan() { 0.0 } else { cond }, singular)
+}
+
 fn normal(theta: f64) -> Vec2 {
     let (s, c) = theta.sin_cos();
     Vec2::new(-s, c)
