@@ -16,7 +16,7 @@
 
 use crate::bus::diagnostics::{self, Extra, NodeCounters};
 use crate::bus::msgs::{
-    diag_level, snake_mode, BackboneSetpoint, Header, JointState, ModuleWrenches,
+    diag_level, snake_mode, BackboneSetpoint, Header, JointStateOut, ModuleWrenches, SharedNames,
 };
 use crate::bus::node::{NodeSpec, RosNode, Throttle};
 use crate::bus::nodes::{snake_leg_names, snake_topics as topics, spawn_joint_input_dyn};
@@ -288,7 +288,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             }
         })?;
     }
-    let cmd_pub = node.publisher::<JointState>(topics::ACTUATOR_COMMANDS)?;
+    let cmd_pub = node.publisher::<JointStateOut>(topics::ACTUATOR_COMMANDS)?;
     let mw_pub = node.publisher::<ModuleWrenches>(topics::MODULE_WRENCHES)?;
     let params = node.params.clone();
     let shutdown = node.shutdown.clone();
@@ -308,7 +308,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         let mut shape: Option<(u8, u64, Shape)> = None;
         let mut last_sp: Option<SetpointIn> = None;
         let mut last_good: Option<SetpointIn> = None;
-        let leg_names: Vec<String> = names.names().to_vec();
+        let leg_names = SharedNames::new(names.names().to_vec());
         let warn = Throttle::new(Duration::from_secs(2));
         let model_name = |m: FeedforwardModel| match m {
             FeedforwardModel::Continuum => "continuum",
@@ -431,7 +431,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                 // non-finite entry here is a defect; it is replaced by zero force (passive legs) and counted
                 let lim = ctl.config().force_limit;
                 guard.finalize_slice(&mut cmd, &safe, -lim, lim);
-                let msg = JointState {
+                let msg = JointStateOut {
                     header: Header::now("snake_base"),
                     name: leg_names.clone(),
                     position: vec![],

@@ -18,11 +18,14 @@
 //!
 //! The command hand-over is a mutex the loop thread only `try_lock`s (it keeps the previous command when the
 //! subscription holds the lock), as ros2_control's realtime buffer: n is a run-time size, so the fixed-size
-//! `Latest` slot does not fit. Publishing a 3n-entry JointState allocates its vectors each cycle (as every node's
-//! publish does); the plant step itself does not allocate.
+//! `Latest` slot does not fit. Publishing a 3n-entry JointState allocates its three value vectors each cycle
+//! (ros2-client publishes by value); the 3n names are shared (`SharedNames`: one reference count, not 3n string
+//! copies); the plant step itself does not allocate.
 
 use crate::bus::diagnostics::{self, NodeCounters};
-use crate::bus::msgs::{marker, ColorRGBA, Header, JointState, Marker, Point, Vector3};
+use crate::bus::msgs::{
+    marker, ColorRGBA, Header, JointStateOut, Marker, Point, SharedNames, Vector3,
+};
 use crate::bus::node::RosNode;
 use crate::bus::nodes::{snake_leg_names, snake_topics as topics, spawn_joint_input_dyn};
 use crate::bus::params::{ParamSpec, ParamTable};
@@ -204,7 +207,7 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
     let legs = plant.legs();
     let names = NameIndex::new(snake_leg_names(cfg.modules));
     let counters = Arc::new(NodeCounters::default());
-    let state_pub = node.publisher::<JointState>(topics::ACTUATOR_STATES)?;
+    let state_pub = node.publisher::<JointStateOut>(topics::ACTUATOR_STATES)?;
     let marker_pub = node.publisher::<Marker>(topics::SHAPE_MARKER)?;
     let marker_every = (rate_hz / 30.0).round().max(1.0) as u64;
     let cmd_box = spawn_joint_input_dyn(
@@ -235,7 +238,7 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
             let mut seen = 0u64;
             let zero = vec![0.0; legs];
             let mut is_braked = brake;
-            let names: Vec<String> = names.names().to_vec();
+            let names = SharedNames::new(names.names().to_vec());
             move |tick| {
                 let gnow = params.generation();
                 if gnow != gen {
@@ -308,7 +311,7 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
                     counters.record_publish(marker_pub.publish(m).is_ok());
                 }
                 let s = plant.measure();
-                let msg = JointState {
+                let msg = JointStateOut {
                     header: Header::now("snake_base"),
                     name: names.clone(),
                     position: s.lengths.to_vec(),
