@@ -632,3 +632,162 @@ fn bad_arguments_exit_2() {
     assert_eq!(status.code(), Some(1), "{err}");
     assert!(err.contains("nodes[0].backoff.initial = -1"), "{err}");
 }
+
+/// A stand-in recorder script (`recorder --output DIR [--topics T] --ros-args ...`): writes its arguments and
+/// start time, and on SIGINT the time it got it, then exits 0 after 0.2 s (like a recorder closing its bag).
+fn stand_in_recorder(dir: &TempDir) -> PathBuf {
+    let p = dir.file("recorder_stand_in.sh");
+    let script = "#!/bin/sh\n\
+        trap 'date +%s.%N > DIR/recorder.int; got=1' INT\n\
+        echo \"$@\" > DIR/recorder.args; date +%s.%N > DIR/recorder.start; echo $$ > DIR/recorder.pid\n\
+        while [ -z \"$got\" ]; do sleep 0.02; done; sleep 0.2; exit 0\n"
+        .replace("DIR", &dir.s());
+    std::fs::write(&p, script).unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o755)).unwrap();
+    p
+}
+
+#[test]
+fn record_starts_the_recorder_first_and_stops_it_after_every_other_node() {
+    let dir = TempDir::new("record");
+    // Ordinary nodes: write their start time, trap SIGINT, exit 0.5 s after it, writing the exit time.
+    let node = |name: &str| {
+        sh_node(
+            name,
+            &"date +%s.%N > DIR/NAME.start; trap 'got=1' INT; echo $$ > DIR/NAME.pid; touch DIR/NAME.ready; \
+              while [ -z \"$got\" ]; do sleep 0.02; done; sleep 0.5; date +%s.%N > DIR/NAME.exit; exit 0"
+                .replace("NAME", name),
+            &dir,
+        )
+    };
+    let launch = dir.write_launch("rec.yaml", &json!({"nodes": [node("a"), node("b")]}));
+    let recorder = stand_in_recorder(&dir);
+    let bag = dir.file("bag");
+    let mut l = Launch::file(
+        &launch,
+        &[
+            "--record",
+            bag.to_str().unwrap(),
+            "--record-topics",
+            "/rod/setpoint,/diagnostics",
+            "--recorder",
+            recorder.to_str().unwrap(),
+        ],
+    );
+    poll_until("nodes and recorder ready", || {
+        ["a", "b"]
+            .iter()
+            .all(|n| dir.file(&format!("{n}.ready")).exists())
+            && dir.file("recorder.start").exists()
+    });
+    l.ctrl_c();
+    let (status, _, err) = l.wait();
+    assert_eq!(status.code(), Some(0), "{err}");
+    let t = |f: &str| -> f64 {
+        read(&dir.file(f))
+            .trim()
+            .parse()
+            .unwrap_or_else(|_| panic!("{f}:\n{err}"))
+    };
+    // Started first: the others only RECORD_LEAD (1 s) after it.
+    for n in ["a", "b"] {
+        let lead = t(&format!("{n}.start")) - t("recorder.start");
+        assert!(lead >= 0.95, "{n} started {lead:.3} s after the recorder:\n{err}");
+    }
+    // Stopped last: its SIGINT only after both others had exited.
+    let last_exit = t("a.exit").max(t("b.exit"));
+    assert!(
+        t("recorder.int") > last_exit,
+        "recorder got SIGINT {:.3} s before the last node exited:\n{err}",
+        last_exit - t("recorder.int")
+    );
+    assert!(
+        err.contains("the other nodes have stopped: sent SIGINT to recorder"),
+        "{err}"
+    );
+    assert!(err.contains("node 'recorder' exited with status 0"), "{err}");
+    assert_eq!(
+        read(&dir.file("recorder.args")).trim(),
+        format!(
+            "--output {} --topics /rod/setpoint,/diagnostics --ros-args -r __node:=recorder",
+            bag.display()
+        )
+    );
+    assert_all_dead(&[dir.file("recorder.pid"), dir.file("a.pid"), dir.file("b.pid")]);
+}
+
+#[test]
+fn dry_run_of_launch_all_with_record() {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = TempDir::new("dryrec");
+    let recorder = stand_in_recorder(&dir);
+    let mut l = Launch::start(
+        &[
+            "--json",
+            "launch",
+            "all",
+            "--dry-run",
+            "--record",
+            "bags/run1",
+            "--recorder",
+            recorder.to_str().unwrap(),
+        ],
+        Some(repo),
+        &[],
+    );
+    let (_, out, err) = l.wait();
+    let plan: serde_json::Value =
+        serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}\n{out}\n{err}"));
+    let nodes = plan["nodes"].as_array().unwrap();
+    let names: Vec<&str> = nodes.iter().map(|n| n["name"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        [
+            "recorder",
+            "shoulder_hardware",
+            "shoulder_controller",
+            "backbone_setpoints",
+            "snake_hardware",
+            "continuum_torques",
+            "rod_hardware",
+            "boundary_damper"
+        ]
+    );
+    let rec = &nodes[0];
+    assert_eq!(rec["stop_after_others"], true);
+    assert_eq!(rec["start_delay"], 0.0);
+    assert_eq!(rec["restart"], "never");
+    assert_eq!(
+        rec["program"].as_str().map(PathBuf::from),
+        Some(recorder.clone())
+    );
+    assert_eq!(
+        rec["args"],
+        json!([
+            "--output",
+            repo.join("bags/run1").to_str().unwrap(),
+            "--ros-args",
+            "-r",
+            "__node:=recorder"
+        ])
+    );
+    for n in &nodes[1..] {
+        assert_eq!(n["stop_after_others"], false, "{n}");
+        assert_eq!(n["start_delay"], 1.0, "{n}");
+    }
+    // Without --record nothing is delayed and there is no recorder.
+    let (_, out, _) = Launch::start(
+        &["--json", "launch", "all", "--dry-run"],
+        Some(repo),
+        &[],
+    )
+    .wait();
+    let plan: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(plan["nodes"].as_array().unwrap().len(), 7);
+    assert!(plan["nodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|n| n["start_delay"] == 0.0 && n["name"] != "recorder"));
+}

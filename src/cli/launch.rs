@@ -67,10 +67,12 @@
 
 pub mod file;
 pub mod output;
+pub mod status;
 pub mod supervise;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::time::Duration;
 
 use anyhow::Context;
 
@@ -116,7 +118,99 @@ pub fn load_plan(args: &LaunchArgs, exe_dir: Option<&Path>) -> anyhow::Result<Pl
         }
     };
     let parsed = file::parse(&text, &located.file)?;
-    Ok(file::plan(&located, &parsed, exe_dir))
+    let mut plan = file::plan(&located, &parsed, exe_dir);
+    if let Some(dir) = &args.record {
+        add_recorder(
+            &mut plan,
+            dir,
+            args.record_topics.as_deref(),
+            &args.recorder,
+            exe_dir,
+        )?;
+    }
+    Ok(plan)
+}
+
+/// Seconds between the recorder's start and the other nodes' (so its readers exist before they publish).
+pub const RECORD_LEAD: f64 = 1.0;
+
+/// Name of the recorder node added by `--record`.
+pub const RECORDER_NODE: &str = "recorder";
+
+fn absolute_from_cwd(p: &Path) -> PathBuf {
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        std::env::current_dir().unwrap_or_default().join(p)
+    }
+}
+
+/// `--record DIR`: put `recorder --output DIR [--topics ...] --ros-args -r __node:=recorder` first in `plan`,
+/// stopped after the others (`stop_after_others`), and delay every other node by [`RECORD_LEAD`].
+///
+/// The recorder is not restarted (a second run would find its bag directory taken) and not `required`: if it
+/// fails within its start-up grace (e.g. it cannot create DIR) the launch stops with exit 1; a later crash is
+/// reported and control goes on.
+pub fn add_recorder(
+    plan: &mut Plan,
+    dir: &Path,
+    topics: Option<&str>,
+    recorder: &str,
+    exe_dir: Option<&Path>,
+) -> anyhow::Result<()> {
+    if plan.nodes.iter().any(|n| n.name == RECORDER_NODE) {
+        return Err(UsageError::new(
+            "--record",
+            format!(
+                "the launch file already has a node named '{RECORDER_NODE}' (run it without --record)"
+            ),
+        )
+        .into());
+    }
+    let program = if recorder.contains('/') {
+        file::resolve_executable(
+            &absolute_from_cwd(Path::new(recorder)).to_string_lossy(),
+            &plan.config_dir,
+            exe_dir,
+        )
+    } else {
+        file::resolve_executable(recorder, &plan.config_dir, exe_dir)
+    };
+    let mut args = vec![
+        "--output".to_string(),
+        absolute_from_cwd(dir).to_string_lossy().into_owned(),
+    ];
+    if let Some(t) = topics {
+        args.push("--topics".into());
+        args.push(t.to_string());
+    }
+    args.extend(
+        ["--ros-args", "-r", &format!("__node:={RECORDER_NODE}")]
+            .iter()
+            .map(|s| s.to_string()),
+    );
+    for n in &mut plan.nodes {
+        n.start_delay += RECORD_LEAD;
+    }
+    plan.nodes.insert(
+        0,
+        file::NodePlan {
+            name: RECORDER_NODE.into(),
+            executable: recorder.into(),
+            program,
+            args,
+            env: [("RUST_LOG".to_string(), "info".to_string())].into(),
+            cwd: None,
+            restart: file::Restart::Never,
+            max_restarts: 0,
+            backoff: file::BackoffSpec::default(),
+            startup_grace: 2.0,
+            required: false,
+            start_delay: 0.0,
+            stop_after_others: true,
+        },
+    );
+    Ok(())
 }
 
 /// `continuum launch`: run (or with `--dry-run` print) the system; returns the exit code.
@@ -140,11 +234,33 @@ pub fn run(args: &LaunchArgs, json: bool) -> anyhow::Result<ExitCode> {
         .enable_all()
         .build()
         .context("cannot create the tokio runtime")?;
+    let mode = output::StatusMode::detect();
+    let interval = match args.status_interval {
+        Some(s) if s.is_finite() && s > 0.0 => s,
+        Some(s) => {
+            return Err(UsageError::new(
+                "--status-interval",
+                format!("{s}: must be a number of seconds > 0"),
+            )
+            .into())
+        }
+        None if mode == output::StatusMode::Terminal => 0.5,
+        None => 5.0,
+    };
     let outcome = runtime.block_on(async {
         let names = plan.nodes.iter().map(|n| n.name.clone()).collect();
-        let out = output::Output::start(names, args.log_dir.as_deref())
+        let out = output::Output::start(names, args.log_dir.as_deref(), mode)
             .context("cannot open the log files")?;
+        let monitor = if args.no_status {
+            None
+        } else {
+            status::Monitor::start(&plan, out.tx(), Duration::from_secs_f64(interval))
+        };
         let outcome = supervise::supervise(&plan, out.tx()).await;
+        // Every node has exited: the status node leaves the domain, then the output is flushed.
+        if let Some(m) = monitor {
+            let _ = tokio::task::spawn_blocking(move || m.stop()).await;
+        }
         out.finish().await;
         outcome
     })?;
@@ -198,14 +314,24 @@ pub fn print_plan(plan: &Plan, json: bool) -> anyhow::Result<()> {
         }
         println!("[{}] {line}", n.name);
         println!(
-            "#   restart: {}, max_restarts: {}, backoff: {}..{} s (reset after {} s), startup_grace: {} s{}",
+            "#   restart: {}, max_restarts: {}, backoff: {}..{} s (reset after {} s), startup_grace: {} s{}{}{}",
             n.restart.as_str(),
             n.max_restarts,
             n.backoff.initial,
             n.backoff.max,
             n.backoff.reset_after,
             n.startup_grace,
-            if n.required { ", required" } else { "" }
+            if n.required { ", required" } else { "" },
+            if n.start_delay > 0.0 {
+                format!(", start_delay: {} s", n.start_delay)
+            } else {
+                String::new()
+            },
+            if n.stop_after_others {
+                ", stopped after the others"
+            } else {
+                ""
+            }
         );
     }
     Ok(())

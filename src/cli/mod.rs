@@ -55,7 +55,8 @@ pub enum Command {
 #[command(after_help = "Examples:\n  \
     continuum launch shoulder                       # config/launch/shoulder.yaml\n  \
     continuum launch shoulder --dry-run             # print the resolved command lines\n  \
-    continuum launch my/system.yaml --log-dir logs  # also write logs/<node>.log\n\n\
+    continuum launch my/system.yaml --log-dir logs  # also write logs/<node>.log\n  \
+    continuum launch all --record bags/run1         # every system, recorded to a rosbag2 bag\n\n\
     Ctrl-C (SIGINT), SIGTERM or SIGHUP: one SIGINT to every node, SIGTERM after sigterm_timeout, SIGKILL after \
     sigkill_timeout; a second signal skips ahead. Exit: 0 clean, 1 a node failed, 2 bad argument.\n\
     Launch file format: see config/launch/shoulder.yaml or `cargo doc` (continuum_control::cli::launch).")]
@@ -79,6 +80,27 @@ pub struct LaunchArgs {
     /// Use DIR as the config dir (`{config}`, and the only place a system name is looked up).
     #[arg(long, value_name = "DIR")]
     pub config_dir: Option<PathBuf>,
+
+    /// Also record to the rosbag2 bag DIR: starts `recorder --output DIR` first (the other nodes 1 s later)
+    /// and stops it last, after every other node has exited, so the bag holds everything and is closed.
+    #[arg(long, value_name = "DIR")]
+    pub record: Option<PathBuf>,
+
+    /// With `--record`: the topics to record, comma-separated (default: the recorder's, all of ours).
+    #[arg(long, value_name = "A,B,...", requires = "record")]
+    pub record_topics: Option<String>,
+
+    /// With `--record`: the recorder executable (bare name looked up like a node's; default `recorder`).
+    #[arg(long, value_name = "EXE", default_value = "recorder", requires = "record")]
+    pub recorder: String,
+
+    /// No live status lines (by default one line per system is shown: loop rate, tracking error, mode).
+    #[arg(long)]
+    pub no_status: bool,
+
+    /// Seconds between status reports (default: 0.5 on a terminal, redrawn in place; 5 otherwise, as lines).
+    #[arg(long, value_name = "SECS")]
+    pub status_interval: Option<f64>,
 }
 
 /// A bad command-line argument found after parsing (e.g. a value of the wrong length).

@@ -267,7 +267,8 @@ def launch_system(node, tmp_path, system: str = "shoulder", extra_args=(), comma
     # (`system_restarts_for_discovery`); a second failure fails the test.
     for attempt in (1, 2):
         log = tmp_path / f"continuum-launch-{system}-{attempt}.log"
-        args = [str(binary), "launch", system, *extra_args] if command is None else [
+        # --no-status: the launcher's own status participant stays out of the graph these tests inspect.
+        args = [str(binary), "launch", system, "--no-status", *extra_args] if command is None else [
             str(binary.with_name(command[0])), *command[1:]]
         sut = SystemUnderTest(args, log)
         ready, why = _wait_ready(node, sut, log, nodes, topics)

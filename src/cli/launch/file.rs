@@ -153,6 +153,13 @@ pub struct NodeSpec {
     /// If true, when this node stops for good (not restarted) the whole launch shuts down.
     #[serde(default)]
     pub required: bool,
+    /// Seconds to wait after the launch starts before this node's first start (default 0).
+    #[serde(default)]
+    pub start_delay: f64,
+    /// If true, at shutdown this node gets its SIGINT only once every other node has exited (a recorder that
+    /// must see everything the others publish until they stop, then close its bag).
+    #[serde(default)]
+    pub stop_after_others: bool,
 }
 
 /// A launch file, as written.
@@ -194,6 +201,10 @@ pub struct NodePlan {
     pub startup_grace: f64,
     /// Whether the launch stops when this node stops for good.
     pub required: bool,
+    /// Delay before the first start, s.
+    pub start_delay: f64,
+    /// Stopped in a second wave, after every other node has exited.
+    pub stop_after_others: bool,
 }
 
 impl NodePlan {
@@ -427,6 +438,7 @@ fn validate(file: &LaunchFile, path: &Path) -> Result<(), LaunchError> {
         }
         non_negative(f("backoff.reset_after"), n.backoff.reset_after)?;
         non_negative(f("startup_grace"), n.startup_grace)?;
+        non_negative(f("start_delay"), n.start_delay)?;
     }
     Ok(())
 }
@@ -538,6 +550,8 @@ pub fn plan(located: &Located, file: &LaunchFile, exe_dir: Option<&Path>) -> Pla
                 backoff: n.backoff,
                 startup_grace: n.startup_grace,
                 required: n.required,
+                start_delay: n.start_delay,
+                stop_after_others: n.stop_after_others,
             }
         })
         .collect();

@@ -14,6 +14,8 @@ use std::thread::JoinHandle;
 use tokio::io::{AsyncBufReadExt, AsyncRead, BufReader};
 use tokio::sync::mpsc;
 
+use super::status::Line;
+
 /// Prefix of the supervisor's own messages.
 pub const SUPERVISOR_PREFIX: &str = "[continuum] ";
 
@@ -39,8 +41,34 @@ enum Msg {
         node: Option<usize>,
         text: String,
     },
+    Status(Vec<Line>),
     Quit,
 }
+
+/// How status lines are shown.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StatusMode {
+    /// stdout is a terminal: the block of status lines stays at the bottom, redrawn in place.
+    Terminal,
+    /// Plain `[status] ...` lines on stdout, one per system per report.
+    Plain,
+}
+
+impl StatusMode {
+    /// `Terminal` when stdout is a terminal (and `TERM` is not `dumb`), else `Plain`.
+    pub fn detect() -> Self {
+        use std::io::IsTerminal;
+        let dumb = std::env::var("TERM").is_ok_and(|t| t == "dumb");
+        if std::io::stdout().is_terminal() && !dumb {
+            StatusMode::Terminal
+        } else {
+            StatusMode::Plain
+        }
+    }
+}
+
+/// Prefix of a plain status line.
+pub const STATUS_PREFIX: &str = "[status] ";
 
 /// Handle to send lines and notices to the writer thread.
 #[derive(Clone)]
@@ -62,6 +90,11 @@ impl OutputTx {
                 });
             }
         }
+    }
+
+    /// A status report (one line per system). Dropped if the writer is busy: the next one follows soon.
+    pub fn status(&self, lines: Vec<Line>) {
+        let _ = self.tx.try_send(Msg::Status(lines));
     }
 
     /// Read `pipe` to its end, sending each line (without its `\n`, or `\r\n`) as node `node`'s `stream`.
@@ -125,7 +158,11 @@ pub struct Output {
 
 impl Output {
     /// Start the writer thread for nodes `names`; with `log_dir`, open (append) `log_dir/<name>.log` each.
-    pub fn start(names: Vec<String>, log_dir: Option<&Path>) -> std::io::Result<Self> {
+    pub fn start(
+        names: Vec<String>,
+        log_dir: Option<&Path>,
+        status: StatusMode,
+    ) -> std::io::Result<Self> {
         let mut logs = Vec::with_capacity(names.len());
         if let Some(dir) = log_dir {
             std::fs::create_dir_all(dir)?;
@@ -151,7 +188,7 @@ impl Output {
         let (tx, rx) = mpsc::channel(1024);
         let thread = std::thread::Builder::new()
             .name("continuum-output".into())
-            .spawn(move || writer(rx, names, logs))?;
+            .spawn(move || writer(rx, names, logs, status))?;
         Ok(Self {
             tx: OutputTx { tx },
             thread,
@@ -170,8 +207,87 @@ impl Output {
     }
 }
 
-fn writer(mut rx: mpsc::Receiver<Msg>, names: Vec<String>, mut logs: Vec<Option<File>>) {
+/// The terminal's width in columns, if stdout is a terminal that says.
+fn terminal_width() -> Option<usize> {
+    // SAFETY: TIOCGWINSZ fills a `winsize`; no other memory is touched.
+    unsafe {
+        let mut ws: libc::winsize = std::mem::zeroed();
+        (libc::ioctl(libc::STDOUT_FILENO, libc::TIOCGWINSZ, &mut ws) == 0 && ws.ws_col > 0)
+            .then_some(ws.ws_col as usize)
+    }
+}
+
+/// The status block at the bottom of a terminal: erased before any other line is written, drawn again after.
+struct Block {
+    lines: Vec<String>,
+    /// Lines currently on screen.
+    shown: usize,
+    /// Whether stderr is the terminal too (then its lines must not overwrite the block either).
+    stderr_tty: bool,
+}
+
+impl Block {
+    fn erase(&mut self, out: &mut Vec<u8>) {
+        if self.shown > 0 {
+            // Cursor up to the block's first line, column 0, clear to the end of the screen.
+            out.extend_from_slice(format!("\x1b[{}A\r\x1b[J", self.shown).as_bytes());
+            self.shown = 0;
+        }
+    }
+    fn draw(&mut self, out: &mut Vec<u8>) {
+        let width = terminal_width().unwrap_or(200).max(20);
+        for l in &self.lines {
+            // Never wrap: a wrapped line would break the cursor arithmetic of the next erase.
+            let cut: String = l.chars().take(width - 1).collect();
+            out.extend_from_slice(cut.as_bytes());
+            out.extend_from_slice(b"\x1b[K\n");
+        }
+        self.shown = self.lines.len();
+    }
+}
+
+fn writer(
+    mut rx: mpsc::Receiver<Msg>,
+    names: Vec<String>,
+    mut logs: Vec<Option<File>>,
+    status: StatusMode,
+) {
+    use std::io::IsTerminal;
     let mut buf = Vec::with_capacity(256);
+    let mut block = (status == StatusMode::Terminal).then(|| Block {
+        lines: Vec::new(),
+        shown: 0,
+        stderr_tty: std::io::stderr().is_terminal(),
+    });
+    // Write `line` to `stream`, keeping the terminal's status block below it.
+    let emit = |block: &mut Option<Block>, stream: Stream, line: &[u8]| {
+        let mut pre = Vec::new();
+        let mut post = Vec::new();
+        if let Some(b) = block.as_mut() {
+            if stream == Stream::Stdout || b.stderr_tty {
+                b.erase(&mut pre);
+                b.draw(&mut post);
+            }
+        }
+        let mut so = std::io::stdout().lock();
+        if !pre.is_empty() {
+            let _ = so.write_all(&pre);
+            let _ = so.flush();
+        }
+        let _ = match stream {
+            Stream::Stdout => so.write_all(line),
+            Stream::Stderr => {
+                let mut se = std::io::stderr().lock();
+                let r = se.write_all(line);
+                let _ = se.flush();
+                r
+            }
+        };
+        if !post.is_empty() {
+            let _ = so.write_all(&post);
+        }
+        let _ = so.flush();
+    };
     while let Some(msg) = rx.blocking_recv() {
         buf.clear();
         // Write errors (a closed terminal pipe, a full disk) are ignored: a child must never block on them.
@@ -187,10 +303,7 @@ fn writer(mut rx: mpsc::Receiver<Msg>, names: Vec<String>, mut logs: Vec<Option<
                 buf.extend_from_slice(b"] ");
                 buf.extend_from_slice(&bytes);
                 buf.push(b'\n');
-                let _ = match stream {
-                    Stream::Stdout => std::io::stdout().lock().write_all(&buf),
-                    Stream::Stderr => std::io::stderr().lock().write_all(&buf),
-                };
+                emit(&mut block, stream, &buf);
                 if let Some(f) = logs[node].as_mut() {
                     let _ = f.write_all(&buf[names[node].len() + 3..]);
                 }
@@ -199,11 +312,31 @@ fn writer(mut rx: mpsc::Receiver<Msg>, names: Vec<String>, mut logs: Vec<Option<
                 buf.extend_from_slice(SUPERVISOR_PREFIX.as_bytes());
                 buf.extend_from_slice(text.as_bytes());
                 buf.push(b'\n');
-                let _ = std::io::stderr().lock().write_all(&buf);
+                emit(&mut block, Stream::Stderr, &buf);
                 if let Some(f) = node.and_then(|n| logs[n].as_mut()) {
                     let _ = f.write_all(&buf);
                 }
             }
+            Msg::Status(lines) => match block.as_mut() {
+                Some(b) => {
+                    b.erase(&mut buf);
+                    b.lines = lines.iter().map(Line::pretty).collect();
+                    b.draw(&mut buf);
+                    let mut so = std::io::stdout().lock();
+                    let _ = so.write_all(&buf);
+                    let _ = so.flush();
+                }
+                None => {
+                    for l in &lines {
+                        buf.extend_from_slice(STATUS_PREFIX.as_bytes());
+                        buf.extend_from_slice(l.plain().as_bytes());
+                        buf.push(b'\n');
+                    }
+                    let mut so = std::io::stdout().lock();
+                    let _ = so.write_all(&buf);
+                    let _ = so.flush();
+                }
+            },
         }
     }
     let _ = std::io::stdout().lock().flush();

@@ -167,6 +167,8 @@ struct Shutdown {
     stage: Stage,
     next_at: Option<Instant>,
     reason: Outcome,
+    /// false: stopping the ordinary nodes; true: they are all gone, stopping the `stop_after_others` ones.
+    last_wave: bool,
 }
 
 /// Run `plan` until it ends (see [`Outcome`]); output goes to `out`.
@@ -202,7 +204,16 @@ pub async fn supervise(plan: &Plan, out: OutputTx) -> anyhow::Result<Outcome> {
         shutdown: None,
     };
 
+    let t0 = Instant::now();
     for i in 0..s.nodes.len() {
+        let delay = s.nodes[i].plan.start_delay;
+        if delay > 0.0 {
+            // Started by the timer, like a restart (but counted as the first start).
+            s.nodes[i].phase = Phase::Waiting {
+                until: t0 + Duration::from_secs_f64(delay),
+            };
+            continue;
+        }
         if let Err(e) = s.spawn(i) {
             let name = s.nodes[i].plan.name.clone();
             let exit = ExitInfo::SpawnError(e.to_string());
@@ -372,10 +383,21 @@ impl Supervisor {
             })
     }
 
-    /// Send `sig` to the process group of every running node; returns their names.
+    /// Whether a node of the given wave (`stop_after_others` = `last`) is running.
+    fn wave_running(&self, last: bool) -> bool {
+        self.running()
+            .any(|(i, _)| self.nodes[i].plan.stop_after_others == last)
+    }
+
+    /// Send `sig` to the process group of every running node of the current shutdown wave (all ordinary
+    /// nodes, or once they are gone the `stop_after_others` ones); returns their names.
     fn signal_all(&self, sig: i32) -> Vec<String> {
+        let last = self.shutdown.as_ref().is_some_and(|s| s.last_wave);
         let mut names = Vec::new();
         for (i, pid) in self.running() {
+            if self.nodes[i].plan.stop_after_others != last {
+                continue;
+            }
             if pid > 0 {
                 // SAFETY: plain system call on a process group we created.
                 unsafe { libc::kill(-pid, sig) };
@@ -394,6 +416,16 @@ impl Supervisor {
                 n.phase = Phase::Stopped;
             }
         }
+        self.shutdown = Some(Shutdown {
+            stage: Stage::Int,
+            next_at: Some(Instant::now() + self.sigterm_timeout),
+            reason,
+            last_wave: false,
+        });
+        if !self.wave_running(false) {
+            self.begin_last_wave();
+            return;
+        }
         let names = self.signal_all(libc::SIGINT);
         if !names.is_empty() {
             self.out.notice(
@@ -401,11 +433,29 @@ impl Supervisor {
                 format!("shutting down: sent SIGINT to {}", names.join(", ")),
             );
         }
-        self.shutdown = Some(Shutdown {
-            stage: Stage::Int,
-            next_at: Some(Instant::now() + self.sigterm_timeout),
-            reason,
-        });
+    }
+
+    /// Every ordinary node is gone: SIGINT to the `stop_after_others` nodes, with fresh escalation timers.
+    fn begin_last_wave(&mut self) {
+        let Some(sd) = self.shutdown.as_mut() else {
+            return;
+        };
+        if sd.last_wave {
+            return;
+        }
+        sd.last_wave = true;
+        sd.stage = Stage::Int;
+        sd.next_at = Some(Instant::now() + self.sigterm_timeout);
+        let names = self.signal_all(libc::SIGINT);
+        if !names.is_empty() {
+            self.out.notice(
+                None,
+                format!(
+                    "the other nodes have stopped: sent SIGINT to {}",
+                    names.join(", ")
+                ),
+            );
+        }
     }
 
     fn escalate(&mut self) {
@@ -494,6 +544,9 @@ impl Supervisor {
         if self.shutdown.is_some() {
             self.out
                 .notice(Some(i), format!("node '{name}' {exit} (stopped)"));
+            if !self.wave_running(false) {
+                self.begin_last_wave();
+            }
             return;
         }
         if n.starts == 1 && !exit.success() && ran < n.plan.startup_grace() {

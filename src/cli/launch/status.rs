@@ -1,0 +1,538 @@
+//! The live status of `continuum launch`: one line per system (loop rate, tracking error, mode).
+//!
+//! The launcher joins the DDS domain itself (ros2-client, `ROS_DOMAIN_ID`, the same discovery range as our
+//! nodes) with one node, `/continuum_launch` (no rosout), and reads:
+//! - `/diagnostics` (every node, 1 Hz): `rate_hz` and `mode` of each node of the plan;
+//! - the controller state topic of each system: `/shoulder/controller_state` (`tracking_error`, its norm, rad),
+//!   `/snake/module_wrenches` (`length_error_rms`, leg-length tracking RMS, m), `/rod/controller_state`
+//!   (`error`, tip-angle error, rad).
+//!
+//! Its readers are **best effort, keep-last** (1 sample for the 1 kHz state topics, 64 for `/diagnostics`) and
+//! polled ten times a second: a reliable writer never waits for this reader's acknowledgements, so a slow
+//! terminal can never slow a controller down, and only the newest state sample is deserialized.
+//!
+//! A system is shown when its controller node is in the plan (by launch-file node name: `shoulder_controller`,
+//! `continuum_torques`, `boundary_damper`); its *rate* is the controller's `rate_hz`, and `min` is the lowest
+//! `rate_hz` over the system's nodes in the plan. A value older than [`STALE`] shows as `-`.
+//!
+//! Output (see [`super::output`]): on a terminal the block of lines is redrawn in place (ANSI cursor-up and
+//! clear); otherwise a plain line per system every `--status-interval` seconds, on stdout:
+//! `[status] shoulder rate_hz=1000.0 min_rate_hz=999.9 nodes=2/2 error=2.13e-04 error_unit=rad mode=computed_torque`
+//! (`-` for a value not known yet).
+//!
+//! At shutdown (after every node has exited) the status node stops its spinner and is dropped with its DDS
+//! participant, so peers see it leave instead of waiting for its lease to expire.
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use anyhow::anyhow;
+use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions, Subscription};
+
+use super::file::Plan;
+use super::output::OutputTx;
+use crate::bus::msgs::{
+    DiagnosticArray, ModuleWrenches, RodControllerState, RosMessage, ShoulderControllerState,
+};
+
+/// A value older than this is shown as unknown.
+pub const STALE: Duration = Duration::from_secs(3);
+
+/// How often the readers are polled.
+const POLL: Duration = Duration::from_millis(100);
+
+/// What the status knows about a system of ours.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SystemSpec {
+    /// System name (`continuum launch <name>`).
+    pub name: &'static str,
+    /// Launch-file name of its controller node (its `rate_hz` and `mode` are the system's).
+    pub controller: &'static str,
+    /// Launch-file names of all its nodes.
+    pub nodes: &'static [&'static str],
+    /// The controller state topic read for the tracking error.
+    pub state_topic: &'static str,
+    /// Unit of the error.
+    pub error_unit: &'static str,
+}
+
+/// The three systems.
+pub const SYSTEMS: [SystemSpec; 3] = [
+    SystemSpec {
+        name: "shoulder",
+        controller: "shoulder_controller",
+        nodes: &["shoulder_hardware", "shoulder_controller"],
+        state_topic: "/shoulder/controller_state",
+        error_unit: "rad",
+    },
+    SystemSpec {
+        name: "snake",
+        controller: "continuum_torques",
+        nodes: &["backbone_setpoints", "snake_hardware", "continuum_torques"],
+        state_topic: "/snake/module_wrenches",
+        error_unit: "m",
+    },
+    SystemSpec {
+        name: "rod",
+        controller: "boundary_damper",
+        nodes: &["rod_hardware", "boundary_damper"],
+        state_topic: "/rod/controller_state",
+        error_unit: "rad",
+    },
+];
+
+/// The systems of `plan` that get a status line, with the names of their nodes present in the plan.
+pub fn systems_in(plan: &Plan) -> Vec<(SystemSpec, Vec<String>)> {
+    let names: Vec<&str> = plan.nodes.iter().map(|n| n.name.as_str()).collect();
+    SYSTEMS
+        .iter()
+        .filter(|s| names.contains(&s.controller))
+        .map(|s| {
+            let present = s
+                .nodes
+                .iter()
+                .filter(|n| names.contains(n))
+                .map(|n| n.to_string())
+                .collect();
+            (*s, present)
+        })
+        .collect()
+}
+
+/// The latest `/diagnostics` of one node.
+#[derive(Debug, Clone)]
+pub struct NodeReport {
+    /// `rate_hz`.
+    pub rate_hz: Option<f64>,
+    /// `mode`.
+    pub mode: Option<String>,
+    /// When it arrived.
+    pub at: Instant,
+}
+
+/// The latest controller state of a system.
+#[derive(Debug, Clone)]
+pub struct StateReport {
+    /// Tracking error (see the module docs for which one).
+    pub error: f64,
+    /// `mode_name` of the state message.
+    pub mode: String,
+    /// When it arrived.
+    pub at: Instant,
+}
+
+/// Everything the monitor has received, by launch-file node name and by system name.
+#[derive(Debug, Default, Clone)]
+pub struct Board {
+    /// Node name (last segment of the diagnostic status name) → report.
+    pub nodes: HashMap<String, NodeReport>,
+    /// System name → state.
+    pub states: HashMap<&'static str, StateReport>,
+}
+
+impl Board {
+    /// Record a `/diagnostics` message.
+    pub fn diagnostics(&mut self, msg: &DiagnosticArray, at: Instant) {
+        for st in &msg.status {
+            let name = st.name.rsplit('/').next().unwrap_or(&st.name).to_string();
+            let get = |k: &str| st.values.iter().find(|v| v.key == k).map(|v| v.value.clone());
+            self.nodes.insert(
+                name,
+                NodeReport {
+                    rate_hz: get("rate_hz").and_then(|v| v.parse().ok()),
+                    mode: get("mode"),
+                    at,
+                },
+            );
+        }
+    }
+}
+
+/// One system's figures at `now`, `None` where unknown or stale.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Line {
+    /// System name.
+    pub system: &'static str,
+    /// The controller's loop rate, Hz.
+    pub rate_hz: Option<f64>,
+    /// The lowest loop rate over the system's nodes that reported, Hz.
+    pub min_rate_hz: Option<f64>,
+    /// Nodes of the system with a fresh report / nodes in the plan.
+    pub nodes_up: (usize, usize),
+    /// Tracking error.
+    pub error: Option<f64>,
+    /// Unit of `error`.
+    pub error_unit: &'static str,
+    /// Mode: the controller's `/diagnostics` `mode`, else its state message's.
+    pub mode: Option<String>,
+}
+
+/// The figures of `system` (with `nodes` in the plan) on `board` at `now`.
+pub fn line(system: &SystemSpec, nodes: &[String], board: &Board, now: Instant) -> Line {
+    let fresh = |at: Instant| now.saturating_duration_since(at) <= STALE;
+    let reports: Vec<&NodeReport> = nodes
+        .iter()
+        .filter_map(|n| board.nodes.get(n))
+        .filter(|r| fresh(r.at))
+        .collect();
+    let controller = board
+        .nodes
+        .get(system.controller)
+        .filter(|r| fresh(r.at));
+    let state = board.states.get(system.name).filter(|s| fresh(s.at));
+    Line {
+        system: system.name,
+        rate_hz: controller.and_then(|c| c.rate_hz),
+        min_rate_hz: reports
+            .iter()
+            .filter_map(|r| r.rate_hz)
+            .min_by(|a, b| a.total_cmp(b)),
+        nodes_up: (reports.len(), nodes.len()),
+        error: state.map(|s| s.error),
+        error_unit: system.error_unit,
+        mode: controller
+            .and_then(|c| c.mode.clone())
+            .or_else(|| state.map(|s| s.mode.clone())),
+    }
+}
+
+fn opt(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
+    v.map(f).unwrap_or_else(|| "-".into())
+}
+
+impl Line {
+    /// The plain form (without the `[status] ` prefix): `key=value` fields, `-` when unknown.
+    pub fn plain(&self) -> String {
+        format!(
+            "{} rate_hz={} min_rate_hz={} nodes={}/{} error={} error_unit={} mode={}",
+            self.system,
+            opt(self.rate_hz, |r| format!("{r:.1}")),
+            opt(self.min_rate_hz, |r| format!("{r:.1}")),
+            self.nodes_up.0,
+            self.nodes_up.1,
+            opt(self.error, |e| format!("{e:.3e}")),
+            self.error_unit,
+            self.mode.as_deref().unwrap_or("-"),
+        )
+    }
+
+    /// The terminal form: aligned columns.
+    pub fn pretty(&self) -> String {
+        format!(
+            "{:<9} {:>8} Hz  min {:>8} Hz ({}/{} nodes)  error {:>10} {:<3}  mode {}",
+            self.system,
+            opt(self.rate_hz, |r| format!("{r:.1}")),
+            opt(self.min_rate_hz, |r| format!("{r:.1}")),
+            self.nodes_up.0,
+            self.nodes_up.1,
+            opt(self.error, |e| format!("{e:.3e}")),
+            self.error_unit,
+            self.mode.as_deref().unwrap_or("-"),
+        )
+    }
+}
+
+/// The DDS domain from `ROS_DOMAIN_ID` (default 0), as our nodes read it.
+pub fn domain_from_env() -> anyhow::Result<u16> {
+    match std::env::var("ROS_DOMAIN_ID") {
+        Ok(s) if !s.trim().is_empty() => s
+            .trim()
+            .parse::<u16>()
+            .ok()
+            .filter(|d| *d <= 232)
+            .ok_or_else(|| anyhow!("ROS_DOMAIN_ID = {s:?} is not an integer in [0, 232]")),
+        _ => Ok(0),
+    }
+}
+
+/// The running status monitor (its own thread, DDS participant and tokio runtime).
+pub struct Monitor {
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Monitor {
+    /// Start the monitor for the systems of `plan`; `None` when the plan has none of ours.
+    ///
+    /// A report every `interval` goes to `out` (terminal redraws: see [`super::output`]).
+    pub fn start(plan: &Plan, out: OutputTx, interval: Duration) -> Option<Monitor> {
+        let systems = systems_in(plan);
+        if systems.is_empty() {
+            return None;
+        }
+        let stop = Arc::new(AtomicBool::new(false));
+        let s = stop.clone();
+        let o = out.clone();
+        let thread = std::thread::Builder::new()
+            .name("continuum-status".into())
+            .spawn(move || {
+                if let Err(e) = run(&systems, &o, interval, &s) {
+                    o.notice(None, format!("status: {e:#} (no live status)"));
+                }
+            });
+        match thread {
+            Ok(t) => Some(Monitor {
+                stop,
+                thread: Some(t),
+            }),
+            Err(e) => {
+                out.notice(None, format!("status: cannot start its thread: {e}"));
+                None
+            }
+        }
+    }
+
+    /// Leave the domain and stop the thread (waits at most 3 s for the participant to go).
+    pub fn stop(mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(t) = self.thread.take() {
+            let deadline = Instant::now() + Duration::from_secs(3);
+            while !t.is_finished() && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            if t.is_finished() {
+                let _ = t.join();
+            }
+        }
+    }
+}
+
+fn subscribe<M: RosMessage>(
+    node: &mut Node,
+    topic: &str,
+    depth: usize,
+) -> anyhow::Result<Subscription<M>> {
+    let reader_qos = crate::bus::node::qos()
+        .reliability_best_effort()
+        .history(ros2_client::qos::History::KeepLast { depth });
+    let t = node
+        .create_topic(
+            &Name::parse(topic).map_err(|e| anyhow!("topic {topic}: {e:?}"))?,
+            MessageTypeName::new(M::PACKAGE, M::NAME),
+            &crate::bus::node::qos(),
+        )
+        .map_err(|e| anyhow!("topic {topic}: {e:?}"))?;
+    node.create_subscription::<M>(&t, Some(reader_qos))
+        .map_err(|e| anyhow!("subscription {topic}: {e:?}"))
+}
+
+/// The newest sample waiting in `sub` (older ones are taken and dropped).
+fn newest<M: RosMessage>(sub: &Subscription<M>) -> Option<M> {
+    let mut last = None;
+    while let Ok(Some((m, _))) = sub.take() {
+        last = Some(m);
+    }
+    last
+}
+
+fn run(
+    systems: &[(SystemSpec, Vec<String>)],
+    out: &OutputTx,
+    interval: Duration,
+    stop: &AtomicBool,
+) -> anyhow::Result<()> {
+    let domain = domain_from_env()?;
+    if std::env::var_os("ROS_DISTRO").is_none() {
+        // ros2-client warns without it; we know the distribution we were built for (as our nodes do).
+        std::env::set_var(
+            "ROS_DISTRO",
+            if cfg!(feature = "kilted") {
+                "kilted"
+            } else {
+                "jazzy"
+            },
+        );
+    }
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    let context = crate::bus::node::dds_context(domain)?;
+    let mut node = context
+        .new_node(
+            NodeName::new("/", "continuum_launch").map_err(|e| anyhow!("node name: {e:?}"))?,
+            NodeOptions::new().enable_rosout(false),
+        )
+        .map_err(|e| anyhow!("cannot create the status node: {e}"))?;
+    let spinner = node.spinner().map_err(|e| anyhow!("spinner: {e:?}"))?;
+    let spin = rt.spawn(async move {
+        let _ = spinner.spin().await;
+    });
+
+    let has = |name: &str| systems.iter().any(|(s, _)| s.name == name);
+    let diag = subscribe::<DiagnosticArray>(&mut node, "/diagnostics", 64)?;
+    let shoulder = if has("shoulder") {
+        Some(subscribe::<ShoulderControllerState>(
+            &mut node,
+            "/shoulder/controller_state",
+            1,
+        )?)
+    } else {
+        None
+    };
+    let snake = if has("snake") {
+        Some(subscribe::<ModuleWrenches>(
+            &mut node,
+            "/snake/module_wrenches",
+            1,
+        )?)
+    } else {
+        None
+    };
+    let rod = if has("rod") {
+        Some(subscribe::<RodControllerState>(
+            &mut node,
+            "/rod/controller_state",
+            1,
+        )?)
+    } else {
+        None
+    };
+
+    let mut board = Board::default();
+    let mut next = Instant::now() + interval;
+    rt.block_on(async {
+        let mut tick = tokio::time::interval(POLL);
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        while !stop.load(Ordering::SeqCst) {
+            tick.tick().await;
+            let now = Instant::now();
+            while let Ok(Some((m, _))) = diag.take() {
+                board.diagnostics(&m, now);
+            }
+            if let Some(m) = shoulder.as_ref().and_then(newest) {
+                let e = m.tracking_error.iter().map(|x| x * x).sum::<f64>().sqrt();
+                board.states.insert(
+                    "shoulder",
+                    StateReport {
+                        error: e,
+                        mode: m.mode_name,
+                        at: now,
+                    },
+                );
+            }
+            if let Some(m) = snake.as_ref().and_then(newest) {
+                board.states.insert(
+                    "snake",
+                    StateReport {
+                        error: m.length_error_rms,
+                        mode: m.mode_name,
+                        at: now,
+                    },
+                );
+            }
+            if let Some(m) = rod.as_ref().and_then(newest) {
+                board.states.insert(
+                    "rod",
+                    StateReport {
+                        error: m.error.abs(),
+                        mode: m.mode_name,
+                        at: now,
+                    },
+                );
+            }
+            if now >= next {
+                next = now + interval;
+                let lines = systems
+                    .iter()
+                    .map(|(s, nodes)| line(s, nodes, &board, now))
+                    .collect();
+                out.status(lines);
+            }
+        }
+    });
+
+    // Leave the domain: stop the spinner, drop the readers, the node, then the participant.
+    node.stop_spinner();
+    rt.block_on(async {
+        let _ = tokio::time::timeout(Duration::from_millis(500), spin).await;
+    });
+    drop((diag, shoulder, snake, rod));
+    drop(node);
+    drop(context);
+    rt.shutdown_timeout(Duration::from_millis(200));
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bus::msgs::{DiagnosticStatus, Header, KeyValue};
+
+    fn diag(name: &str, rate: &str, mode: &str) -> DiagnosticArray {
+        DiagnosticArray {
+            header: Header::default(),
+            status: vec![DiagnosticStatus {
+                level: 0,
+                name: name.into(),
+                message: String::new(),
+                hardware_id: String::new(),
+                values: vec![
+                    KeyValue {
+                        key: "rate_hz".into(),
+                        value: rate.into(),
+                    },
+                    KeyValue {
+                        key: "mode".into(),
+                        value: mode.into(),
+                    },
+                ],
+            }],
+        }
+    }
+
+    #[test]
+    fn line_takes_controller_rate_min_over_nodes_and_drops_stale_values() {
+        let t0 = Instant::now();
+        let mut b = Board::default();
+        let sys = SYSTEMS[0];
+        let nodes: Vec<String> = sys.nodes.iter().map(|s| s.to_string()).collect();
+        b.diagnostics(&diag("/shoulder_controller", "1000.2", "computed_torque"), t0);
+        b.diagnostics(&diag("/arm/shoulder_hardware", "998.5", "running"), t0);
+        b.states.insert(
+            "shoulder",
+            StateReport {
+                error: 2.5e-4,
+                mode: "safe".into(),
+                at: t0,
+            },
+        );
+        let l = line(&sys, &nodes, &b, t0 + Duration::from_secs(1));
+        assert_eq!(l.rate_hz, Some(1000.2));
+        assert_eq!(l.min_rate_hz, Some(998.5));
+        assert_eq!(l.nodes_up, (2, 2));
+        assert_eq!(l.mode.as_deref(), Some("computed_torque"));
+        assert_eq!(
+            l.plain(),
+            "shoulder rate_hz=1000.2 min_rate_hz=998.5 nodes=2/2 error=2.500e-4 error_unit=rad \
+             mode=computed_torque"
+        );
+        // Four seconds later nothing is fresh.
+        let l = line(&sys, &nodes, &b, t0 + Duration::from_secs(4));
+        assert_eq!(
+            l.plain(),
+            "shoulder rate_hz=- min_rate_hz=- nodes=0/2 error=- error_unit=rad mode=-"
+        );
+    }
+
+    #[test]
+    fn mode_falls_back_to_the_state_message() {
+        let t0 = Instant::now();
+        let mut b = Board::default();
+        b.states.insert(
+            "rod",
+            StateReport {
+                error: 0.1,
+                mode: "active".into(),
+                at: t0,
+            },
+        );
+        let sys = SYSTEMS[2];
+        let l = line(&sys, &["rod_hardware".into()], &b, t0);
+        assert_eq!(l.mode.as_deref(), Some("active"));
+        assert_eq!(l.rate_hz, None);
+        assert!(l.pretty().starts_with("rod "), "{}", l.pretty());
+    }
+}
