@@ -158,10 +158,9 @@ def shoulder_ct_vs_pd(bags, out, dpi, written):
             per_mode.setdefault(mode, []).extend(e[i0:i1][keep])
     labels = []
     for mode, es in per_mode.items():
-        rms = math.sqrt(float(np.mean(np.square(es)))) if es else float("nan")
-        labels.append(
-            plt.Line2D([], [], color=MODE_COLORS.get(mode, "tab:green"), label=f"{mode}: RMS |e| = {rms:.2e} rad")
-        )
+        text = f"{mode}: RMS |e| = {math.sqrt(float(np.mean(np.square(es)))):.2e} rad" if es else (
+            f"{mode}: < {RECOVERY_SKIP} s per entry, not rated")
+        labels.append(plt.Line2D([], [], color=MODE_COLORS.get(mode, "tab:green"), label=text))
     ax.legend(handles=labels, loc="upper right", fontsize=8)
     compared = {"computed_torque", "pd"} <= set(per_mode)
     src = " vs ".join(b.path.name for b in bags)

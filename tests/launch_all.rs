@@ -160,7 +160,11 @@ fn launch_all_reports_every_system_at_1khz_and_stops_cleanly_on_ctrl_c() {
     }
 
     let kids = children_of(pid);
-    assert_eq!(kids.len(), ALL_NODES.len(), "one child process per node: {kids:?}");
+    assert_eq!(
+        kids.len(),
+        ALL_NODES.len(),
+        "one child process per node: {kids:?}"
+    );
 
     // Ctrl-C (SIGINT to continuum's process group; the nodes have their own groups).
     let t_int = Instant::now();
@@ -189,11 +193,17 @@ fn launch_all_reports_every_system_at_1khz_and_stops_cleanly_on_ctrl_c() {
         "every node stopped on its SIGINT, no escalation:\n{err}"
     );
     assert!(!err.contains("panicked"), "{err}");
-    assert!(!err.contains("status:"), "the status monitor reported an error:\n{err}");
+    assert!(
+        !err.contains("status:"),
+        "the status monitor reported an error:\n{err}"
+    );
     for k in kids {
         let t = Instant::now();
         while !gone(k) {
-            assert!(t.elapsed() < Duration::from_secs(5), "child {k} still alive");
+            assert!(
+                t.elapsed() < Duration::from_secs(5),
+                "child {k} still alive"
+            );
             std::thread::sleep(Duration::from_millis(20));
         }
     }

@@ -693,7 +693,10 @@ fn record_starts_the_recorder_first_and_stops_it_after_every_other_node() {
     // Started first: the others only RECORD_LEAD (1 s) after it.
     for n in ["a", "b"] {
         let lead = t(&format!("{n}.start")) - t("recorder.start");
-        assert!(lead >= 0.95, "{n} started {lead:.3} s after the recorder:\n{err}");
+        assert!(
+            lead >= 0.95,
+            "{n} started {lead:.3} s after the recorder:\n{err}"
+        );
     }
     // Stopped last: its SIGINT only after both others had exited.
     let last_exit = t("a.exit").max(t("b.exit"));
@@ -706,7 +709,10 @@ fn record_starts_the_recorder_first_and_stops_it_after_every_other_node() {
         err.contains("the other nodes have stopped: sent SIGINT to recorder"),
         "{err}"
     );
-    assert!(err.contains("node 'recorder' exited with status 0"), "{err}");
+    assert!(
+        err.contains("node 'recorder' exited with status 0"),
+        "{err}"
+    );
     assert_eq!(
         read(&dir.file("recorder.args")).trim(),
         format!(
@@ -714,7 +720,11 @@ fn record_starts_the_recorder_first_and_stops_it_after_every_other_node() {
             bag.display()
         )
     );
-    assert_all_dead(&[dir.file("recorder.pid"), dir.file("a.pid"), dir.file("b.pid")]);
+    assert_all_dead(&[
+        dir.file("recorder.pid"),
+        dir.file("a.pid"),
+        dir.file("b.pid"),
+    ]);
 }
 
 #[test]
@@ -777,12 +787,8 @@ fn dry_run_of_launch_all_with_record() {
         assert_eq!(n["start_delay"], 1.0, "{n}");
     }
     // Without --record nothing is delayed and there is no recorder.
-    let (_, out, _) = Launch::start(
-        &["--json", "launch", "all", "--dry-run"],
-        Some(repo),
-        &[],
-    )
-    .wait();
+    let (_, out, _) =
+        Launch::start(&["--json", "launch", "all", "--dry-run"], Some(repo), &[]).wait();
     let plan: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(plan["nodes"].as_array().unwrap().len(), 7);
     assert!(plan["nodes"]

@@ -11,6 +11,8 @@
 #     backoff         {initial, max, reset_after} s: delay doubles per restart up to max; a run >= reset_after resets it
 #     startup_grace   s; a first run failing sooner stops the whole launch (exit 1), without restarts
 #     required        true: when this node stops for good, the whole launch stops
+#     start_delay     s after the launch starts before the node's first start (default 0)
+#     stop_after_others  true: at shutdown its SIGINT comes only once every other node has exited (a recorder)
 # Shutdown (Ctrl-C, SIGTERM, SIGHUP to continuum): one SIGINT to every node, then SIGTERM, then SIGKILL.
 
 sigterm_timeout: 5.0

@@ -31,7 +31,11 @@
 //!                                  # `max`; a run >= `reset_after` resets delay and restart count
 //!     startup_grace: 2.0           # s; the first run failing sooner is a start-up failure
 //!     required: false              # true: when this node stops for good, the whole launch stops
+//!     start_delay: 0.0             # s after the launch starts before the first start
+//!     stop_after_others: false     # true: at shutdown, SIGINT only once every other node has exited
 //! ```
+//! `--record DIR` adds such a node itself (see [`add_recorder`]): the recorder first, the others
+//! [`RECORD_LEAD`] s later, the recorder stopped after them. The live status: [`status`].
 //! Placeholders, substituted in `executable`, `args`, `env` values and `cwd`: `{config}` (the config dir,
 //! absolute), `{name}` (the node name), `{exe_dir}` (the directory of the `continuum` executable). Anything
 //! else in braces is left alone, and so is a placeholder right after `$` (`${name}` in a shell script).
@@ -54,7 +58,9 @@
 //! sends to the foreground group reaches only `continuum`, never the nodes directly. On SIGINT, SIGTERM or
 //! SIGHUP, `continuum` sends **one** SIGINT to each node's process group (the node and anything it started),
 //! then SIGTERM after `sigterm_timeout` to the groups still running, then SIGKILL after `sigkill_timeout`; a
-//! second signal to `continuum` skips to the next step. When every node has exited, `continuum` exits 0.
+//! second signal to `continuum` skips to the next step. Nodes with `stop_after_others` are left out of that
+//! wave; once every other node has exited they get the same sequence (SIGINT, then SIGTERM and SIGKILL after
+//! the same timeouts). When every node has exited, `continuum` exits 0.
 //! So each node sees exactly one SIGINT per shutdown, however `continuum` was signalled. When a node's main
 //! process exits, whatever is left in its process group is killed (SIGKILL), so a restart starts clean.
 //! On Linux each node also gets `PR_SET_PDEATHSIG = SIGTERM`: if `continuum` itself dies (even by SIGKILL),

@@ -91,7 +91,12 @@ pub struct LaunchArgs {
     pub record_topics: Option<String>,
 
     /// With `--record`: the recorder executable (bare name looked up like a node's; default `recorder`).
-    #[arg(long, value_name = "EXE", default_value = "recorder", requires = "record")]
+    #[arg(
+        long,
+        value_name = "EXE",
+        default_value = "recorder",
+        requires = "record"
+    )]
     pub recorder: String,
 
     /// No live status lines (by default one line per system is shown: loop rate, tracking error, mode).

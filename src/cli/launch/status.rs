@@ -138,7 +138,12 @@ impl Board {
     pub fn diagnostics(&mut self, msg: &DiagnosticArray, at: Instant) {
         for st in &msg.status {
             let name = st.name.rsplit('/').next().unwrap_or(&st.name).to_string();
-            let get = |k: &str| st.values.iter().find(|v| v.key == k).map(|v| v.value.clone());
+            let get = |k: &str| {
+                st.values
+                    .iter()
+                    .find(|v| v.key == k)
+                    .map(|v| v.value.clone())
+            };
             self.nodes.insert(
                 name,
                 NodeReport {
@@ -178,10 +183,7 @@ pub fn line(system: &SystemSpec, nodes: &[String], board: &Board, now: Instant) 
         .filter_map(|n| board.nodes.get(n))
         .filter(|r| fresh(r.at))
         .collect();
-    let controller = board
-        .nodes
-        .get(system.controller)
-        .filter(|r| fresh(r.at));
+    let controller = board.nodes.get(system.controller).filter(|r| fresh(r.at));
     let state = board.states.get(system.name).filter(|s| fresh(s.at));
     Line {
         system: system.name,
@@ -489,7 +491,10 @@ mod tests {
         let mut b = Board::default();
         let sys = SYSTEMS[0];
         let nodes: Vec<String> = sys.nodes.iter().map(|s| s.to_string()).collect();
-        b.diagnostics(&diag("/shoulder_controller", "1000.2", "computed_torque"), t0);
+        b.diagnostics(
+            &diag("/shoulder_controller", "1000.2", "computed_torque"),
+            t0,
+        );
         b.diagnostics(&diag("/arm/shoulder_hardware", "998.5", "running"), t0);
         b.states.insert(
             "shoulder",
