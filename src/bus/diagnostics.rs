@@ -131,13 +131,18 @@ pub fn spawn(
     let publisher = node.publisher::<DiagnosticArray>("/diagnostics")?;
     let name = node.name().to_string();
     let shutdown = node.shutdown.clone();
+    let sent = node.sent.clone();
     node.rt().spawn(async move {
         let mut tick = tokio::time::interval(Duration::from_secs(1));
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         tick.tick().await;
         while !shutdown.load(Ordering::Relaxed) {
             tick.tick().await;
-            let st = status(&name, &stats, &counters, extra());
+            let mut st = status(&name, &stats, &counters, extra());
+            st.values.extend(sent.snapshot().into_iter().map(|(t, c)| KeyValue {
+                key: format!("sent:{t}"),
+                value: c.to_string(),
+            }));
             let msg = DiagnosticArray {
                 header: Header::now(""),
                 status: vec![st],

@@ -7,6 +7,7 @@ pub mod msgs;
 pub mod node;
 pub mod nodes;
 pub mod params;
+pub mod record;
 pub mod ros_args;
 pub mod rt;
 pub mod validate;

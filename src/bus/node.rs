@@ -129,6 +129,9 @@ pub struct RosNode {
     pub params: Arc<SharedParams>,
     /// Set by SIGINT/SIGTERM; the loop thread sends its safe command and stops.
     pub shutdown: Arc<AtomicBool>,
+    /// Messages sent per topic by this node's publishers (reported in `/diagnostics` and at exit).
+    pub sent: Arc<SentCounters>,
+    context: Context,
     name: String,
 }
 
@@ -205,6 +208,7 @@ impl RosNode {
         let node_name =
             NodeName::new(&ns, &name).map_err(|e| anyhow!("node name {ns}/{name}: {e:?}"))?;
         let mut node = context
+            .clone()
             .new_node(node_name, options)
             .map_err(|e| anyhow!("cannot create node {fqn}: {e}"))?;
 
@@ -243,6 +247,8 @@ impl RosNode {
             args,
             params: shared,
             shutdown,
+            sent: Arc::new(SentCounters::default()),
+            context,
             runtime: Some(runtime),
             name: fqn,
         })
@@ -267,6 +273,11 @@ impl RosNode {
         self.node.as_mut().expect("node present until drop")
     }
 
+    /// The DDS context (participant) of the node.
+    pub fn context(&self) -> &Context {
+        &self.context
+    }
+
     /// Fully qualified node name.
     pub fn name(&self) -> &str {
         &self.name
@@ -280,19 +291,35 @@ impl RosNode {
     }
 
     fn topic<M: RosMessage>(&self, topic: &str) -> anyhow::Result<rustdds::Topic> {
+        self.topic_of_type(topic, M::PACKAGE, M::NAME)
+    }
+
+    /// The DDS topic of ROS topic `topic` (resolved) with type `package/msg/name`.
+    pub fn topic_of_type(
+        &self,
+        topic: &str,
+        package: &str,
+        name: &str,
+    ) -> anyhow::Result<rustdds::Topic> {
         let full = self.topic_name(topic)?;
-        let name = Name::parse(&full).map_err(|e| anyhow!("topic name {full}: {e:?}"))?;
+        let n = Name::parse(&full).map_err(|e| anyhow!("topic name {full}: {e:?}"))?;
         self.ros()
-            .create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), &qos())
+            .create_topic(&n, MessageTypeName::new(package, name), &qos())
             .map_err(|e| anyhow!("topic {full}: {e:?}"))
     }
 
-    /// A publisher with [`qos`].
-    pub fn publisher<M: RosMessage>(&mut self, topic: &str) -> anyhow::Result<Publisher<M>> {
+    /// A publisher with [`qos`], counting the messages it sends (see [`SentCounters`]).
+    pub fn publisher<M: RosMessage>(&mut self, topic: &str) -> anyhow::Result<CountedPublisher<M>> {
         let t = self.topic::<M>(topic)?;
-        self.ros_mut()
+        let full = self.topic_name(topic)?;
+        let inner = self
+            .ros_mut()
             .create_publisher::<M>(&t, Some(qos()))
-            .map_err(|e| anyhow!("publisher {topic}: {e:?}"))
+            .map_err(|e| anyhow!("publisher {topic}: {e:?}"))?;
+        Ok(CountedPublisher {
+            inner,
+            sent: self.sent.register(&full),
+        })
     }
 
     /// A subscription with [`qos`].
@@ -337,8 +364,9 @@ fn to_param(name: &str, v: &ros2_client::ParameterValue) -> Result<ParamValue, S
 }
 
 impl Drop for RosNode {
-    /// Orderly exit: stop the spinner, end the tokio tasks (and the subscriptions they own), then drop the node
-    /// and with it the DDS participant, so peers see the node leave.
+    /// Orderly exit: stop the spinner, end the tokio tasks (and the subscriptions they own), report the sent
+    /// counts, linger [`SHUTDOWN_LINGER`] so reliable readers can acknowledge (or have repaired) the last
+    /// samples, then drop the node and with it the DDS participant, so peers see the node leave.
     fn drop(&mut self) {
         self.shutdown.store(true, Ordering::SeqCst);
         // ros2-client/RustDDS log "cannot remove entity" errors for entities removed after their event loop
@@ -351,7 +379,124 @@ impl Drop for RosNode {
         if let Some(rt) = self.runtime.take() {
             rt.shutdown_timeout(Duration::from_millis(200));
         }
+        // Nothing publishes any more (the loop thread was joined before, the diagnostics task just ended).
+        self.sent.report(&self.name);
+        if self.sent.total() > 0 {
+            std::thread::sleep(SHUTDOWN_LINGER);
+        }
         drop(self.node.take());
+    }
+}
+
+/// How long a node that published keeps its DDS writers after its last sample: RustDDS repairs a lost sample
+/// after a NACK answered to a heartbeat, sent every 100 ms while samples are unacknowledged; dropping the writer
+/// earlier would lose the last samples for a reader that missed them.
+pub const SHUTDOWN_LINGER: Duration = Duration::from_millis(400);
+
+/// Environment variable naming a file to which every node appends one JSON line at exit with its sent counts:
+/// `{"node": "/shoulder_controller", "sent": {"/shoulder/actuator_commands": 60001, ...}}`.
+pub const SENT_COUNTS_ENV: &str = "CONTINUUM_SENT_COUNTS";
+
+/// Messages sent per topic by one node. Publishers register at creation (start-up, may allocate); each
+/// successful publish is one relaxed atomic increment of its topic's counter, nothing more.
+#[derive(Default, Debug)]
+pub struct SentCounters {
+    topics: Mutex<Vec<(String, Arc<AtomicU64>)>>,
+}
+
+impl SentCounters {
+    /// The counter of `topic` (fully qualified); two publishers of one topic share it.
+    pub fn register(&self, topic: &str) -> Arc<AtomicU64> {
+        let mut t = self.topics.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, c)) = t.iter().find(|(n, _)| n == topic) {
+            return c.clone();
+        }
+        let c = Arc::new(AtomicU64::new(0));
+        t.push((topic.to_string(), c.clone()));
+        c
+    }
+
+    /// `(topic, sent)` in registration order.
+    pub fn snapshot(&self) -> Vec<(String, u64)> {
+        self.topics
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .iter()
+            .map(|(n, c)| (n.clone(), c.load(Ordering::Relaxed)))
+            .collect()
+    }
+
+    /// All messages sent.
+    pub fn total(&self) -> u64 {
+        self.snapshot().iter().map(|(_, c)| c).sum()
+    }
+
+    /// The exit report of node `node` as one JSON object (see [`SENT_COUNTS_ENV`]).
+    pub fn json(&self, node: &str) -> String {
+        let sent: serde_json::Map<String, serde_json::Value> = self
+            .snapshot()
+            .into_iter()
+            .map(|(t, c)| (t, serde_json::Value::from(c)))
+            .collect();
+        serde_json::json!({ "node": node, "sent": sent }).to_string()
+    }
+
+    /// Print `sent_counts {json}` on stdout and, when [`SENT_COUNTS_ENV`] is set, append the JSON line to that
+    /// file (one `write` of one line with `O_APPEND`: the nodes of a launch can share the file).
+    pub fn report(&self, node: &str) {
+        use std::io::Write as _;
+        let line = self.json(node);
+        println!("sent_counts {line}");
+        let _ = std::io::stdout().flush();
+        if let Some(path) = std::env::var_os(SENT_COUNTS_ENV).filter(|p| !p.is_empty()) {
+            let r = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(&path)
+                .and_then(|mut f| f.write_all(format!("{line}\n").as_bytes()));
+            if let Err(e) = r {
+                log::warn!("cannot append the sent counts to {}: {e}", path.to_string_lossy());
+            }
+        }
+    }
+}
+
+/// A [`Publisher`] that counts what it sends (a successful `publish` is one relaxed atomic increment).
+/// Dereferences to the ros2-client publisher for everything else (`guid`, matched subscriptions, ...).
+pub struct CountedPublisher<M: RosMessage> {
+    inner: Publisher<M>,
+    sent: Arc<AtomicU64>,
+}
+
+impl<M: RosMessage> CountedPublisher<M> {
+    /// Publish (never blocks: a full send window is an error); counted when accepted.
+    pub fn publish(&self, message: M) -> ros2_client::WriteResult<(), M> {
+        let r = self.inner.publish(message);
+        if r.is_ok() {
+            self.sent.fetch_add(1, Ordering::Relaxed);
+        }
+        r
+    }
+
+    /// [`Publisher::async_publish`], counted when accepted.
+    pub async fn async_publish(&self, message: M) -> ros2_client::WriteResult<(), M> {
+        let r = self.inner.async_publish(message).await;
+        if r.is_ok() {
+            self.sent.fetch_add(1, Ordering::Relaxed);
+        }
+        r
+    }
+
+    /// Messages this topic's publishers of the node have sent so far.
+    pub fn sent(&self) -> u64 {
+        self.sent.load(Ordering::Relaxed)
+    }
+}
+
+impl<M: RosMessage> std::ops::Deref for CountedPublisher<M> {
+    type Target = Publisher<M>;
+    fn deref(&self) -> &Publisher<M> {
+        &self.inner
     }
 }
 

@@ -48,6 +48,14 @@ pub enum Command {
     Rod(rod::RodCommand),
     /// Offline continuum dynamics (paper 000 §3-4): cut wrenches and truss member forces of a backbone setpoint.
     Torques(torques::TorquesArgs),
+    /// Record topics to a rosbag2 bag (MCAP): the `recorder` node, in this process.
+    /// `continuum record --output DIR [--topics t1,t2,...] [--queue N] [--drain S] [--ros-args ...]`
+    #[command(disable_help_flag = true)]
+    Record {
+        /// The recorder's arguments (see `continuum_control::bus::record::recorder`).
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true, value_name = "ARGS")]
+        args: Vec<String>,
+    },
 }
 
 /// Arguments of `continuum launch`.
@@ -143,5 +151,8 @@ pub fn run(cli: &Cli) -> anyhow::Result<ExitCode> {
         Command::Tunnel(cmd) => backbone::run_tunnel(cmd, cli.json).map(|()| ExitCode::SUCCESS),
         Command::Rod(cmd) => rod::run(cmd, cli.json).map(|()| ExitCode::SUCCESS),
         Command::Torques(args) => torques::run(args, cli.json).map(|()| ExitCode::SUCCESS),
+        Command::Record { args } => {
+            crate::bus::record::run(args.clone()).map(|()| ExitCode::SUCCESS)
+        }
     }
 }

@@ -1,0 +1,8 @@
+//! Recording to rosbag2 bags without a ROS install: the embedded message definitions ([`defs`]), the bag
+//! writer (MCAP + `metadata.yaml`, [`bag`]) and the `recorder` node ([`recorder`]).
+
+pub mod bag;
+pub mod defs;
+pub mod recorder;
+
+pub use recorder::run;

@@ -1,0 +1,380 @@
+//! The `recorder` node: subscribes to a set of topics and writes every message, as the serialized CDR bytes it
+//! received, into a rosbag2 bag ([`crate::bus::record::bag`]).
+//!
+//! `recorder --output DIR [--topics t1,t2,...] [--queue N] [--drain SECONDS] [--ros-args ...]`
+//! (also `continuum record ...`). Topics are resolved like our nodes' (`-r __ns:=/x` records `/x/shoulder/...`);
+//! a topic outside [`DEFAULT_TOPICS`] is given as `name:pkg/msg/Type` (the type must be embedded,
+//! [`crate::bus::record::defs`]).
+//!
+//! Never blocks a publisher: the readers are reliable and volatile like our writers (so they match them and
+//! acknowledge what they got) with a deep reader history (10 000 samples per topic, so a stalled reader task
+//! does not overwrite unread samples); each reader task copies the bytes out and hands them to the disk thread
+//! through a bounded queue (`--queue`, default 200 000 messages); a full queue drops the message and counts it.
+//!
+//! Shutdown: on SIGINT/SIGTERM the readers keep reading for `--drain` seconds (default 1), then the disk thread
+//! writes what is queued, closes the MCAP file (summary and footer) and writes `metadata.yaml`. The recorder
+//! prints one line `recorded_counts {"bag": DIR, "recorded": {topic: n}, "dropped": {topic: n}}`.
+//! Stop the publishers first, then the recorder, to record everything they sent.
+
+use crate::bus::node::{qos, NodeSpec, RosNode};
+use crate::bus::record::bag::{BagSummary, BagWriter, TopicSpec, OUR_QOS_YAML};
+use crate::bus::record::defs;
+use anyhow::{anyhow, bail, Context as _};
+use futures::StreamExt;
+use rustdds::no_key::{Decode, DefaultDecoder, DeserializerAdapter};
+use rustdds::RepresentationIdentifier;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{sync_channel, Receiver, TrySendError};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Every topic of ours (README tables: shoulder, rod, snake systems) with its type, plus `/diagnostics` and
+/// `/clock`; relative names are resolved against the recorder's namespace like the nodes' own.
+pub const DEFAULT_TOPICS: &[(&str, &str)] = &[
+    ("shoulder/actuator_states", "sensor_msgs/msg/JointState"),
+    ("shoulder/actuator_commands", "sensor_msgs/msg/JointState"),
+    ("shoulder/setpoint", "continuum_msgs/msg/ShoulderSetpoint"),
+    ("shoulder/controller_state", "continuum_msgs/msg/ShoulderControllerState"),
+    ("rod/actuator_states", "sensor_msgs/msg/JointState"),
+    ("rod/actuator_commands", "sensor_msgs/msg/JointState"),
+    ("rod/setpoint", "std_msgs/msg/Float64"),
+    ("rod/controller_state", "continuum_msgs/msg/RodControllerState"),
+    ("rod/shape_marker", "visualization_msgs/msg/Marker"),
+    ("snake/backbone_setpoint", "continuum_msgs/msg/BackboneSetpoint"),
+    ("snake/backbone_marker", "visualization_msgs/msg/Marker"),
+    ("snake/tip_goal", "geometry_msgs/msg/PointStamped"),
+    ("snake/actuator_states", "sensor_msgs/msg/JointState"),
+    ("snake/actuator_commands", "sensor_msgs/msg/JointState"),
+    ("snake/module_wrenches", "continuum_msgs/msg/ModuleWrenches"),
+    ("snake/shape_marker", "visualization_msgs/msg/Marker"),
+    ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
+    ("/clock", "rosgraph_msgs/msg/Clock"),
+];
+
+/// Reader history depth per topic (see the module doc).
+pub const READER_DEPTH: usize = 10_000;
+
+/// Command line of the recorder (outside `--ros-args`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecorderArgs {
+    /// Bag directory (`--output`, `-o`).
+    pub output: PathBuf,
+    /// Topics (`--topics`), each `name` (one of [`DEFAULT_TOPICS`], with or without the leading `/`) or
+    /// `name:pkg/msg/Type`; `None` = all of [`DEFAULT_TOPICS`].
+    pub topics: Option<Vec<String>>,
+    /// Queue between readers and the disk thread, messages (`--queue`, 1000 ..= 10 000 000).
+    pub queue: usize,
+    /// Reading goes on this long after SIGINT (`--drain`, seconds, 0 ..= 60).
+    pub drain: Duration,
+}
+
+/// Usage line.
+pub const USAGE: &str = "recorder --output DIR [--topics t1,t2,...] [--queue N] [--drain SECONDS] [--ros-args ...]";
+
+/// Parse the recorder's own arguments (those outside `--ros-args`).
+pub fn parse_args(args: &[String]) -> anyhow::Result<RecorderArgs> {
+    let mut output = None;
+    let mut topics = None;
+    let mut queue = 200_000usize;
+    let mut drain = Duration::from_secs(1);
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        let (flag, inline) = match a.split_once('=') {
+            Some((f, v)) if f.starts_with("--") => (f, Some(v.to_string())),
+            _ => (a.as_str(), None),
+        };
+        let mut value = || {
+            inline
+                .clone()
+                .or_else(|| it.next().cloned())
+                .ok_or_else(|| anyhow!("`{flag}` needs a value (usage: {USAGE})"))
+        };
+        match flag {
+            "--output" | "-o" => output = Some(PathBuf::from(value()?)),
+            "--topics" => {
+                let v = value()?;
+                let list: Vec<String> = v
+                    .split(',')
+                    .map(|s| s.trim().to_string())
+                    .filter(|s| !s.is_empty())
+                    .collect();
+                if list.is_empty() {
+                    bail!("`--topics` = {v:?}: give at least one topic (comma-separated)");
+                }
+                topics = Some(list);
+            }
+            "--queue" => {
+                let v = value()?;
+                queue = v
+                    .parse::<usize>()
+                    .ok()
+                    .filter(|q| (1000..=10_000_000).contains(q))
+                    .ok_or_else(|| {
+                        anyhow!("`--queue` = {v:?}: an integer number of messages in [1000, 10000000]")
+                    })?;
+            }
+            "--drain" => {
+                let v = value()?;
+                let s = v
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|s| s.is_finite() && (0.0..=60.0).contains(s))
+                    .ok_or_else(|| anyhow!("`--drain` = {v:?}: seconds in [0, 60]"))?;
+                drain = Duration::from_secs_f64(s);
+            }
+            "-h" | "--help" => bail!("usage: {USAGE}"),
+            other => bail!("unknown argument `{other}` (usage: {USAGE})"),
+        }
+    }
+    let output = output.ok_or_else(|| anyhow!("`--output DIR` is required (usage: {USAGE})"))?;
+    Ok(RecorderArgs {
+        output,
+        topics,
+        queue,
+        drain,
+    })
+}
+
+/// `(topic as given, pkg/msg/Type)` for each requested topic; an unknown topic without a type, or a type
+/// without an embedded definition, is an error naming it.
+pub fn requested_topics(topics: Option<&[String]>) -> anyhow::Result<Vec<(String, String)>> {
+    let Some(list) = topics else {
+        return Ok(DEFAULT_TOPICS
+            .iter()
+            .map(|(t, ty)| (t.to_string(), ty.to_string()))
+            .collect());
+    };
+    let mut out: Vec<(String, String)> = Vec::new();
+    for item in list {
+        let (name, ty) = match item.split_once(':') {
+            Some((n, t)) => (n.to_string(), defs::canonical(t)),
+            None => {
+                let bare = item.trim_start_matches('/');
+                let ty = DEFAULT_TOPICS
+                    .iter()
+                    .find(|(t, _)| t.trim_start_matches('/') == bare)
+                    .map(|(_, ty)| ty.to_string())
+                    .ok_or_else(|| {
+                        anyhow!(
+                            "`--topics`: {item} is not one of our topics ({}); give its type as {item}:pkg/msg/Type",
+                            DEFAULT_TOPICS.iter().map(|(t, _)| *t).collect::<Vec<_>>().join(", ")
+                        )
+                    })?;
+                (item.clone(), ty)
+            }
+        };
+        if defs::find(&ty).is_none() {
+            bail!(
+                "`--topics`: type {ty} of {name} has no embedded definition (known: {})",
+                defs::DEFS.iter().map(|d| d.name).collect::<Vec<_>>().join(", ")
+            );
+        }
+        out.push((name, ty));
+    }
+    Ok(out)
+}
+
+/// A serialized message as received: the 4-byte encapsulation header (representation identifier, options 0)
+/// followed by the CDR payload, exactly what rosbag2 stores.
+pub struct RawCdr(pub Vec<u8>);
+
+/// A RustDDS adapter that keeps the bytes (no deserialization).
+pub struct RawAdapter;
+
+/// Its decoder.
+#[derive(Clone, Copy)]
+pub struct RawDecoder;
+
+impl DeserializerAdapter<RawCdr> for RawAdapter {
+    type Error = std::convert::Infallible;
+    type Decoded = RawCdr;
+    fn supported_encodings() -> &'static [RepresentationIdentifier] {
+        &[RepresentationIdentifier::CDR_LE, RepresentationIdentifier::CDR_BE]
+    }
+    fn transform_decoded(decoded: RawCdr) -> RawCdr {
+        decoded
+    }
+}
+
+impl DefaultDecoder<RawCdr> for RawAdapter {
+    type Decoder = RawDecoder;
+    const DECODER: RawDecoder = RawDecoder;
+}
+
+impl<'de> Decode<'de, RawCdr> for RawDecoder {
+    type Error = std::convert::Infallible;
+    fn decode_bytes(
+        self,
+        input_bytes: &'de [u8],
+        encoding: RepresentationIdentifier,
+    ) -> Result<RawCdr, Self::Error> {
+        let id = if encoding == RepresentationIdentifier::CDR_BE {
+            [0x00, 0x00]
+        } else {
+            [0x00, 0x01]
+        };
+        let mut v = Vec::with_capacity(4 + input_bytes.len());
+        v.extend_from_slice(&id);
+        v.extend_from_slice(&[0, 0]);
+        v.extend_from_slice(input_bytes);
+        Ok(RawCdr(v))
+    }
+}
+
+enum Item {
+    Sample { topic: usize, t_ns: u64, data: Vec<u8> },
+    Stop,
+}
+
+fn now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
+
+fn disk_thread(mut bag: BagWriter, rx: Receiver<Item>) -> anyhow::Result<BagSummary> {
+    while let Ok(item) = rx.recv() {
+        match item {
+            Item::Sample { topic, t_ns, data } => bag.write(topic, t_ns, &data)?,
+            Item::Stop => break,
+        }
+    }
+    // samples a reader queued while the stop was being sent
+    while let Ok(Item::Sample { topic, t_ns, data }) = rx.try_recv() {
+        bag.write(topic, t_ns, &data)?;
+    }
+    bag.finish()
+}
+
+/// Run the recorder node (`argv` without argv[0]) until SIGINT/SIGTERM; see the module doc.
+pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
+    let node = RosNode::start(
+        NodeSpec {
+            default_name: "recorder",
+            params: vec![],
+            check: None,
+        },
+        argv,
+    )?;
+    let args = parse_args(&node.args.user_args)?;
+    let requested = requested_topics(args.topics.as_deref())?;
+    let mut specs = Vec::new();
+    for (name, ty) in &requested {
+        let full = node.topic_name(name)?;
+        if specs.iter().any(|s: &TopicSpec| s.name == full) {
+            continue;
+        }
+        specs.push(TopicSpec {
+            name: full,
+            type_name: ty.clone(),
+            qos_yaml: OUR_QOS_YAML.to_string(),
+        });
+    }
+    let bag = BagWriter::create(&args.output, specs.clone())?;
+    let (tx, rx) = sync_channel::<Item>(args.queue);
+    let disk = std::thread::Builder::new()
+        .name("recorder-disk".into())
+        .spawn(move || disk_thread(bag, rx))
+        .context("disk thread")?;
+
+    let n = specs.len();
+    let received: Arc<Vec<AtomicU64>> = Arc::new((0..n).map(|_| AtomicU64::new(0)).collect());
+    let dropped: Arc<Vec<AtomicU64>> = Arc::new((0..n).map(|_| AtomicU64::new(0)).collect());
+    let stop = Arc::new(AtomicBool::new(false));
+    let reader_qos = qos().history(ros2_client::qos::History::KeepLast {
+        depth: READER_DEPTH,
+    });
+    let dds_qos = rustdds::QosPolicies::from(&reader_qos);
+    let subscriber = node
+        .context()
+        .domain_participant()
+        .create_subscriber(&dds_qos)
+        .map_err(|e| anyhow!("DDS subscriber: {e:?}"))?;
+    for (i, spec) in specs.iter().enumerate() {
+        let (pkg, ty) = {
+            let c = defs::canonical(&spec.type_name);
+            let parts: Vec<&str> = c.split('/').collect();
+            (parts[0].to_string(), parts[parts.len() - 1].to_string())
+        };
+        let topic = node.topic_of_type(&spec.name, &pkg, &ty)?;
+        let reader = subscriber
+            .create_simple_datareader_no_key::<RawCdr, RawAdapter>(&topic, Some(dds_qos.clone()))
+            .map_err(|e| anyhow!("reader of {}: {e:?}", spec.name))?;
+        let (tx, stop, received, dropped) =
+            (tx.clone(), stop.clone(), received.clone(), dropped.clone());
+        let name = spec.name.clone();
+        node.rt().spawn(async move {
+            let stream = reader.as_async_stream();
+            futures::pin_mut!(stream);
+            while let Some(item) = stream.next().await {
+                let t_ns = now_ns();
+                match item {
+                    Ok(dcc) => {
+                        if stop.load(Ordering::Relaxed) {
+                            break;
+                        }
+                        received[i].fetch_add(1, Ordering::Relaxed);
+                        let RawCdr(data) = dcc.into_value();
+                        match tx.try_send(Item::Sample { topic: i, t_ns, data }) {
+                            Ok(()) => {}
+                            Err(TrySendError::Full(_)) => {
+                                dropped[i].fetch_add(1, Ordering::Relaxed);
+                            }
+                            Err(TrySendError::Disconnected(_)) => break,
+                        }
+                    }
+                    Err(e) => log::warn!("{name}: read error {e:?}"),
+                }
+            }
+        });
+    }
+    log::info!(
+        "recording {} topics to {} (queue {}, drain {:.1} s)",
+        n,
+        args.output.display(),
+        args.queue,
+        args.drain.as_secs_f64()
+    );
+    node.wait_for_shutdown();
+    log::info!("draining for {:.1} s", args.drain.as_secs_f64());
+    std::thread::sleep(args.drain);
+    stop.store(true, Ordering::SeqCst);
+    let _ = tx.send(Item::Stop);
+    drop(tx);
+    let summary = disk
+        .join()
+        .map_err(|_| anyhow!("the disk thread panicked"))??;
+    let recorded: serde_json::Map<String, serde_json::Value> = summary
+        .counts
+        .iter()
+        .map(|(t, c)| (t.clone(), serde_json::Value::from(*c)))
+        .collect();
+    let drops: serde_json::Map<String, serde_json::Value> = specs
+        .iter()
+        .zip(dropped.iter())
+        .map(|(s, d)| (s.name.clone(), serde_json::Value::from(d.load(Ordering::Relaxed))))
+        .collect();
+    let total_dropped: u64 = dropped.iter().map(|d| d.load(Ordering::Relaxed)).sum();
+    for (t, c) in &summary.counts {
+        if *c > 0 {
+            log::info!("recorded {c:>8} on {t}");
+        }
+    }
+    if total_dropped > 0 {
+        log::warn!("{total_dropped} messages dropped: the disk thread fell behind (raise --queue)");
+    }
+    println!(
+        "recorded_counts {}",
+        serde_json::json!({
+            "bag": summary.dir.display().to_string(),
+            "file": summary.file.display().to_string(),
+            "recorded": recorded,
+            "dropped": drops,
+            "duration_s": summary.duration_ns as f64 * 1e-9,
+        })
+    );
+    drop(node);
+    Ok(())
+}
