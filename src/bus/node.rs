@@ -316,6 +316,18 @@ impl RosNode {
             .ros_mut()
             .create_publisher::<M>(&t, Some(qos()))
             .map_err(|e| anyhow!("publisher {topic}: {e:?}"))?;
+        if let Some(wait) = wait_for_subscriber() {
+            // start-up only: record from the first sample (see WAIT_FOR_SUBSCRIBER_ENV)
+            let deadline = Instant::now() + wait;
+            while inner.get_subscription_count(self.ros()) == 0 && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            if inner.get_subscription_count(self.ros()) == 0 {
+                log::warn!("{full}: no subscriber matched within {:.1} s", wait.as_secs_f64());
+            } else {
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        }
         Ok(CountedPublisher {
             inner,
             sent: self.sent.register(&full),
@@ -392,6 +404,24 @@ impl Drop for RosNode {
 /// after a NACK answered to a heartbeat, sent every 100 ms while samples are unacknowledged; dropping the writer
 /// earlier would lose the last samples for a reader that missed them.
 pub const SHUTDOWN_LINGER: Duration = Duration::from_millis(400);
+
+/// Environment variable: seconds (0 ..= 60) each publisher waits at creation (start-up, before the loop runs)
+/// until at least one subscription is matched (then 100 ms more, for the others being matched at the same
+/// time). With the recorder started first, the bag then holds every sample from the first one (volatile QoS
+/// never delivers samples sent before a reader matched). Unset or 0: no wait.
+pub const WAIT_FOR_SUBSCRIBER_ENV: &str = "CONTINUUM_WAIT_FOR_SUBSCRIBER";
+
+fn wait_for_subscriber() -> Option<Duration> {
+    let v = std::env::var(WAIT_FOR_SUBSCRIBER_ENV).ok()?;
+    match v.trim().parse::<f64>() {
+        Ok(s) if s > 0.0 && s <= 60.0 => Some(Duration::from_secs_f64(s)),
+        Ok(s) if s == 0.0 => None,
+        _ => {
+            log::warn!("{WAIT_FOR_SUBSCRIBER_ENV} = {v:?} ignored: seconds in [0, 60]");
+            None
+        }
+    }
+}
 
 /// Environment variable naming a file to which every node appends one JSON line at exit with its sent counts:
 /// `{"node": "/shoulder_controller", "sent": {"/shoulder/actuator_commands": 60001, ...}}`.

@@ -13,7 +13,9 @@
 //!
 //! Shutdown: on SIGINT/SIGTERM the readers keep reading for `--drain` seconds (default 1), then the disk thread
 //! writes what is queued, closes the MCAP file (summary and footer) and writes `metadata.yaml`. The recorder
-//! prints one line `recorded_counts {"bag": DIR, "recorded": {topic: n}, "dropped": {topic: n}}`.
+//! prints one line `recorded_counts {"bag": DIR, "recorded": {topic: n}, "dropped": {topic: n},
+//! "sent_before_match": {topic: n}, "lost_after_match": {topic: n}, ...}` — the last two from the DDS sequence
+//! numbers of each writer (see [`WriterSeen`]).
 //! Stop the publishers first, then the recorder, to record everything they sent.
 
 use crate::bus::node::{qos, NodeSpec, RosNode};
@@ -23,10 +25,11 @@ use anyhow::{anyhow, bail, Context as _};
 use futures::StreamExt;
 use rustdds::no_key::{Decode, DefaultDecoder, DeserializerAdapter};
 use rustdds::RepresentationIdentifier;
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver, TrySendError};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 /// Every topic of ours (README tables: shoulder, rod, snake systems) with its type, plus `/diagnostics` and
@@ -222,6 +225,21 @@ impl<'de> Decode<'de, RawCdr> for RawDecoder {
     }
 }
 
+/// What one reader saw of one remote writer, by its DDS sequence numbers (one per accepted `publish`, from 1):
+/// `first_sn − 1` samples were sent before this reader was matched (volatile QoS: not deliverable), and
+/// `last_sn − first_sn + 1 − received` were lost after the match.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WriterSeen {
+    /// Lowest sequence number received.
+    pub first_sn: i64,
+    /// Highest sequence number received.
+    pub last_sn: i64,
+    /// Samples received.
+    pub received: u64,
+}
+
+type WritersSeen = Mutex<BTreeMap<String, WriterSeen>>;
+
 enum Item {
     Sample { topic: usize, t_ns: u64, data: Vec<u8> },
     Stop,
@@ -282,6 +300,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     let n = specs.len();
     let received: Arc<Vec<AtomicU64>> = Arc::new((0..n).map(|_| AtomicU64::new(0)).collect());
     let dropped: Arc<Vec<AtomicU64>> = Arc::new((0..n).map(|_| AtomicU64::new(0)).collect());
+    let seen: Arc<Vec<WritersSeen>> = Arc::new((0..n).map(|_| Mutex::default()).collect());
     let stop = Arc::new(AtomicBool::new(false));
     let reader_qos = qos().history(ros2_client::qos::History::KeepLast {
         depth: READER_DEPTH,
@@ -302,8 +321,13 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         let reader = subscriber
             .create_simple_datareader_no_key::<RawCdr, RawAdapter>(&topic, Some(dds_qos.clone()))
             .map_err(|e| anyhow!("reader of {}: {e:?}", spec.name))?;
-        let (tx, stop, received, dropped) =
-            (tx.clone(), stop.clone(), received.clone(), dropped.clone());
+        let (tx, stop, received, dropped, seen) = (
+            tx.clone(),
+            stop.clone(),
+            received.clone(),
+            dropped.clone(),
+            seen.clone(),
+        );
         let name = spec.name.clone();
         node.rt().spawn(async move {
             let stream = reader.as_async_stream();
@@ -316,6 +340,20 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                             break;
                         }
                         received[i].fetch_add(1, Ordering::Relaxed);
+                        let info = ros2_client::MessageInfo::from(&dcc);
+                        if let Ok(mut w) = seen[i].lock() {
+                            let sn = info.sequence_number();
+                            let e = w
+                                .entry(format!("{:?}", info.publisher_gid()))
+                                .or_insert(WriterSeen {
+                                    first_sn: sn,
+                                    last_sn: sn,
+                                    received: 0,
+                                });
+                            e.first_sn = e.first_sn.min(sn);
+                            e.last_sn = e.last_sn.max(sn);
+                            e.received += 1;
+                        }
                         let RawCdr(data) = dcc.into_value();
                         match tx.try_send(Item::Sample { topic: i, t_ns, data }) {
                             Ok(()) => {}
@@ -357,6 +395,33 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         .map(|(s, d)| (s.name.clone(), serde_json::Value::from(d.load(Ordering::Relaxed))))
         .collect();
     let total_dropped: u64 = dropped.iter().map(|d| d.load(Ordering::Relaxed)).sum();
+    // per topic: samples its writers sent before our reader matched them, and samples lost after the match
+    let mut before_match = serde_json::Map::new();
+    let mut lost = serde_json::Map::new();
+    let mut writers = serde_json::Map::new();
+    for (spec, w) in specs.iter().zip(seen.iter()) {
+        let w = w.lock().unwrap_or_else(|e| e.into_inner());
+        if w.is_empty() {
+            continue;
+        }
+        let b: i64 = w.values().map(|x| x.first_sn - 1).sum();
+        let l: i64 = w
+            .values()
+            .map(|x| x.last_sn - x.first_sn + 1 - x.received as i64)
+            .sum();
+        before_match.insert(spec.name.clone(), b.into());
+        lost.insert(spec.name.clone(), l.into());
+        writers.insert(
+            spec.name.clone(),
+            w.values()
+                .map(|x| serde_json::json!([x.first_sn, x.last_sn, x.received]))
+                .collect::<Vec<_>>()
+                .into(),
+        );
+        if l > 0 {
+            log::warn!("{}: {l} samples lost after the match (sequence-number gaps)", spec.name);
+        }
+    }
     for (t, c) in &summary.counts {
         if *c > 0 {
             log::info!("recorded {c:>8} on {t}");
@@ -372,6 +437,9 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             "file": summary.file.display().to_string(),
             "recorded": recorded,
             "dropped": drops,
+            "sent_before_match": before_match,
+            "lost_after_match": lost,
+            "writers_first_last_received": writers,
             "duration_s": summary.duration_ns as f64 * 1e-9,
         })
     );
