@@ -8,7 +8,7 @@ use continuum_control::bus::msgs::{
 };
 use continuum_control::bus::record::bag::{BagWriter, TopicSpec, OUR_QOS_YAML};
 use continuum_control::bus::record::defs;
-use rustdds::no_key::SerializerAdapter;
+use rustdds::no_key::{DeserializerAdapter, SerializerAdapter};
 use rustdds::CDRSerializerAdapter;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -115,8 +115,10 @@ fn bag_round_trip_through_the_mcap_reader() {
     assert_eq!(js.len(), 2500);
     assert!(js.windows(2).all(|w| w[0].0 < w[1].0));
     assert!(js.iter().map(|(_, d)| d).eq(sent_js.iter()), "bytes changed");
-    let back: JointState =
-        rustdds::cdr_encoding::deserialize_from_little_endian(&js[1234].1[4..]).unwrap();
+    let back: JointState = <rustdds::CDRDeserializerAdapter<JointState> as DeserializerAdapter<
+        JointState,
+    >>::from_bytes(&js[1234].1[4..], rustdds::RepresentationIdentifier::CDR_LE)
+    .unwrap();
     assert_eq!(back.position, vec![1234.0, 0.5]);
     assert_eq!(per_topic["/diagnostics"].len(), 3);
 

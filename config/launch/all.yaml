@@ -1,0 +1,76 @@
+# Launch file for the whole graph: shoulder, snake and rod systems with their fake hardware (`continuum launch all`).
+# The union of config/launch/{shoulder,snake,rod}.yaml (keep it so). Format: see config/launch/shoulder.yaml.
+sigterm_timeout: 5.0
+sigkill_timeout: 2.0
+
+nodes:
+  - name: shoulder_hardware
+    executable: fake_hardware
+    args: ["--ros-args", "-r", "__node:=shoulder_hardware", "--params-file", "{config}/shoulder.yaml"]
+    env: {RUST_LOG: info}
+    restart: on-failure
+    max_restarts: 10
+    backoff: {initial: 0.5, max: 10.0, reset_after: 30.0}
+    startup_grace: 2.0
+    required: true
+
+  - name: shoulder_controller
+    executable: shoulder_controller
+    args: ["--ros-args", "-r", "__node:=shoulder_controller", "--params-file", "{config}/shoulder.yaml"]
+    env: {RUST_LOG: info}
+    restart: on-failure
+    max_restarts: 10
+    backoff: {initial: 0.5, max: 10.0, reset_after: 30.0}
+    startup_grace: 2.0
+    required: true
+
+  - name: backbone_setpoints
+    executable: backbone_setpoints
+    args: ["--ros-args", "-r", "__node:=backbone_setpoints", "--params-file", "{config}/snake.yaml"]
+    env: {RUST_LOG: info}
+    restart: on-failure
+    max_restarts: 10
+    backoff: {initial: 0.5, max: 10.0, reset_after: 30.0}
+    startup_grace: 2.0
+    required: true
+
+  - name: snake_hardware
+    executable: fake_hardware
+    args: ["--ros-args", "-r", "__node:=snake_hardware", "--params-file", "{config}/snake.yaml"]
+    env: {RUST_LOG: info}
+    restart: on-failure
+    max_restarts: 10
+    backoff: {initial: 0.5, max: 10.0, reset_after: 30.0}
+    startup_grace: 2.0
+    required: true
+
+  - name: continuum_torques
+    executable: continuum_torques
+    args: ["--ros-args", "-r", "__node:=continuum_torques", "--params-file", "{config}/snake.yaml"]
+    env: {RUST_LOG: info}
+    restart: on-failure
+    max_restarts: 10
+    backoff: {initial: 0.5, max: 10.0, reset_after: 30.0}
+    startup_grace: 2.0
+    required: true
+
+  - name: rod_hardware
+    executable: fake_hardware
+    args: ["--ros-args", "-r", "__node:=rod_hardware", "--params-file", "{config}/rod.yaml"]
+    env: {RUST_LOG: info}
+    restart: on-failure
+    max_restarts: 10
+    backoff: {initial: 0.5, max: 10.0, reset_after: 30.0}
+    startup_grace: 2.0
+    required: true
+
+  - name: boundary_damper
+    executable: boundary_damper
+    args: ["--ros-args", "-r", "__node:=boundary_damper", "--params-file", "{config}/rod.yaml"]
+    env: {RUST_LOG: info}
+    restart: on-failure
+    max_restarts: 10
+    backoff: {initial: 0.5, max: 10.0, reset_after: 30.0}
+    startup_grace: 2.0
+    required: true
+
