@@ -76,10 +76,14 @@ fn bag_round_trip_through_the_mcap_reader() {
                     }],
                 }],
             };
-            bag.write(1, t0 + k as u64 * 1_000_000 + 1, &cdr(&d)).unwrap();
+            bag.write(1, t0 + k as u64 * 1_000_000 + 1, &cdr(&d))
+                .unwrap();
         }
     }
-    assert!(bag.write(7, t0, &[0, 1, 0, 0]).is_err(), "a bad topic index is an error");
+    assert!(
+        bag.write(7, t0, &[0, 1, 0, 0]).is_err(),
+        "a bad topic index is an error"
+    );
     let summary = bag.finish().unwrap();
     assert_eq!(
         summary.counts,
@@ -91,7 +95,13 @@ fn bag_round_trip_through_the_mcap_reader() {
     );
     assert_eq!(summary.start_ns, t0);
     assert_eq!(summary.duration_ns, 2_499_000_000);
-    assert_eq!(summary.file, dir.join(format!("{}_0.mcap", dir.file_name().unwrap().to_string_lossy())));
+    assert_eq!(
+        summary.file,
+        dir.join(format!(
+            "{}_0.mcap",
+            dir.file_name().unwrap().to_string_lossy()
+        ))
+    );
 
     // read it back with the mcap crate
     let bytes = std::fs::read(&summary.file).unwrap();
@@ -114,15 +124,22 @@ fn bag_round_trip_through_the_mcap_reader() {
     let js = &per_topic["/shoulder/actuator_states"];
     assert_eq!(js.len(), 2500);
     assert!(js.windows(2).all(|w| w[0].0 < w[1].0));
-    assert!(js.iter().map(|(_, d)| d).eq(sent_js.iter()), "bytes changed");
+    assert!(
+        js.iter().map(|(_, d)| d).eq(sent_js.iter()),
+        "bytes changed"
+    );
     let back: JointState = <rustdds::CDRDeserializerAdapter<JointState> as DeserializerAdapter<
         JointState,
-    >>::from_bytes(&js[1234].1[4..], rustdds::RepresentationIdentifier::CDR_LE)
+    >>::from_bytes(
+        &js[1234].1[4..], rustdds::RepresentationIdentifier::CDR_LE
+    )
     .unwrap();
     assert_eq!(back.position, vec![1234.0, 0.5]);
     assert_eq!(per_topic["/diagnostics"].len(), 3);
 
-    let s = mcap::Summary::read(&bytes).unwrap().expect("summary section");
+    let s = mcap::Summary::read(&bytes)
+        .unwrap()
+        .expect("summary section");
     let stats = s.stats.expect("statistics");
     assert_eq!(stats.message_count, 2503);
     assert_eq!(stats.channel_count, 2);
@@ -138,9 +155,20 @@ fn bag_round_trip_through_the_mcap_reader() {
     assert_eq!(info["version"].as_u64(), Some(8));
     assert_eq!(info["storage_identifier"].as_str(), Some("mcap"));
     assert_eq!(info["message_count"].as_u64(), Some(2503));
-    assert_eq!(info["starting_time"]["nanoseconds_since_epoch"].as_u64(), Some(t0));
-    assert_eq!(info["duration"]["nanoseconds"].as_u64(), Some(2_499_000_000));
-    let file = summary.file.file_name().unwrap().to_string_lossy().into_owned();
+    assert_eq!(
+        info["starting_time"]["nanoseconds_since_epoch"].as_u64(),
+        Some(t0)
+    );
+    assert_eq!(
+        info["duration"]["nanoseconds"].as_u64(),
+        Some(2_499_000_000)
+    );
+    let file = summary
+        .file
+        .file_name()
+        .unwrap()
+        .to_string_lossy()
+        .into_owned();
     assert_eq!(info["relative_file_paths"][0].as_str(), Some(file.as_str()));
     assert_eq!(info["files"][0]["path"].as_str(), Some(file.as_str()));
     assert_eq!(info["files"][0]["message_count"].as_u64(), Some(2503));
@@ -148,15 +176,28 @@ fn bag_round_trip_through_the_mcap_reader() {
     assert_eq!(topics.len(), 2);
     let t = &topics[0];
     assert_eq!(t["message_count"].as_u64(), Some(2500));
-    assert_eq!(t["topic_metadata"]["name"].as_str(), Some("/shoulder/actuator_states"));
-    assert_eq!(t["topic_metadata"]["type"].as_str(), Some("sensor_msgs/msg/JointState"));
-    assert_eq!(t["topic_metadata"]["serialization_format"].as_str(), Some("cdr"));
+    assert_eq!(
+        t["topic_metadata"]["name"].as_str(),
+        Some("/shoulder/actuator_states")
+    );
+    assert_eq!(
+        t["topic_metadata"]["type"].as_str(),
+        Some("sensor_msgs/msg/JointState")
+    );
+    assert_eq!(
+        t["topic_metadata"]["serialization_format"].as_str(),
+        Some("cdr")
+    );
     assert_eq!(
         t["topic_metadata"]["type_description_hash"].as_str(),
         Some(defs::find("sensor_msgs/msg/JointState").unwrap().type_hash)
     );
-    let qos: serde_yaml::Value =
-        serde_yaml::from_str(t["topic_metadata"]["offered_qos_profiles"].as_str().unwrap()).unwrap();
+    let qos: serde_yaml::Value = serde_yaml::from_str(
+        t["topic_metadata"]["offered_qos_profiles"]
+            .as_str()
+            .unwrap(),
+    )
+    .unwrap();
     assert_eq!(qos[0]["depth"].as_u64(), Some(10));
     assert_eq!(qos[0]["reliability"].as_u64(), Some(1), "reliable");
     assert_eq!(qos[0]["durability"].as_u64(), Some(2), "volatile");
@@ -169,7 +210,10 @@ fn an_existing_non_empty_directory_is_refused_and_unknown_types_are_named() {
     let dir = tmp_dir("refuse");
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(dir.join("x"), "x").unwrap();
-    let e = BagWriter::create(&dir, vec![]).err().expect("refused").to_string();
+    let e = BagWriter::create(&dir, vec![])
+        .err()
+        .expect("refused")
+        .to_string();
     assert!(e.contains("not empty"), "{e}");
     let dir2 = tmp_dir("unknown");
     let e = BagWriter::create(&dir2, vec![spec("/a", "foo_msgs/msg/Bar")])
@@ -194,7 +238,11 @@ fn embedded_definitions_of_ours_equal_the_msg_package() {
     for f in files {
         let ty = format!("continuum_msgs/msg/{}", f.trim_end_matches(".msg"));
         let d = defs::find(&ty).unwrap_or_else(|| panic!("{ty} is not embedded in the recorder"));
-        assert_eq!(d.text, std::fs::read_to_string(root.join(&f)).unwrap(), "{ty} drifted");
+        assert_eq!(
+            d.text,
+            std::fs::read_to_string(root.join(&f)).unwrap(),
+            "{ty} drifted"
+        );
     }
 }
 
@@ -202,20 +250,44 @@ fn embedded_definitions_of_ours_equal_the_msg_package() {
 fn recorder_arguments_are_checked_and_name_the_field() {
     use continuum_control::bus::record::recorder::{parse_args, requested_topics, DEFAULT_TOPICS};
     let a = |v: &[&str]| parse_args(&v.iter().map(|s| s.to_string()).collect::<Vec<_>>());
-    let ok = a(&["--output", "/tmp/b", "--topics", "/rod/setpoint,shoulder/setpoint", "--drain=0.5"]).unwrap();
+    let ok = a(&[
+        "--output",
+        "/tmp/b",
+        "--topics",
+        "/rod/setpoint,shoulder/setpoint",
+        "--drain=0.5",
+    ])
+    .unwrap();
     assert_eq!(ok.output, PathBuf::from("/tmp/b"));
     assert_eq!(ok.drain.as_secs_f64(), 0.5);
     let t = requested_topics(ok.topics.as_deref()).unwrap();
     assert_eq!(t[0].1, "std_msgs/msg/Float64");
     assert_eq!(t[1].1, "continuum_msgs/msg/ShoulderSetpoint");
-    assert!(a(&["--topics", "a"]).unwrap_err().to_string().contains("--output"));
-    assert!(a(&["-o", "x", "--queue", "5"]).unwrap_err().to_string().contains("[1000, 10000000]"));
-    assert!(a(&["-o", "x", "--drain", "nan"]).unwrap_err().to_string().contains("--drain"));
-    assert!(a(&["-o", "x", "--bogus"]).unwrap_err().to_string().contains("--bogus"));
-    let e = requested_topics(Some(&["/nope".to_string()])).unwrap_err().to_string();
+    assert!(a(&["--topics", "a"])
+        .unwrap_err()
+        .to_string()
+        .contains("--output"));
+    assert!(a(&["-o", "x", "--queue", "5"])
+        .unwrap_err()
+        .to_string()
+        .contains("[1000, 10000000]"));
+    assert!(a(&["-o", "x", "--drain", "nan"])
+        .unwrap_err()
+        .to_string()
+        .contains("--drain"));
+    assert!(a(&["-o", "x", "--bogus"])
+        .unwrap_err()
+        .to_string()
+        .contains("--bogus"));
+    let e = requested_topics(Some(&["/nope".to_string()]))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("/nope") && e.contains("pkg/msg/Type"), "{e}");
     let custom = requested_topics(Some(&["/x:std_msgs/Float64".to_string()])).unwrap();
-    assert_eq!(custom[0], ("/x".to_string(), "std_msgs/msg/Float64".to_string()));
+    assert_eq!(
+        custom[0],
+        ("/x".to_string(), "std_msgs/msg/Float64".to_string())
+    );
     assert!(requested_topics(Some(&["/x:foo/Bar".to_string()])).is_err());
     assert_eq!(requested_topics(None).unwrap().len(), DEFAULT_TOPICS.len());
     for (_, ty) in DEFAULT_TOPICS {

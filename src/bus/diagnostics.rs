@@ -139,10 +139,11 @@ pub fn spawn(
         while !shutdown.load(Ordering::Relaxed) {
             tick.tick().await;
             let mut st = status(&name, &stats, &counters, extra());
-            st.values.extend(sent.snapshot().into_iter().map(|(t, c)| KeyValue {
-                key: format!("sent:{t}"),
-                value: c.to_string(),
-            }));
+            st.values
+                .extend(sent.snapshot().into_iter().map(|(t, c)| KeyValue {
+                    key: format!("sent:{t}"),
+                    value: c.to_string(),
+                }));
             let msg = DiagnosticArray {
                 header: Header::now(""),
                 status: vec![st],

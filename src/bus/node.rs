@@ -323,7 +323,10 @@ impl RosNode {
                 std::thread::sleep(Duration::from_millis(5));
             }
             if inner.get_subscription_count(self.ros()) == 0 {
-                log::warn!("{full}: no subscriber matched within {:.1} s", wait.as_secs_f64());
+                log::warn!(
+                    "{full}: no subscriber matched within {:.1} s",
+                    wait.as_secs_f64()
+                );
             } else {
                 std::thread::sleep(Duration::from_millis(100));
             }
@@ -394,7 +397,7 @@ impl Drop for RosNode {
         // Nothing publishes any more (the loop thread was joined before, the diagnostics task just ended).
         self.sent.report(&self.name);
         if self.sent.total() > 0 {
-            std::thread::sleep(SHUTDOWN_LINGER);
+            std::thread::sleep(shutdown_linger());
         }
         drop(self.node.take());
     }
@@ -403,7 +406,25 @@ impl Drop for RosNode {
 /// How long a node that published keeps its DDS writers after its last sample: RustDDS repairs a lost sample
 /// after a NACK answered to a heartbeat, sent every 100 ms while samples are unacknowledged; dropping the writer
 /// earlier would lose the last samples for a reader that missed them.
+/// `CONTINUUM_SHUTDOWN_LINGER` (seconds, 0 ..= 60) overrides it, e.g. to give a recorder that fell behind
+/// under load the time to catch up before the writers leave.
 pub const SHUTDOWN_LINGER: Duration = Duration::from_millis(400);
+
+/// Environment variable overriding [`SHUTDOWN_LINGER`], seconds in [0, 60].
+pub const SHUTDOWN_LINGER_ENV: &str = "CONTINUUM_SHUTDOWN_LINGER";
+
+fn shutdown_linger() -> Duration {
+    match std::env::var(SHUTDOWN_LINGER_ENV) {
+        Ok(v) => match v.trim().parse::<f64>() {
+            Ok(s) if (0.0..=60.0).contains(&s) => Duration::from_secs_f64(s),
+            _ => {
+                log::warn!("{SHUTDOWN_LINGER_ENV} = {v:?} ignored: seconds in [0, 60]");
+                SHUTDOWN_LINGER
+            }
+        },
+        Err(_) => SHUTDOWN_LINGER,
+    }
+}
 
 /// Environment variable: seconds (0 ..= 60) each publisher waits at creation (start-up, before the loop runs)
 /// until at least one subscription is matched (then 100 ms more, for the others being matched at the same
@@ -415,7 +436,7 @@ fn wait_for_subscriber() -> Option<Duration> {
     let v = std::env::var(WAIT_FOR_SUBSCRIBER_ENV).ok()?;
     match v.trim().parse::<f64>() {
         Ok(s) if s > 0.0 && s <= 60.0 => Some(Duration::from_secs_f64(s)),
-        Ok(s) if s == 0.0 => None,
+        Ok(0.0) => None,
         _ => {
             log::warn!("{WAIT_FOR_SUBSCRIBER_ENV} = {v:?} ignored: seconds in [0, 60]");
             None
@@ -485,7 +506,10 @@ impl SentCounters {
                 .open(&path)
                 .and_then(|mut f| f.write_all(format!("{line}\n").as_bytes()));
             if let Err(e) = r {
-                log::warn!("cannot append the sent counts to {}: {e}", path.to_string_lossy());
+                log::warn!(
+                    "cannot append the sent counts to {}: {e}",
+                    path.to_string_lossy()
+                );
             }
         }
     }

@@ -53,7 +53,11 @@ pub enum Command {
     #[command(disable_help_flag = true)]
     Record {
         /// The recorder's arguments (see `continuum_control::bus::record::recorder`).
-        #[arg(trailing_var_arg = true, allow_hyphen_values = true, value_name = "ARGS")]
+        #[arg(
+            trailing_var_arg = true,
+            allow_hyphen_values = true,
+            value_name = "ARGS"
+        )]
         args: Vec<String>,
     },
 }

@@ -25,6 +25,7 @@ import pytest
 from harness import REPO, SystemUnderTest, env_float
 
 DURATION = env_float("CONTINUUM_RECORD_TEST_SECS", 60.0)
+LINGER = env_float("CONTINUUM_RECORD_TEST_LINGER", 12.0)
 NODES = ("shoulder_hardware", "shoulder_controller", "backbone_setpoints", "snake_hardware",
          "continuum_torques", "rod_hardware", "boundary_damper")
 CONTROLLERS = ("/shoulder_controller", "/continuum_torques", "/boundary_damper", "/backbone_setpoints")
@@ -83,7 +84,11 @@ def _jitter_summary(diags) -> dict:
 
 
 def _launch_all(tmp_path: Path, tag: str, env: dict) -> SystemUnderTest:
-    sut = SystemUnderTest([str(_bin("continuum")), "launch", "all", "--config-dir", str(REPO / "config")],
+    # config/launch/all.yaml with a SIGTERM timeout longer than the nodes' shutdown linger
+    text = (REPO / "config" / "launch" / "all.yaml").read_text()
+    (tmp_path / "all.yaml").write_text(text.replace("sigterm_timeout: 5.0", f"sigterm_timeout: {LINGER + 10}"))
+    sut = SystemUnderTest([str(_bin("continuum")), "launch", str(tmp_path / "all.yaml"), "--config-dir",
+                           str(REPO / "config")],
                           tmp_path / f"launch-all-{tag}.log", env=env)
     _wait_log(sut, [f"node /{n} up on ROS_DOMAIN_ID" for n in NODES], 30.0, "continuum launch all")
     return sut
@@ -120,7 +125,10 @@ def test_recorded_bag_equals_what_was_sent_and_decodes_with_rosbags(tmp_path, me
 
     bag = tmp_path / "bag"
     sent_file = tmp_path / "sent.jsonl"
-    env = dict(os.environ, CONTINUUM_SENT_COUNTS=str(sent_file), CONTINUUM_WAIT_FOR_SUBSCRIBER="10")
+    # under load the recorder's DDS reader can fall seconds behind: the nodes keep their writers (and the
+    # unacknowledged samples) LINGER s after their last sample, so the recorder can catch up before they leave
+    env = dict(os.environ, CONTINUUM_SENT_COUNTS=str(sent_file), CONTINUUM_WAIT_FOR_SUBSCRIBER="10",
+               CONTINUUM_SHUTDOWN_LINGER=str(LINGER))
     rec = SystemUnderTest([str(_bin("recorder")), "--output", str(bag), "--drain", "1.0"],
                           tmp_path / "recorder.log", env=env)
     sut = None
@@ -130,7 +138,7 @@ def test_recorded_bag_equals_what_was_sent_and_decodes_with_rosbags(tmp_path, me
         sut = _launch_all(tmp_path, "rec", env)
         time.sleep(DURATION)
         sut.check_alive("during the recorded run")
-        sut.stop(grace=10.0)  # SIGINT: every node sends its last command, reports, lingers, leaves
+        sut.stop(grace=LINGER + 20)  # SIGINT: every node sends its last command, reports, lingers, leaves
         sut = None
         assert sent_file.exists(), "no node wrote its sent counts"
         rec.check_alive("after the nodes stopped")

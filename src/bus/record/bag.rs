@@ -70,8 +70,7 @@ impl BagWriter {
     /// bag) and its MCAP file `<dirname>_0.mcap`. Every topic's type must have an embedded definition.
     pub fn create(dir: &Path, topics: Vec<TopicSpec>) -> anyhow::Result<BagWriter> {
         for t in &topics {
-            defs::full_definition(&t.type_name)
-                .map_err(|e| anyhow!("topic {}: {e}", t.name))?;
+            defs::full_definition(&t.type_name).map_err(|e| anyhow!("topic {}: {e}", t.name))?;
         }
         if dir.exists() {
             let non_empty = std::fs::read_dir(dir)
@@ -98,7 +97,10 @@ impl BagWriter {
         let f = File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
         let writer = mcap::WriteOptions::new()
             .profile("ros2")
-            .library(format!("continuum_control {} (mcap crate)", env!("CARGO_PKG_VERSION")))
+            .library(format!(
+                "continuum_control {} (mcap crate)",
+                env!("CARGO_PKG_VERSION")
+            ))
             .compression(Some(mcap::Compression::Zstd))
             .compression_level(1)
             .compression_threads(0)
@@ -136,7 +138,10 @@ impl BagWriter {
             .map_err(|e| anyhow!("MCAP schema {}: {e}", t.type_name))?;
         let mut meta = BTreeMap::new();
         meta.insert("offered_qos_profiles".to_string(), t.qos_yaml.clone());
-        meta.insert("topic_type_hash".to_string(), type_hash(&t.type_name).to_string());
+        meta.insert(
+            "topic_type_hash".to_string(),
+            type_hash(&t.type_name).to_string(),
+        );
         let id = self
             .writer
             .add_channel(schema, &t.name, "cdr", &meta)
@@ -149,7 +154,10 @@ impl BagWriter {
     /// header, `log_time_ns` the receive time (ns since the epoch; also the publish time).
     pub fn write(&mut self, topic: usize, log_time_ns: u64, cdr: &[u8]) -> anyhow::Result<()> {
         if topic >= self.topics.len() {
-            bail!("topic index {topic} out of range (bag has {} topics)", self.topics.len());
+            bail!(
+                "topic index {topic} out of range (bag has {} topics)",
+                self.topics.len()
+            );
         }
         let channel_id = self.channel(topic)?;
         let header = mcap::records::MessageHeader {
@@ -218,7 +226,10 @@ impl BagWriter {
         let _ = writeln!(y, "  version: 8");
         let _ = writeln!(y, "  storage_identifier: mcap");
         let _ = writeln!(y, "  duration:\n    nanoseconds: {duration_ns}");
-        let _ = writeln!(y, "  starting_time:\n    nanoseconds_since_epoch: {start_ns}");
+        let _ = writeln!(
+            y,
+            "  starting_time:\n    nanoseconds_since_epoch: {start_ns}"
+        );
         let _ = writeln!(y, "  message_count: {total}");
         let _ = writeln!(y, "  topics_with_message_count:");
         let mut any = false;
@@ -232,7 +243,11 @@ impl BagWriter {
             let _ = writeln!(y, "        type: {}", q(&defs::canonical(&t.type_name)));
             let _ = writeln!(y, "        serialization_format: cdr");
             let _ = writeln!(y, "        offered_qos_profiles: {}", q(&t.qos_yaml));
-            let _ = writeln!(y, "        type_description_hash: {}", q(type_hash(&t.type_name)));
+            let _ = writeln!(
+                y,
+                "        type_description_hash: {}",
+                q(type_hash(&t.type_name))
+            );
             let _ = writeln!(y, "      message_count: {c}");
         }
         if !any {
@@ -244,7 +259,10 @@ impl BagWriter {
         let _ = writeln!(y, "  relative_file_paths:\n    - {}", q(&self.file_name));
         let _ = writeln!(y, "  files:");
         let _ = writeln!(y, "    - path: {}", q(&self.file_name));
-        let _ = writeln!(y, "      starting_time:\n        nanoseconds_since_epoch: {start_ns}");
+        let _ = writeln!(
+            y,
+            "      starting_time:\n        nanoseconds_since_epoch: {start_ns}"
+        );
         let _ = writeln!(y, "      duration:\n        nanoseconds: {duration_ns}");
         let _ = writeln!(y, "      message_count: {total}");
         let _ = writeln!(y, "  custom_data: ~");

@@ -39,30 +39,121 @@ macro_rules! our_def {
 
 /// Every type the recorder can embed.
 pub const DEFS: &[MsgDef] = &[
-    std_def!("builtin_interfaces", "Time", "RIHS01_b106235e25a4c5ed35098aa0a61a3ee9c9b18d197f398b0e4206cea9acf9c197"),
-    std_def!("builtin_interfaces", "Duration", "RIHS01_e8d009f659816f758b75334ee1a9ca5b5c0b859843261f14c7f937349599d93b"),
-    std_def!("std_msgs", "Header", "RIHS01_f49fb3ae2cf070f793645ff749683ac6b06203e41c891e17701b1cb597ce6a01"),
-    std_def!("std_msgs", "ColorRGBA", "RIHS01_77a7a5b9ae477306097665106e0413ba74440245b1f3d0c6d6405fe5c7813fe8"),
-    std_def!("std_msgs", "Float64", "RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a"),
-    std_def!("sensor_msgs", "JointState", "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e"),
-    std_def!("sensor_msgs", "CompressedImage", "RIHS01_15640771531571185e2efc8a100baf923961a4d15d5569652e6cb6691e8e371a"),
-    std_def!("diagnostic_msgs", "DiagnosticArray", "RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e"),
-    std_def!("diagnostic_msgs", "DiagnosticStatus", "RIHS01_b0e3e692ea2d54a8af2f4ef1930e81556a2db55216b771f8a7d2724ed47bf0e4"),
-    std_def!("diagnostic_msgs", "KeyValue", "RIHS01_d68081eaa540288c5440753baecef0c4e16e81a5f78ad68902ded5100413bb42"),
-    std_def!("geometry_msgs", "Point", "RIHS01_6963084842a9b04494d6b2941d11444708d892da2f4b09843b9c43f42a7f6881"),
-    std_def!("geometry_msgs", "PointStamped", "RIHS01_4c0296af86e01e562e9e0405d138a01537247580076c58ea38d7923ac1045897"),
-    std_def!("geometry_msgs", "Pose", "RIHS01_d501954e9476cea2996984e812054b68026ae0bfae789d9a10b23daf35cc90fa"),
-    std_def!("geometry_msgs", "Quaternion", "RIHS01_8a765f66778c8ff7c8ab94afcc590a2ed5325a1d9a076ffff38fbce36f458684"),
-    std_def!("geometry_msgs", "Vector3", "RIHS01_cc12fe83e4c02719f1ce8070bfd14aecd40f75a96696a67a2a1f37f7dbb0765d"),
-    std_def!("visualization_msgs", "Marker", "RIHS01_45b13ccf791f225962bf74e746f9644518855d783a6f42ba0cc14fde2b4f3ce0"),
-    std_def!("visualization_msgs", "MeshFile", "RIHS01_7710ece15a148fb7c9b546364cfb215bb06098087bd6394fe5b73a493508f8c4"),
-    std_def!("visualization_msgs", "UVCoordinate", "RIHS01_f27f7ed21fe360c6066944f856b801a0c0d1e94e815b6886444b42d90b196a26"),
-    std_def!("rosgraph_msgs", "Clock", "RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564"),
-    our_def!("ShoulderSetpoint", "RIHS01_4dc67561954a3a685869d7f2aaa666040ce94843a1c348634510161120c5c23c"),
-    our_def!("ShoulderControllerState", "RIHS01_c91df87d1b58377386e3217b7182c5b6a5e7ecf901f129e5d33272eda05746dd"),
-    our_def!("RodControllerState", "RIHS01_78bf3b2ee4f878f2bd7d150a10176cad5e4039f22bbadbe8d8421ef437ada8e7"),
-    our_def!("BackboneSetpoint", "RIHS01_4e841d2d4cc11d5e34e0d8d9f8a14e85aef1b0f65defd3aef5dc853b56989aaf"),
-    our_def!("ModuleWrenches", "RIHS01_ff24adb08347e8719333180f55c4a13448c6389afb8b864c530731c15c80ab0c"),
+    std_def!(
+        "builtin_interfaces",
+        "Time",
+        "RIHS01_b106235e25a4c5ed35098aa0a61a3ee9c9b18d197f398b0e4206cea9acf9c197"
+    ),
+    std_def!(
+        "builtin_interfaces",
+        "Duration",
+        "RIHS01_e8d009f659816f758b75334ee1a9ca5b5c0b859843261f14c7f937349599d93b"
+    ),
+    std_def!(
+        "std_msgs",
+        "Header",
+        "RIHS01_f49fb3ae2cf070f793645ff749683ac6b06203e41c891e17701b1cb597ce6a01"
+    ),
+    std_def!(
+        "std_msgs",
+        "ColorRGBA",
+        "RIHS01_77a7a5b9ae477306097665106e0413ba74440245b1f3d0c6d6405fe5c7813fe8"
+    ),
+    std_def!(
+        "std_msgs",
+        "Float64",
+        "RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a"
+    ),
+    std_def!(
+        "sensor_msgs",
+        "JointState",
+        "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e"
+    ),
+    std_def!(
+        "sensor_msgs",
+        "CompressedImage",
+        "RIHS01_15640771531571185e2efc8a100baf923961a4d15d5569652e6cb6691e8e371a"
+    ),
+    std_def!(
+        "diagnostic_msgs",
+        "DiagnosticArray",
+        "RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e"
+    ),
+    std_def!(
+        "diagnostic_msgs",
+        "DiagnosticStatus",
+        "RIHS01_b0e3e692ea2d54a8af2f4ef1930e81556a2db55216b771f8a7d2724ed47bf0e4"
+    ),
+    std_def!(
+        "diagnostic_msgs",
+        "KeyValue",
+        "RIHS01_d68081eaa540288c5440753baecef0c4e16e81a5f78ad68902ded5100413bb42"
+    ),
+    std_def!(
+        "geometry_msgs",
+        "Point",
+        "RIHS01_6963084842a9b04494d6b2941d11444708d892da2f4b09843b9c43f42a7f6881"
+    ),
+    std_def!(
+        "geometry_msgs",
+        "PointStamped",
+        "RIHS01_4c0296af86e01e562e9e0405d138a01537247580076c58ea38d7923ac1045897"
+    ),
+    std_def!(
+        "geometry_msgs",
+        "Pose",
+        "RIHS01_d501954e9476cea2996984e812054b68026ae0bfae789d9a10b23daf35cc90fa"
+    ),
+    std_def!(
+        "geometry_msgs",
+        "Quaternion",
+        "RIHS01_8a765f66778c8ff7c8ab94afcc590a2ed5325a1d9a076ffff38fbce36f458684"
+    ),
+    std_def!(
+        "geometry_msgs",
+        "Vector3",
+        "RIHS01_cc12fe83e4c02719f1ce8070bfd14aecd40f75a96696a67a2a1f37f7dbb0765d"
+    ),
+    std_def!(
+        "visualization_msgs",
+        "Marker",
+        "RIHS01_45b13ccf791f225962bf74e746f9644518855d783a6f42ba0cc14fde2b4f3ce0"
+    ),
+    std_def!(
+        "visualization_msgs",
+        "MeshFile",
+        "RIHS01_7710ece15a148fb7c9b546364cfb215bb06098087bd6394fe5b73a493508f8c4"
+    ),
+    std_def!(
+        "visualization_msgs",
+        "UVCoordinate",
+        "RIHS01_f27f7ed21fe360c6066944f856b801a0c0d1e94e815b6886444b42d90b196a26"
+    ),
+    std_def!(
+        "rosgraph_msgs",
+        "Clock",
+        "RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564"
+    ),
+    our_def!(
+        "ShoulderSetpoint",
+        "RIHS01_4dc67561954a3a685869d7f2aaa666040ce94843a1c348634510161120c5c23c"
+    ),
+    our_def!(
+        "ShoulderControllerState",
+        "RIHS01_c91df87d1b58377386e3217b7182c5b6a5e7ecf901f129e5d33272eda05746dd"
+    ),
+    our_def!(
+        "RodControllerState",
+        "RIHS01_78bf3b2ee4f878f2bd7d150a10176cad5e4039f22bbadbe8d8421ef437ada8e7"
+    ),
+    our_def!(
+        "BackboneSetpoint",
+        "RIHS01_4e841d2d4cc11d5e34e0d8d9f8a14e85aef1b0f65defd3aef5dc853b56989aaf"
+    ),
+    our_def!(
+        "ModuleWrenches",
+        "RIHS01_ff24adb08347e8719333180f55c4a13448c6389afb8b864c530731c15c80ab0c"
+    ),
 ];
 
 /// `pkg/msg/Type` from `pkg/msg/Type` or `pkg/Type`.
@@ -80,8 +171,8 @@ pub fn find(name: &str) -> Option<&'static MsgDef> {
 }
 
 const PRIMITIVES: &[&str] = &[
-    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32",
-    "int64", "uint64", "string", "wstring",
+    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
+    "uint32", "int64", "uint64", "string", "wstring",
 ];
 
 /// The complex field types a `.msg` text names, as `pkg/msg/Type`, in order of first appearance (constants and
@@ -120,7 +211,10 @@ pub fn dependencies(name: &str) -> Result<Vec<&'static MsgDef>, String> {
         let pkg = d.name.split('/').next().unwrap_or("");
         for t in field_types(d.text, pkg) {
             let dep = find(&t).ok_or_else(|| {
-                format!("no embedded definition of {t} (a field type of {}, needed by {root})", d.name)
+                format!(
+                    "no embedded definition of {t} (a field type of {}, needed by {root})",
+                    d.name
+                )
             })?;
             if dep.name != root && !seen.iter().any(|s| s.name == dep.name) {
                 seen.push(dep);
@@ -160,7 +254,11 @@ mod tests {
     fn every_embedded_type_resolves_all_its_dependencies() {
         for d in DEFS {
             full_definition(d.name).unwrap_or_else(|e| panic!("{e}"));
-            assert!(d.type_hash.starts_with("RIHS01_") && d.type_hash.len() == 7 + 64, "{}", d.name);
+            assert!(
+                d.type_hash.starts_with("RIHS01_") && d.type_hash.len() == 7 + 64,
+                "{}",
+                d.name
+            );
         }
     }
 

@@ -38,13 +38,22 @@ pub const DEFAULT_TOPICS: &[(&str, &str)] = &[
     ("shoulder/actuator_states", "sensor_msgs/msg/JointState"),
     ("shoulder/actuator_commands", "sensor_msgs/msg/JointState"),
     ("shoulder/setpoint", "continuum_msgs/msg/ShoulderSetpoint"),
-    ("shoulder/controller_state", "continuum_msgs/msg/ShoulderControllerState"),
+    (
+        "shoulder/controller_state",
+        "continuum_msgs/msg/ShoulderControllerState",
+    ),
     ("rod/actuator_states", "sensor_msgs/msg/JointState"),
     ("rod/actuator_commands", "sensor_msgs/msg/JointState"),
     ("rod/setpoint", "std_msgs/msg/Float64"),
-    ("rod/controller_state", "continuum_msgs/msg/RodControllerState"),
+    (
+        "rod/controller_state",
+        "continuum_msgs/msg/RodControllerState",
+    ),
     ("rod/shape_marker", "visualization_msgs/msg/Marker"),
-    ("snake/backbone_setpoint", "continuum_msgs/msg/BackboneSetpoint"),
+    (
+        "snake/backbone_setpoint",
+        "continuum_msgs/msg/BackboneSetpoint",
+    ),
     ("snake/backbone_marker", "visualization_msgs/msg/Marker"),
     ("snake/tip_goal", "geometry_msgs/msg/PointStamped"),
     ("snake/actuator_states", "sensor_msgs/msg/JointState"),
@@ -73,7 +82,8 @@ pub struct RecorderArgs {
 }
 
 /// Usage line.
-pub const USAGE: &str = "recorder --output DIR [--topics t1,t2,...] [--queue N] [--drain SECONDS] [--ros-args ...]";
+pub const USAGE: &str =
+    "recorder --output DIR [--topics t1,t2,...] [--queue N] [--drain SECONDS] [--ros-args ...]";
 
 /// Parse the recorder's own arguments (those outside `--ros-args`).
 pub fn parse_args(args: &[String]) -> anyhow::Result<RecorderArgs> {
@@ -114,7 +124,9 @@ pub fn parse_args(args: &[String]) -> anyhow::Result<RecorderArgs> {
                     .ok()
                     .filter(|q| (1000..=10_000_000).contains(q))
                     .ok_or_else(|| {
-                        anyhow!("`--queue` = {v:?}: an integer number of messages in [1000, 10000000]")
+                        anyhow!(
+                            "`--queue` = {v:?}: an integer number of messages in [1000, 10000000]"
+                        )
                     })?;
             }
             "--drain" => {
@@ -170,7 +182,11 @@ pub fn requested_topics(topics: Option<&[String]>) -> anyhow::Result<Vec<(String
         if defs::find(&ty).is_none() {
             bail!(
                 "`--topics`: type {ty} of {name} has no embedded definition (known: {})",
-                defs::DEFS.iter().map(|d| d.name).collect::<Vec<_>>().join(", ")
+                defs::DEFS
+                    .iter()
+                    .map(|d| d.name)
+                    .collect::<Vec<_>>()
+                    .join(", ")
             );
         }
         out.push((name, ty));
@@ -193,7 +209,10 @@ impl DeserializerAdapter<RawCdr> for RawAdapter {
     type Error = std::convert::Infallible;
     type Decoded = RawCdr;
     fn supported_encodings() -> &'static [RepresentationIdentifier] {
-        &[RepresentationIdentifier::CDR_LE, RepresentationIdentifier::CDR_BE]
+        &[
+            RepresentationIdentifier::CDR_LE,
+            RepresentationIdentifier::CDR_BE,
+        ]
     }
     fn transform_decoded(decoded: RawCdr) -> RawCdr {
         decoded
@@ -238,10 +257,14 @@ pub struct WriterSeen {
     pub received: u64,
 }
 
-type WritersSeen = Mutex<BTreeMap<String, WriterSeen>>;
+type WritersSeen = Mutex<BTreeMap<ros2_client::Gid, WriterSeen>>;
 
 enum Item {
-    Sample { topic: usize, t_ns: u64, data: Vec<u8> },
+    Sample {
+        topic: usize,
+        t_ns: u64,
+        data: Vec<u8>,
+    },
     Stop,
 }
 
@@ -343,19 +366,21 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                         let info = ros2_client::MessageInfo::from(&dcc);
                         if let Ok(mut w) = seen[i].lock() {
                             let sn = info.sequence_number();
-                            let e = w
-                                .entry(format!("{:?}", info.publisher_gid()))
-                                .or_insert(WriterSeen {
-                                    first_sn: sn,
-                                    last_sn: sn,
-                                    received: 0,
-                                });
+                            let e = w.entry(info.publisher_gid()).or_insert(WriterSeen {
+                                first_sn: sn,
+                                last_sn: sn,
+                                received: 0,
+                            });
                             e.first_sn = e.first_sn.min(sn);
                             e.last_sn = e.last_sn.max(sn);
                             e.received += 1;
                         }
                         let RawCdr(data) = dcc.into_value();
-                        match tx.try_send(Item::Sample { topic: i, t_ns, data }) {
+                        match tx.try_send(Item::Sample {
+                            topic: i,
+                            t_ns,
+                            data,
+                        }) {
                             Ok(()) => {}
                             Err(TrySendError::Full(_)) => {
                                 dropped[i].fetch_add(1, Ordering::Relaxed);
@@ -392,7 +417,12 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     let drops: serde_json::Map<String, serde_json::Value> = specs
         .iter()
         .zip(dropped.iter())
-        .map(|(s, d)| (s.name.clone(), serde_json::Value::from(d.load(Ordering::Relaxed))))
+        .map(|(s, d)| {
+            (
+                s.name.clone(),
+                serde_json::Value::from(d.load(Ordering::Relaxed)),
+            )
+        })
         .collect();
     let total_dropped: u64 = dropped.iter().map(|d| d.load(Ordering::Relaxed)).sum();
     // per topic: samples its writers sent before our reader matched them, and samples lost after the match
@@ -419,7 +449,10 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                 .into(),
         );
         if l > 0 {
-            log::warn!("{}: {l} samples lost after the match (sequence-number gaps)", spec.name);
+            log::warn!(
+                "{}: {l} samples lost after the match (sequence-number gaps)",
+                spec.name
+            );
         }
     }
     for (t, c) in &summary.counts {
