@@ -17,6 +17,7 @@ boundary_damper:
     tension_filter_hz: 5.0
     state_timeout: 0.02
     step_hold: 5.0
+    use_sim_time: false    # true: follow the lock-step hardware (one cycle per state, sim-time stamps)
 
 rod_hardware:
   ros__parameters:
@@ -26,3 +27,5 @@ rod_hardware:
     rod.structural_damping: 0.0
     command_timeout: 0.05
     simulate_disconnect: false
+    lockstep: false        # true: publish /clock and advance one period per command (the damper: use_sim_time)
+    lockstep_timeout: 0.1  # s of wall time without the step's command before the step is re-sent (counted)

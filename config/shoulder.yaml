@@ -21,6 +21,7 @@ shoulder_controller:
     state_timeout: 0.02          # s: older actuator states → safe command
     setpoint_timeout: 0.1        # s: older outside setpoint → hold it
     setpoint_source: auto        # auto | internal
+    use_sim_time: false          # true: follow the lock-step hardware's /clock (one cycle per state, sim-time stamps)
     # nominal model M0, N0 of the controller (paper 004 Eq 16-21)
     nominal.mass: 5.0
     nominal.inertia: [0.01817, 0.01817, 0.036]
@@ -34,3 +35,5 @@ shoulder_hardware:
     command_timeout: 0.05
     simulate_disconnect: false
     lvdt_offset: [0.0, 0.0, 0.0, 0.0]
+    lockstep: false              # true: publish /clock and advance one period per command (controllers: use_sim_time)
+    lockstep_timeout: 0.1        # s of wall time without the step's command before the step is re-sent (counted)

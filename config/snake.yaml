@@ -38,6 +38,7 @@ backbone_setpoints:
     goal_min_time: 0.5
     marker_rate_hz: 30.0
     marker_samples: 101
+    use_sim_time: false               # true: one setpoint per /clock step of the lock-step hardware
 
 snake_hardware:
   ros__parameters:
@@ -65,6 +66,8 @@ snake_hardware:
     snake.brake_until_command: true
     command_timeout: 0.05
     simulate_disconnect: false
+    lockstep: false                   # true: publish /clock, advance one period per command (others: use_sim_time)
+    lockstep_timeout: 0.1             # s of wall time without the step's command before it is re-sent (counted)
 
 continuum_torques:
   ros__parameters:
@@ -85,3 +88,4 @@ continuum_torques:
     actuator_lag: 0.0
     state_timeout: 0.02
     setpoint_timeout: 0.1
+    use_sim_time: false               # true: one cycle per step, on the leg states and setpoint of that step

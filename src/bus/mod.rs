@@ -9,4 +9,5 @@ pub mod nodes;
 pub mod params;
 pub mod ros_args;
 pub mod rt;
+pub mod sim_time;
 pub mod validate;

@@ -48,6 +48,20 @@ impl Time {
     pub fn as_secs_f64(&self) -> f64 {
         self.sec as f64 + self.nanosec as f64 * 1e-9
     }
+    /// From whole nanoseconds (sim time: exact, no rounding).
+    pub fn from_nanos(ns: u64) -> Time {
+        Time {
+            sec: (ns / 1_000_000_000) as i32,
+            nanosec: (ns % 1_000_000_000) as u32,
+        }
+    }
+    /// Whole nanoseconds, `None` for a negative or malformed (`nanosec` ≥ 1e9) stamp.
+    pub fn as_nanos(&self) -> Option<u64> {
+        if self.sec < 0 || self.nanosec >= 1_000_000_000 {
+            return None;
+        }
+        Some(self.sec as u64 * 1_000_000_000 + self.nanosec as u64)
+    }
     /// From seconds (non-negative).
     pub fn from_secs_f64(s: f64) -> Time {
         let sec = s.floor();
@@ -57,6 +71,15 @@ impl Time {
         }
     }
 }
+
+/// `rosgraph_msgs/msg/Clock`: the simulation time, published on `/clock` by the lock-step fake hardware
+/// (<https://github.com/ros2/rcl_interfaces/blob/rolling/rosgraph_msgs/msg/Clock.msg>).
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Clock {
+    /// The current simulation time.
+    pub clock: Time,
+}
+ros_message!(Clock, "rosgraph_msgs", "Clock");
 
 /// `std_msgs/msg/Header`.
 #[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]

@@ -169,6 +169,30 @@ pub struct Tick {
     pub now: Instant,
     /// `now` − the previous cycle's `now` (zero on the first cycle).
     pub measured_period: Duration,
+    /// Sim time of this cycle, ns (`None` on the wall-clock runner). Under sim time ([`crate::bus::sim_time`])
+    /// `index`, `t` and `now` are derived from it: `index = sim_ns / period`, `t = sim_ns·1e-9`, and `now` is the
+    /// sim clock's instant for it, so timeouts computed from `now` are in sim time.
+    pub sim_ns: Option<u64>,
+    /// Sim time only: the same step again (an input was re-sent, e.g. after a lost reply). The body must not
+    /// advance anything; it re-publishes what it published for this step.
+    pub repeat: bool,
+}
+
+impl Tick {
+    /// The stamp of what this cycle publishes: the sim time of the step, else the system clock.
+    pub fn stamp(&self) -> crate::bus::msgs::Time {
+        match self.sim_ns {
+            Some(ns) => crate::bus::msgs::Time::from_nanos(ns),
+            None => crate::bus::msgs::Time::now(),
+        }
+    }
+    /// A header with [`stamp`](Self::stamp).
+    pub fn header(&self, frame_id: &str) -> crate::bus::msgs::Header {
+        crate::bus::msgs::Header {
+            stamp: self.stamp(),
+            frame_id: frame_id.to_string(),
+        }
+    }
 }
 
 /// Number of samples [`LoopStats`] keeps (≥ 1.6 s at 10 kHz).
@@ -383,6 +407,11 @@ pub struct LoopHandle {
 }
 
 impl LoopHandle {
+    /// A handle for a loop thread started elsewhere (the sim-time runners).
+    pub(crate) fn from_parts(stats: Arc<LoopStats>, thread: JoinHandle<()>) -> LoopHandle {
+        LoopHandle { stats, thread }
+    }
+
     /// Waits for the thread to end (after the shutdown flag is set); `Err` carries a panic of the body.
     pub fn join(self) -> std::thread::Result<()> {
         self.thread.join()
@@ -469,6 +498,8 @@ fn run<F: FnMut(&Tick)>(
             dt,
             now,
             measured_period: measured.unwrap_or(Duration::ZERO),
+            sim_ns: None,
+            repeat: false,
         };
         body(&tick);
         let end = Instant::now();
@@ -707,7 +738,12 @@ impl<T: Copy> Latest<T> {
 
     /// Publishes `value`, stamped now. Never blocks the reader; concurrent writers wait for each other briefly.
     pub fn store(&self, value: T) {
-        let stamp = Instant::now();
+        self.store_at(value, Instant::now())
+    }
+
+    /// [`store`](Self::store) with a given stamp (under sim time: the sim clock's instant of the message's header
+    /// stamp, [`crate::bus::sim_time::SimClock::arrive`]).
+    pub fn store_at(&self, value: T, stamp: Instant) {
         let mut w = self.writer.lock().unwrap_or_else(|e| e.into_inner());
         let seq = self.seq.fetch_add(1, Ordering::Relaxed) + 1;
         // SAFETY: slot `*w` is owned by the writer side, and we hold the writer mutex.

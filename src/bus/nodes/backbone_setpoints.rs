@@ -15,16 +15,20 @@
 //!   `bessel`), `tunnel` (the s1(t) schedule of paper 001 §4 for parametrization `tunnel`);
 //! - an infeasible evaluation never publishes NaN: the last feasible setpoint is held with zero rates, `status` =
 //!   HOLDING and `status_message` gives the reason (diagnostics WARN).
+//!
+//! `use_sim_time: true`: one setpoint per step of `/clock` (the lock-step fake hardware), evaluated at and stamped
+//! with that sim time, so `continuum_torques` can pair it with the leg states of the same step.
 
 use crate::bus::diagnostics::{self, Extra, NodeCounters};
 use crate::bus::msgs::{
-    backbone_status, diag_level, marker, BackboneSetpoint, ColorRGBA, Header, Marker, Point,
+    backbone_status, diag_level, marker, BackboneSetpoint, Clock, ColorRGBA, Marker, Point,
     PointStamped, Vector3,
 };
 use crate::bus::node::{NodeSpec, RosNode, Throttle};
 use crate::bus::nodes::snake_topics as topics;
 use crate::bus::params::{ParamError, ParamSpec, ParamTable};
-use crate::bus::rt::{spawn_loop, Latest, LoopConfig};
+use crate::bus::rt::{Latest, LoopConfig};
+use crate::bus::sim_time::{Cycles, SimClock, CLOCK_TOPIC};
 use crate::model::backbone::arc::Arc;
 use crate::model::backbone::bessel::Bessel;
 use crate::model::backbone::fit::truss_leg_lengths;
@@ -185,6 +189,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
             "points of the marker line strip",
         )
         .read_only(),
+        crate::bus::nodes::use_sim_time_param(),
     ]
 }
 
@@ -328,6 +333,17 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
 
     let counters = Shared::new(NodeCounters::default());
     let goal_slot = Shared::new(Latest::<Vec2>::new());
+    let use_sim_time = node.params.read(|t| t.get_bool("use_sim_time"))?;
+    // sim time: one setpoint per step of `/clock` (input 0), stamped with it
+    let sim_clock = SimClock::new();
+    if use_sim_time {
+        let (clock, counters) = (sim_clock.clone(), counters.clone());
+        node.spawn_subscription::<Clock, _>(CLOCK_TOPIC, move |m, _| {
+            if clock.arrive(0, &m.clock).is_none() {
+                counters.drop_input();
+            }
+        })?;
+    }
     let sp_pub = node.publisher::<BackboneSetpoint>(topics::BACKBONE_SETPOINT)?;
     let marker_pub = node.publisher::<Marker>(topics::BACKBONE_MARKER)?;
     {
@@ -374,8 +390,16 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         let mut last_status = String::new();
         let mut last_index = 0u64;
         let mut last_err = None;
+        let mut last_sp: Option<BackboneSetpoint> = None;
         let warn = Throttle::new(Duration::from_secs(2));
         move |tick: &crate::bus::rt::Tick| {
+            if tick.repeat {
+                // sim time: `/clock` re-sent for a step already served (its reply was lost): the same setpoint
+                if let Some(m) = &last_sp {
+                    counters.record_publish(sp_pub.publish(m.clone()).is_ok());
+                }
+                return;
+            }
             if params.generation() != pgen {
                 let read = |t: &ParamTable| -> Result<(f64, f64), ParamError> {
                     Ok((t.get_f64("goal_speed")?, t.get_f64("goal_min_time")?))
@@ -426,7 +450,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             goal_stats[0].store(acc, Ordering::Relaxed);
             goal_stats[1].store(rej, Ordering::Relaxed);
             counters.mode.store(u8::from(!feasible), Ordering::Relaxed);
-            let header = Header::now("snake_base");
+            let header = tick.header("snake_base");
             if tick.index.is_multiple_of(marker_every) {
                 // the curve at s = j/(samples − 1) in one cumulative pass (module frames of samples − 1 pieces)
                 let ok = gen.shape().module_frames(&sp.a, &mut curve).is_ok();
@@ -513,13 +537,16 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                 tunnel_segment_lengths: seg_l.clone(),
                 tunnel_segment_curvatures: seg_k.clone(),
             };
+            if use_sim_time {
+                last_sp = Some(msg.clone());
+            }
             counters.record_publish(sp_pub.publish(msg).is_ok());
             if shutdown.load(Ordering::Relaxed) {
                 loop_stop.store(true, Ordering::SeqCst);
             }
         }
     };
-    let handle = spawn_loop(
+    let handle = Cycles::new(use_sim_time, &sim_clock, &[0], &node.shutdown).spawn(
         LoopConfig {
             name: "backbone".into(),
             rate_hz,

@@ -15,15 +15,19 @@
 //! Default gains are the coupled run of the §IX reproduction (kp = 0.15 N·m/rad, tip-level damping g·kd = 0.025,
 //! coupling kc·r/b = 2 with a 5 Hz tension low-pass): the paper's kc·r/b = 6 is unstable with a controller sampled
 //! at 1 kHz (see `control::damper`).
+//!
+//! `use_sim_time: true`: one cycle per actuator state of the lock-step fake hardware ([`Cycles::SimTime`]); the
+//! staircase, the watchdog and every stamp run on the states' sim time.
 
 use crate::bus::diagnostics::{self, Extra, NodeCounters};
-use crate::bus::msgs::{diag_level, rod_mode, Float64, Header, JointState, RodControllerState};
+use crate::bus::msgs::{diag_level, rod_mode, Float64, JointState, RodControllerState};
 use crate::bus::node::{NodeSpec, RosNode};
 use crate::bus::nodes::{
-    rod_topics as topics, spawn_joint_input, ROD_COMMAND_JOINTS, ROD_STATE_JOINTS,
+    rod_topics as topics, spawn_joint_input_timed, ROD_COMMAND_JOINTS, ROD_STATE_JOINTS,
 };
 use crate::bus::params::{ParamSpec, ParamTable};
-use crate::bus::rt::{spawn_loop, Latest, LoopConfig};
+use crate::bus::rt::{Latest, LoopConfig};
+use crate::bus::sim_time::{Cycles, SimClock};
 use crate::bus::validate::{Fields, JointArrays};
 use crate::control::damper::{
     DamperConfig, DamperController, DamperGains, DamperInput, DamperOutput,
@@ -65,6 +69,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
             0.1..=600.0,
             "hold time of each step of the internal staircase, s",
         ),
+        crate::bus::nodes::use_sim_time_param(),
     ]
 }
 
@@ -104,13 +109,16 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     let sp_slot = Arc::new(Latest::<f64>::new());
     let cmd_pub = node.publisher::<JointState>(topics::ACTUATOR_COMMANDS)?;
     let cs_pub = node.publisher::<RodControllerState>(topics::CONTROLLER_STATE)?;
-    spawn_joint_input(
+    let use_sim_time = node.params.read(|t| t.get_bool("use_sim_time"))?;
+    let sim_clock = SimClock::new();
+    spawn_joint_input_timed(
         &mut node,
         topics::ACTUATOR_STATES,
         ROD_STATE_JOINTS,
         Fields::STATE,
         state_slot.clone(),
         counters.clone(),
+        use_sim_time.then(|| (sim_clock.clone(), 0)),
     )?;
     {
         let (slot, counters) = (sp_slot.clone(), counters.clone());
@@ -135,7 +143,15 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     let mut out = DamperOutput::default();
     let mut seq_t = 0.0f64;
     let names: Vec<String> = ROD_COMMAND_JOINTS.iter().map(|s| s.to_string()).collect();
+    let mut last_cmd: Option<JointState> = None;
     let body = move |tick: &crate::bus::rt::Tick| {
+        if tick.repeat {
+            // sim time: a state already answered came again (our command was lost): the same command
+            if let Some(c) = &last_cmd {
+                lc.record_publish(cmd_pub.publish(c.clone()).is_ok());
+            }
+            return;
+        }
         let gnow = params.generation();
         if gnow != gen {
             let read = |t: &ParamTable| -> anyhow::Result<(DamperConfig, bool, f64, f64)> {
@@ -199,7 +215,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         guard.finalize(&mut cmd, &Vector1::new(ctl.safe_command()), -lim, lim);
         lc.mode.store(mode, Ordering::Relaxed);
         lc.watchdog_trips.store(guard.trips(), Ordering::Relaxed);
-        let header = Header::now("rod_base");
+        let header = tick.header("rod_base");
         let msg = JointState {
             header: header.clone(),
             name: names.clone(),
@@ -207,6 +223,9 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             velocity: vec![],
             effort: vec![cmd[0]],
         };
+        if use_sim_time {
+            last_cmd = Some(msg.clone());
+        }
         let mut sent = 0;
         if cmd_pub.publish(msg).is_ok() {
             sent += 1;
@@ -252,7 +271,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             loop_stop_w.store(true, Ordering::SeqCst);
         }
     };
-    let handle = spawn_loop(
+    let handle = Cycles::new(use_sim_time, &sim_clock, &[0], &node.shutdown).spawn(
         LoopConfig {
             name: "rod_damper".into(),
             rate_hz,

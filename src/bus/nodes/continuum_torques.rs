@@ -13,15 +13,18 @@
 //!   (MODE_SAFE / MODE_DISABLED); a stale setpoint (older than `setpoint_timeout`) → its last pose held still with
 //!   PD (MODE_HOLD); every command finite and within ±`force_limit`; the safe command is the last one written at
 //!   shutdown.
+//!
+//! `use_sim_time: true`: one cycle per step of the lock-step fake hardware, when the leg states **and** the setpoint
+//! stamped with the same sim time have both arrived (so the command never depends on which came first); the
+//! command carries that stamp and the timeouts run in sim time.
 
 use crate::bus::diagnostics::{self, Extra, NodeCounters};
-use crate::bus::msgs::{
-    diag_level, snake_mode, BackboneSetpoint, Header, JointState, ModuleWrenches,
-};
+use crate::bus::msgs::{diag_level, snake_mode, BackboneSetpoint, JointState, ModuleWrenches};
 use crate::bus::node::{NodeSpec, RosNode, Throttle};
-use crate::bus::nodes::{snake_leg_names, snake_topics as topics, spawn_joint_input_dyn};
+use crate::bus::nodes::{snake_leg_names, snake_topics as topics, spawn_joint_input_dyn_timed};
 use crate::bus::params::{ParamError, ParamSpec, ParamTable};
-use crate::bus::rt::{spawn_loop, Latest, LoopConfig};
+use crate::bus::rt::{Latest, LoopConfig};
+use crate::bus::sim_time::{Cycles, SimClock};
 use crate::bus::validate::{Fields, NameIndex};
 use crate::control::guard::{Guard, GuardMode};
 use crate::control::snake::{FeedforwardModel, SnakeController, SnakeControllerConfig};
@@ -89,6 +92,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
             0.001..=10.0,
             "age of the setpoint after which its last pose is held still, s",
         ),
+        crate::bus::nodes::use_sim_time_param(),
     ]
 }
 
@@ -212,12 +216,17 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
 
     let counters = Arc::new(NodeCounters::default());
     let names = NameIndex::new(snake_leg_names(n));
-    let states = spawn_joint_input_dyn(
+    let use_sim_time = node.params.read(|t| t.get_bool("use_sim_time"))?;
+    // sim time: a cycle needs the leg states (input 0) and the setpoint (input 1) of the same step
+    let sim_clock = SimClock::new();
+    let sim = use_sim_time.then(|| sim_clock.clone());
+    let states = spawn_joint_input_dyn_timed(
         &mut node,
         topics::ACTUATOR_STATES,
         names.clone(),
         Fields::STATE,
         counters.clone(),
+        sim.clone().map(|c| (c, 0)),
     )?;
     let sp_slot = Arc::new(Latest::<SetpointIn>::new());
     let tunnel_box = Arc::new(Mutex::new(TunnelBox::default()));
@@ -229,6 +238,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         let width = cfg.width;
         let (arc_check, bessel_check) = (Shape::Arc(ArcCurve::new()), Shape::Bessel(Bessel::new()));
         let warn = Throttle::new(Duration::from_secs(2));
+        let sim = sim.clone();
         node.spawn_subscription::<BackboneSetpoint, _>(topics::BACKBONE_SETPOINT, move |m, _| {
             let checked = check_setpoint(&m, n).and_then(|sp| {
                 if (m.module_width - width).abs() > 1e-9 * width {
@@ -277,8 +287,24 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                 }
                 Ok(sp)
             });
+            let checked = match &sim {
+                None => checked.map(|sp| (sp, Instant::now())),
+                Some(c) => checked.and_then(|sp| {
+                    let ns = m
+                        .header
+                        .stamp
+                        .as_nanos()
+                        .ok_or("header stamp is no sim time")?;
+                    Ok((sp, c.instant(ns)))
+                }),
+            };
             match checked {
-                Ok(sp) => slot.store(sp),
+                Ok((sp, at)) => {
+                    slot.store_at(sp, at);
+                    if let Some(c) = &sim {
+                        c.arrive(1, &m.header.stamp);
+                    }
+                }
                 Err(e) => {
                     counters.drop_input();
                     warn.warn(|| {
@@ -309,6 +335,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         let mut last_sp: Option<SetpointIn> = None;
         let mut last_good: Option<SetpointIn> = None;
         let leg_names: Vec<String> = names.names().to_vec();
+        let mut last_cmd: Option<JointState> = None;
         let warn = Throttle::new(Duration::from_secs(2));
         let model_name = |m: FeedforwardModel| match m {
             FeedforwardModel::Continuum => "continuum",
@@ -316,6 +343,13 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             FeedforwardModel::NewtonEuler => "newton_euler",
         };
         move |tick: &crate::bus::rt::Tick| {
+            if tick.repeat {
+                // sim time: the step already answered came again (our command was lost): the same command
+                if let Some(c) = &last_cmd {
+                    counters.record_publish(cmd_pub.publish(c.clone()).is_ok());
+                }
+                return;
+            }
             let t0 = Instant::now();
             if params.generation() != pgen {
                 if let Some(Ok(l)) = params.try_read(live) {
@@ -325,7 +359,13 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                     pgen = params.generation();
                 }
             }
-            if let Ok(b) = states.try_lock() {
+            // under sim time the state of this step must be read: wait for the lock rather than skip it
+            let b = if use_sim_time {
+                states.lock().ok()
+            } else {
+                states.try_lock().ok()
+            };
+            if let Some(b) = b {
                 if b.seq != state_seq {
                     state_seq = b.seq;
                     len.copy_from_slice(&b.position);
@@ -432,18 +472,21 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
                 let lim = ctl.config().force_limit;
                 guard.finalize_slice(&mut cmd, &safe, -lim, lim);
                 let msg = JointState {
-                    header: Header::now("snake_base"),
+                    header: tick.header("snake_base"),
                     name: leg_names.clone(),
                     position: vec![],
                     velocity: vec![],
                     effort: cmd.clone(),
                 };
+                if use_sim_time {
+                    last_cmd = Some(msg.clone());
+                }
                 counters.record_publish(cmd_pub.publish(msg).is_ok());
             }
             let w = ctl.wrenches();
             let st = ctl.cut_status();
             let mw = ModuleWrenches {
-                header: Header::now("snake_base"),
+                header: tick.header("snake_base"),
                 mode,
                 mode_name: mode_name(mode).into(),
                 module_count: n as u32,
@@ -471,7 +514,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             }
         }
     };
-    let handle = spawn_loop(
+    let handle = Cycles::new(use_sim_time, &sim_clock, &[0, 1], &node.shutdown).spawn(
         LoopConfig {
             name: "torques".into(),
             rate_hz,

@@ -10,14 +10,20 @@
 //! measured forces N). A command older than `command_timeout` is replaced by zero force (valves centred).
 //! Fault switches: `simulate_disconnect` stops publishing (the controller must go to its safe state);
 //! `lvdt_offset` adds a per-leg offset to the measured lengths (the controller must flag the FK residual).
+//!
+//! `lockstep: true` (every plant, start-up only): instead of the wall-clock loop, step k publishes `/clock` = t_k and
+//! the states stamped t_k, waits for the command stamped t_k, then integrates one period with it
+//! ([`crate::bus::sim_time`]); the sensor noise is seeded (`seed`, `snake.seed`), so a lock-step run is
+//! deterministic. Controllers follow it with `use_sim_time: true`.
 
 use crate::bus::diagnostics::{self, NodeCounters};
-use crate::bus::msgs::{Header, JointState};
+use crate::bus::msgs::{Clock, JointState};
 use crate::bus::node::{NodeSpec, RosNode};
 use crate::bus::nodes::shoulder_common::{model_from_params, model_params};
-use crate::bus::nodes::{shoulder_topics as topics, spawn_joint_input, SHOULDER_LEGS};
+use crate::bus::nodes::{shoulder_topics as topics, spawn_joint_input_timed, SHOULDER_LEGS};
 use crate::bus::params::{ParamSpec, ParamTable};
-use crate::bus::rt::{spawn_loop, Latest, LoopConfig};
+use crate::bus::rt::{spawn_loop, Latest, LoopConfig, LoopHandle, Tick};
+use crate::bus::sim_time::{spawn_lockstep, LockstepOptions, LockstepStats, SimClock, CLOCK_TOPIC};
 use crate::bus::validate::{self, Fields};
 use crate::math::{Vec3, Vec4};
 use crate::sim::shoulder::{ShoulderPlant, ShoulderPlantConfig};
@@ -115,6 +121,21 @@ pub fn param_specs() -> Vec<ParamSpec> {
             "age of a command after which zero force is applied, s",
         ),
         ParamSpec::bool(
+            "lockstep",
+            false,
+            "lock-step simulation: publish /clock, advance one period only on the command stamped with the \
+             current step (controllers with use_sim_time: true follow it); false = real time",
+        )
+        .read_only(),
+        ParamSpec::double(
+            "lockstep_timeout",
+            0.1,
+            0.001..=60.0,
+            "lock-step: wall time to wait for a step's command before re-sending the step (counted in \
+             /diagnostics `lockstep_timeouts`; sim time does not advance meanwhile), s",
+        )
+        .read_only(),
+        ParamSpec::bool(
             "simulate_disconnect",
             false,
             "stop publishing actuator states (fault injection)",
@@ -170,71 +191,95 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     let cfg = node.params.read(plant_config)?;
     let mut plant = ShoulderPlant::new(cfg).map_err(|e| anyhow::anyhow!("plant: {e}"))?;
     let rate_hz = node.params.read(|t| t.get_f64("rate_hz"))?;
+    let lockstep = lockstep_settings(&node)?;
     let counters = Arc::new(NodeCounters::default());
     let cmd_slot = Arc::new(Latest::<validate::JointArrays<4>>::new());
     let state_pub = node.publisher::<JointState>(topics::ACTUATOR_STATES)?;
-    spawn_joint_input(
+    spawn_joint_input_timed(
         &mut node,
         topics::ACTUATOR_COMMANDS,
         SHOULDER_LEGS,
         Fields::EFFORT,
         cmd_slot.clone(),
         counters.clone(),
+        lockstep.as_ref().map(|l| (l.clock.clone(), COMMAND_INPUT)),
     )?;
     let params = node.params.clone();
     let loop_stop = Arc::new(AtomicBool::new(false));
-    let handle = spawn_loop(
-        LoopConfig {
-            name: "shoulder_hw".into(),
-            rate_hz,
-        },
-        loop_stop.clone(),
-        {
-            let counters = counters.clone();
-            let mut gen = u64::MAX;
-            let mut timeout = Duration::from_millis(50);
-            let mut disconnect = false;
-            let mut offset = Vec4::zeros();
-            let names: Vec<String> = SHOULDER_LEGS.iter().map(|s| s.to_string()).collect();
-            move |tick| {
-                let g = params.generation();
-                if g != gen {
-                    let read = |t: &ParamTable| -> Result<(f64, bool, Vec4), crate::bus::params::ParamError> {
-                    let o = t.get_f64_array("lvdt_offset")?;
-                    Ok((t.get_f64("command_timeout")?, t.get_bool("simulate_disconnect")?, Vec4::new(o[0], o[1], o[2], o[3])))
-                };
-                    if let Some(Ok((to, dc, off))) = params.try_read(read) {
-                        timeout = Duration::from_secs_f64(to);
-                        disconnect = dc;
-                        offset = off;
-                        gen = g;
-                    }
+    let body = {
+        let counters = counters.clone();
+        let mut gen = u64::MAX;
+        let mut timeout = Duration::from_millis(50);
+        let mut disconnect = false;
+        let mut offset = Vec4::zeros();
+        let names: Vec<String> = SHOULDER_LEGS.iter().map(|s| s.to_string()).collect();
+        let keep = lockstep.is_some();
+        let mut last: Option<JointState> = None;
+        move |tick: &Tick| -> bool {
+            if tick.repeat {
+                // lock-step: the same state again (its command was lost), not a new measurement
+                if let Some(m) = &last {
+                    counters.record_publish(state_pub.publish(m.clone()).is_ok());
                 }
-                let cmd = cmd_slot.load();
-                let forces = match cmd {
-                    Some(c) if tick.now.saturating_duration_since(c.stamp) <= timeout => {
-                        Vec4::from(c.value.effort)
-                    }
-                    _ => Vec4::zeros(),
-                };
-                counters.mode.store(u8::from(disconnect), Ordering::Relaxed);
-                plant.set_length_offset(offset);
-                plant.step(tick.dt, &forces);
-                if disconnect {
-                    return;
-                }
-                let m = plant.measure();
-                let lengths = m.lengths;
-                let msg = JointState {
-                    header: Header::now("shoulder_base"),
-                    name: names.clone(),
-                    position: lengths.as_slice().to_vec(),
-                    velocity: m.rates.as_slice().to_vec(),
-                    effort: m.forces.as_slice().to_vec(),
-                };
-                counters.record_publish(state_pub.publish(msg).is_ok());
+                return last.is_some();
             }
-        },
+            let g = params.generation();
+            if g != gen {
+                let read =
+                    |t: &ParamTable| -> Result<(f64, bool, Vec4), crate::bus::params::ParamError> {
+                        let o = t.get_f64_array("lvdt_offset")?;
+                        Ok((
+                            t.get_f64("command_timeout")?,
+                            t.get_bool("simulate_disconnect")?,
+                            Vec4::new(o[0], o[1], o[2], o[3]),
+                        ))
+                    };
+                if let Some(Ok((to, dc, off))) = params.try_read(read) {
+                    timeout = Duration::from_secs_f64(to);
+                    disconnect = dc;
+                    offset = off;
+                    gen = g;
+                }
+            }
+            let cmd = cmd_slot.load();
+            let forces = match cmd {
+                Some(c) if tick.now.saturating_duration_since(c.stamp) <= timeout => {
+                    Vec4::from(c.value.effort)
+                }
+                _ => Vec4::zeros(),
+            };
+            counters.mode.store(u8::from(disconnect), Ordering::Relaxed);
+            plant.set_length_offset(offset);
+            // lock-step step 0 publishes the initial state; integration starts with the command answering it
+            if tick.sim_ns != Some(0) {
+                plant.step(tick.dt, &forces);
+            }
+            if disconnect {
+                return false;
+            }
+            let m = plant.measure();
+            let lengths = m.lengths;
+            let msg = JointState {
+                header: tick.header("shoulder_base"),
+                name: names.clone(),
+                position: lengths.as_slice().to_vec(),
+                velocity: m.rates.as_slice().to_vec(),
+                effort: m.forces.as_slice().to_vec(),
+            };
+            if keep {
+                last = Some(msg.clone());
+            }
+            counters.record_publish(state_pub.publish(msg).is_ok());
+            true
+        }
+    };
+    let (handle, ls) = spawn_plant_loop(
+        &mut node,
+        "shoulder_hw",
+        rate_hz,
+        loop_stop.clone(),
+        lockstep,
+        body,
     )?;
     {
         let counters = counters.clone();
@@ -242,7 +287,9 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             &mut node,
             handle.stats.clone(),
             counters.clone(),
-            move || diagnostics::hardware_status(&counters, "shoulder", vec![], false),
+            move || {
+                diagnostics::hardware_status(&counters, "shoulder", lockstep_values(&ls), false)
+            },
         )?;
     }
     node.wait_for_shutdown();
@@ -250,4 +297,90 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     let _ = handle.join();
     drop(node);
     Ok(())
+}
+
+/// The input index of the hardware's command in its [`SimClock`] (lock-step).
+pub const COMMAND_INPUT: usize = 0;
+
+/// Lock-step settings of a `fake_hardware` node: its sim clock and the command wait.
+pub struct Lockstep {
+    /// The clock its command input reports to.
+    pub clock: Arc<SimClock>,
+    /// `lockstep_timeout`.
+    pub timeout: Duration,
+}
+
+/// `Some` when the node's `lockstep` parameter is true.
+pub fn lockstep_settings(node: &RosNode) -> anyhow::Result<Option<Lockstep>> {
+    let (on, to) = node.params.read(|t| -> anyhow::Result<(bool, f64)> {
+        Ok((t.get_bool("lockstep")?, t.get_f64("lockstep_timeout")?))
+    })?;
+    Ok(on.then(|| Lockstep {
+        clock: SimClock::new(),
+        timeout: Duration::from_secs_f64(to),
+    }))
+}
+
+/// The loop of a plant: the wall-clock runner, or with `lockstep` the lock-step runner publishing `/clock`
+/// ([`spawn_lockstep`]). `body` returns whether it published a state (false while a disconnect is simulated).
+pub fn spawn_plant_loop<F>(
+    node: &mut RosNode,
+    name: &str,
+    rate_hz: f64,
+    stop: Arc<AtomicBool>,
+    lockstep: Option<Lockstep>,
+    mut body: F,
+) -> anyhow::Result<(LoopHandle, Option<Arc<LockstepStats>>)>
+where
+    F: FnMut(&Tick) -> bool + Send + 'static,
+{
+    let cfg = LoopConfig {
+        name: name.into(),
+        rate_hz,
+    };
+    let Some(l) = lockstep else {
+        return Ok((
+            spawn_loop(cfg, stop, move |t| {
+                body(t);
+            })?,
+            None,
+        ));
+    };
+    let clock_pub = node.publisher::<Clock>(CLOCK_TOPIC)?;
+    log::info!(
+        "lock-step simulation: /clock from 0, one period per command (re-sent after {:.3} s without one)",
+        l.timeout.as_secs_f64()
+    );
+    let (h, ls) = spawn_lockstep(
+        cfg,
+        stop,
+        l.clock,
+        LockstepOptions {
+            timeout: l.timeout,
+            command_input: COMMAND_INPUT,
+        },
+        move |t| {
+            let _ = clock_pub.publish(Clock { clock: t });
+        },
+        body,
+    )?;
+    Ok((h, Some(ls)))
+}
+
+/// The lock-step figures for `/diagnostics` (none in real time): steps, sim time, timeouts.
+pub fn lockstep_values(ls: &Option<Arc<LockstepStats>>) -> Vec<(String, String)> {
+    match ls {
+        None => vec![],
+        Some(l) => vec![
+            ("lockstep".into(), "true".into()),
+            (
+                "lockstep_steps".into(),
+                l.steps.load(Ordering::Relaxed).to_string(),
+            ),
+            (
+                "lockstep_timeouts".into(),
+                l.timeouts.load(Ordering::Relaxed).to_string(),
+            ),
+        ],
+    }
 }

@@ -10,6 +10,17 @@ pub mod shoulder_common;
 pub mod shoulder_controller;
 pub mod snake_hardware;
 
+/// `use_sim_time` (the standard ROS parameter) of our controllers: start-up only.
+pub fn use_sim_time_param() -> crate::bus::params::ParamSpec {
+    crate::bus::params::ParamSpec::bool(
+        "use_sim_time",
+        false,
+        "follow the lock-step fake hardware's sim time: one cycle per received step, stamps and timeouts in sim \
+         time (start-up only)",
+    )
+    .read_only()
+}
+
 /// Actuator names of the hydraulic shoulder (`sensor_msgs/JointState.name`).
 pub const SHOULDER_LEGS: [&str; 4] = ["leg1", "leg2", "leg3", "leg4"];
 
@@ -74,6 +85,7 @@ use crate::bus::diagnostics::NodeCounters;
 use crate::bus::msgs::JointState;
 use crate::bus::node::{RosNode, Throttle};
 use crate::bus::rt::Latest;
+use crate::bus::sim_time::SimClock;
 use crate::bus::validate::{self, Fields, JointArrays, NameIndex};
 use std::sync::Arc;
 use std::sync::Mutex;
@@ -90,11 +102,38 @@ pub fn spawn_joint_input<const N: usize>(
     slot: Arc<Latest<JointArrays<N>>>,
     counters: Arc<NodeCounters>,
 ) -> anyhow::Result<()> {
+    spawn_joint_input_timed(node, topic, names, fields, slot, counters, None)
+}
+
+/// [`spawn_joint_input`] that, under sim time (`sim` = the node's clock and this input's index), stores each
+/// message at the sim instant of its header stamp and reports it to the clock (a message whose stamp is no sim
+/// time is dropped and counted); `None` = wall clock (arrival time).
+pub fn spawn_joint_input_timed<const N: usize>(
+    node: &mut RosNode,
+    topic: &str,
+    names: [&'static str; N],
+    fields: Fields,
+    slot: Arc<Latest<JointArrays<N>>>,
+    counters: Arc<NodeCounters>,
+    sim: Option<(Arc<SimClock>, usize)>,
+) -> anyhow::Result<()> {
     let warn = Throttle::new(std::time::Duration::from_secs(2));
     let what = topic.to_string();
     node.spawn_subscription::<JointState, _>(topic, move |m, _| {
         match validate::joint_state(&m, &names, fields) {
-            Ok(j) => slot.store(j),
+            Ok(j) => match &sim {
+                None => slot.store(j),
+                Some((clock, k)) => {
+                    // stored before the clock hears of it: a runner woken by `arrive` finds the value
+                    let Some(at) = m.header.stamp.as_nanos().map(|ns| clock.instant(ns)) else {
+                        counters.drop_input();
+                        warn.warn(|| format!("dropped a message on {what}: stamp is no sim time"));
+                        return;
+                    };
+                    slot.store_at(j, at);
+                    clock.arrive(*k, &m.header.stamp);
+                }
+            },
             Err(e) => {
                 counters.drop_input();
                 warn.warn(|| format!("dropped a message on {what}: {e}"));
@@ -129,6 +168,19 @@ pub fn spawn_joint_input_dyn(
     fields: Fields,
     counters: Arc<NodeCounters>,
 ) -> anyhow::Result<Arc<Mutex<DynJoints>>> {
+    spawn_joint_input_dyn_timed(node, topic, names, fields, counters, None)
+}
+
+/// [`spawn_joint_input_dyn`] with sim time as in [`spawn_joint_input_timed`]: `stamp` is the sim instant of the
+/// header stamp, and the clock hears of the message after the box holds it.
+pub fn spawn_joint_input_dyn_timed(
+    node: &mut RosNode,
+    topic: &str,
+    names: NameIndex,
+    fields: Fields,
+    counters: Arc<NodeCounters>,
+    sim: Option<(Arc<SimClock>, usize)>,
+) -> anyhow::Result<Arc<Mutex<DynJoints>>> {
     let n = names.len();
     let slot = Arc::new(Mutex::new(DynJoints {
         position: vec![0.0; n],
@@ -144,12 +196,28 @@ pub fn spawn_joint_input_dyn(
     node.spawn_subscription::<JointState, _>(topic, move |m, _| {
         match validate::joint_state_dyn(&m, &names, fields, &mut p, &mut v, &mut e, &mut order) {
             Ok(()) => {
+                let at = match &sim {
+                    None => Instant::now(),
+                    Some((clock, _)) => match m.header.stamp.as_nanos() {
+                        Some(ns) => clock.instant(ns),
+                        None => {
+                            counters.drop_input();
+                            warn.warn(|| {
+                                format!("dropped a message on {what}: stamp is no sim time")
+                            });
+                            return;
+                        }
+                    },
+                };
                 if let Ok(mut b) = slot.lock() {
                     b.position.copy_from_slice(&p);
                     b.velocity.copy_from_slice(&v);
                     b.effort.copy_from_slice(&e);
-                    b.stamp = Some(Instant::now());
+                    b.stamp = Some(at);
                     b.seq += 1;
+                }
+                if let Some((clock, k)) = &sim {
+                    clock.arrive(*k, &m.header.stamp);
                 }
             }
             Err(err) => {

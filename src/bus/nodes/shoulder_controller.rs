@@ -17,16 +17,20 @@
 //! control the tracked setpoint starts at the measured pose and blends into the commanded one over
 //! `recovery_time` ([`Blend`]): after a watchdog trip the platform may have drifted far from the setpoint, and the
 //! control law must not see that as a step. `controller_state.desired_*` report the tracked (blended) setpoint.
+//!
+//! `use_sim_time: true`: one cycle per actuator state of the lock-step fake hardware ([`Cycles::SimTime`]), time
+//! and timeouts from the state stamps, every message stamped with the state's stamp.
 
 use crate::bus::diagnostics::{self, Extra, NodeCounters};
 use crate::bus::msgs::{
-    diag_level, shoulder_mode, Header, JointState, ShoulderControllerState, ShoulderSetpoint,
+    diag_level, shoulder_mode, JointState, ShoulderControllerState, ShoulderSetpoint,
 };
 use crate::bus::node::{NodeSpec, RosNode, Throttle};
 use crate::bus::nodes::shoulder_common::{model_from_params, model_params};
-use crate::bus::nodes::{shoulder_topics as topics, spawn_joint_input, SHOULDER_LEGS};
+use crate::bus::nodes::{shoulder_topics as topics, spawn_joint_input_timed, SHOULDER_LEGS};
 use crate::bus::params::{ParamError, ParamSpec, ParamTable};
-use crate::bus::rt::{spawn_loop, Latest, LoopConfig};
+use crate::bus::rt::{Latest, LoopConfig};
+use crate::bus::sim_time::{Cycles, SimClock};
 use crate::bus::validate::{self, Fields};
 use crate::control::blend::Blend;
 use crate::control::guard::{Guard, GuardMode};
@@ -76,6 +80,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ),
     ];
     p.extend(model_params("nominal"));
+    p.push(crate::bus::nodes::use_sim_time_param());
     p
 }
 
@@ -139,6 +144,10 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     let mut lp = node.params.read(loop_params)?;
     let mut controller = ShoulderController::new(lp.cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
     let rate_hz = node.params.read(|t| t.get_f64("rate_hz"))?;
+    let use_sim_time = node.params.read(|t| t.get_bool("use_sim_time"))?;
+    // sim time: one cycle per actuator state (input 0), everything stamped with its stamp
+    let sim_clock = SimClock::new();
+    let sim = use_sim_time.then(|| sim_clock.clone());
 
     let counters = Arc::new(NodeCounters::default());
     // last FK residual (f64 bits) and LVDT-fault flag, for /diagnostics
@@ -152,16 +161,18 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     let sp_pub = node.publisher::<ShoulderSetpoint>(topics::SETPOINT)?;
     let own_gid = ros2_client::Gid::from(sp_pub.guid());
 
-    spawn_joint_input(
+    spawn_joint_input_timed(
         &mut node,
         topics::ACTUATOR_STATES,
         SHOULDER_LEGS,
         Fields::STATE,
         state_slot.clone(),
         counters.clone(),
+        sim.clone().map(|c| (c, 0)),
     )?;
     {
         let (slot, counters) = (setpoint_slot.clone(), counters.clone());
+        let sim = sim.clone();
         let warn = Throttle::new(Duration::from_secs(2));
         node.spawn_subscription::<ShoulderSetpoint, _>(topics::SETPOINT, move |m, info| {
             if info.publisher_gid() == own_gid {
@@ -170,12 +181,24 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             let ok = validate::finite("angles", &m.angles)
                 .and(validate::finite("rates", &m.rates))
                 .and(validate::finite("accelerations", &m.accelerations));
+            // under sim time an outside setpoint's age runs from its header stamp (rclpy with use_sim_time stamps
+            // from /clock)
+            let at = match &sim {
+                None => Some(std::time::Instant::now()),
+                Some(c) => m.header.stamp.as_nanos().map(|ns| c.instant(ns)),
+            };
+            let ok = ok
+                .map_err(|e| e.to_string())
+                .and_then(|()| at.ok_or_else(|| "header stamp is no sim time".to_string()));
             match ok {
-                Ok(()) => slot.store(Sp {
-                    angles: Vec3::from(m.angles),
-                    rates: Vec3::from(m.rates),
-                    accelerations: Vec3::from(m.accelerations),
-                }),
+                Ok(at) => slot.store_at(
+                    Sp {
+                        angles: Vec3::from(m.angles),
+                        rates: Vec3::from(m.rates),
+                        accelerations: Vec3::from(m.accelerations),
+                    },
+                    at,
+                ),
                 Err(e) => {
                     counters.drop_input();
                     warn.warn(|| format!("dropped setpoint: {e}"));
@@ -201,8 +224,16 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     let mut was_active = false;
     let mut blend = Blend::<3>::idle();
     let names: Vec<String> = SHOULDER_LEGS.iter().map(|s| s.to_string()).collect();
+    let mut last_cmd: Option<JointState> = None;
     let body = move |tick: &crate::bus::rt::Tick| {
         let counters = &loop_counters;
+        if tick.repeat {
+            // sim time: the state of a step already answered came again (our command was lost): the same command
+            if let Some(c) = &last_cmd {
+                counters.record_publish(cmd_pub.publish(c.clone()).is_ok());
+            }
+            return;
+        }
         // parameters changed? one atomic load per cycle; the re-read never blocks the loop
         let g = params.generation();
         if g != gen {
@@ -322,7 +353,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             .watchdog_trips
             .store(guard.trips(), Ordering::Relaxed);
         // write
-        let header = Header::now("shoulder_base");
+        let header = tick.header("shoulder_base");
         let cmd = JointState {
             header: header.clone(),
             name: names.clone(),
@@ -330,6 +361,9 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             velocity: vec![],
             effort: out.forces.as_slice().to_vec(),
         };
+        if use_sim_time {
+            last_cmd = Some(cmd.clone());
+        }
         let mut sent = 0;
         match cmd_pub.publish(cmd) {
             Ok(()) => sent += 1,
@@ -379,7 +413,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             loop_stop_w.store(true, Ordering::SeqCst);
         }
     };
-    let handle = spawn_loop(
+    let handle = Cycles::new(use_sim_time, &sim_clock, &[0], &node.shutdown).spawn(
         LoopConfig {
             name: "shoulder_ctl".into(),
             rate_hz,

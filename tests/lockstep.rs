@@ -1,0 +1,365 @@
+//! Lock-step simulation over real DDS on loopback (`fake_hardware` with `lockstep: true`, controllers with
+//! `use_sim_time: true`, separate processes): the fake hardware advances one period only on the command stamped with
+//! the current step, so a closed-loop run is a function of its parameters alone.
+//!
+//! - determinism: the same scenario run twice — the second time with both cores loaded by busy threads — gives
+//!   bit-identical command streams (every effort compared by `f64::to_bits`, stamps equal), for the snake system
+//!   (three nodes, the torques waiting for the state and the setpoint of each step) and the shoulder;
+//! - the snake's paper 000 §4 comparison (continuum feed-forward vs PD alone, same gains) in lock-step, where no
+//!   sample is lost to a watchdog trip or a late setpoint.
+//!
+//! The machine load changes how fast sim time runs (steps per wall second, printed), never what is computed.
+
+mod common;
+use common::*;
+use continuum_control::bus::msgs::{snake_mode, Clock, JointState, ModuleWrenches};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+const HW: &str = env!("CARGO_BIN_EXE_fake_hardware");
+const CTL: &str = env!("CARGO_BIN_EXE_shoulder_controller");
+const SETPOINTS: &str = env!("CARGO_BIN_EXE_backbone_setpoints");
+const TORQUES: &str = env!("CARGO_BIN_EXE_continuum_torques");
+
+/// Runs of several processes each: one at a time (two lock-step graphs would load each other's cores too).
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Busy threads on every core until dropped.
+struct Load {
+    stop: Arc<AtomicBool>,
+    threads: Vec<std::thread::JoinHandle<u64>>,
+}
+
+impl Load {
+    fn start(threads: usize) -> Load {
+        let stop = Arc::new(AtomicBool::new(false));
+        let threads = (0..threads)
+            .map(|_| {
+                let stop = stop.clone();
+                std::thread::spawn(move || {
+                    let mut x = 1u64;
+                    while !stop.load(Ordering::Relaxed) {
+                        for _ in 0..10_000 {
+                            x = std::hint::black_box(
+                                x.wrapping_mul(6364136223846793005).wrapping_add(1),
+                            );
+                        }
+                    }
+                    x
+                })
+            })
+            .collect();
+        Load { stop, threads }
+    }
+}
+
+impl Drop for Load {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
+}
+
+const NS_PER_STEP: u64 = 1_000_000;
+
+/// One recorded run: the command of every step (stamp ns → effort bits) and how fast sim time ran.
+struct Recording {
+    /// (stamp ns, efforts as bits), in stamp order, one per step.
+    commands: Vec<(u64, Vec<u64>)>,
+    /// Repeated commands (a step re-sent after a lost reply): they must equal the first.
+    repeats: usize,
+    /// Steps per wall-clock second over the recorded steps.
+    steps_per_s: f64,
+    /// The last `/clock` seen, ns.
+    last_clock: u64,
+}
+
+/// Starts the controllers first (so this test's subscription has matched their command writers before the first
+/// step), then the lock-step hardware, and records `/{topic}` until the command of step `steps − 1`.
+fn record(
+    ctl: &[(&str, &str, Vec<String>)],
+    hw_args: Vec<String>,
+    topic: &str,
+    steps: u64,
+) -> Recording {
+    let domain = private_domain();
+    let mut procs = Procs::new(domain);
+    let mut node = test_node(domain, "lockstep_test");
+    let sub = subscribe::<JointState>(&mut node, topic);
+    let clock = subscribe::<Clock>(&mut node, "/clock");
+    for (name, bin, args) in ctl {
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        procs.spawn(name, bin, &a);
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    let a: Vec<&str> = hw_args.iter().map(String::as_str).collect();
+    procs.spawn("hardware", HW, &a);
+    let mut commands: Vec<(u64, Vec<u64>)> = Vec::with_capacity(steps as usize);
+    let mut repeats = 0;
+    let (mut t_first, mut t_last) = (None, Instant::now());
+    let mut last_clock = 0;
+    let t0 = Instant::now();
+    let last_stamp = (steps - 1) * NS_PER_STEP;
+    while t0.elapsed() < Duration::from_secs(120) {
+        while let Ok(Some((c, _))) = clock.take() {
+            last_clock = last_clock.max(c.clock.as_nanos().unwrap());
+        }
+        match sub.take() {
+            Ok(Some((m, _))) => {
+                let ns = m.header.stamp.as_nanos().expect("sim-time stamp");
+                let bits: Vec<u64> = m.effort.iter().map(|f| f.to_bits()).collect();
+                assert!(m.effort.iter().all(|f| f.is_finite()), "non-finite command");
+                match commands.last() {
+                    Some((s, b)) if *s == ns => {
+                        assert_eq!(*b, bits, "a repeated command of step {ns} ns differs");
+                        repeats += 1;
+                        continue;
+                    }
+                    Some((s, _)) => assert!(ns > *s, "stamps went back: {s} → {ns}"),
+                    None => {}
+                }
+                commands.push((ns, bits));
+                t_first.get_or_insert_with(Instant::now);
+                t_last = Instant::now();
+                if ns >= last_stamp {
+                    break;
+                }
+            }
+            _ => std::thread::yield_now(),
+        }
+    }
+    procs.assert_alive();
+    let n = commands.len();
+    assert!(
+        commands.last().is_some_and(|c| c.0 >= last_stamp),
+        "the run stopped after {n} commands (last stamp {:?} ns)",
+        commands.last().map(|c| c.0)
+    );
+    let elapsed = t_last - t_first.unwrap();
+    Recording {
+        steps_per_s: (n - 1) as f64 / elapsed.as_secs_f64(),
+        commands,
+        repeats,
+        last_clock,
+    }
+}
+
+/// The two runs agree bit for bit: every step from the first either recorded to the last, one command per step
+/// (sim time advances by exactly one period per step), identical stamps and efforts.
+fn assert_identical(what: &str, a: &Recording, b: &Recording, steps: u64) {
+    for (r, name) in [(a, "unloaded"), (b, "loaded")] {
+        let first = r.commands[0].0;
+        // the first commands may be missed if this test's subscription matched the controller late; never a gap
+        assert!(
+            first <= 100 * NS_PER_STEP,
+            "{what} {name}: first recorded command at {first} ns"
+        );
+        for w in r.commands.windows(2) {
+            assert_eq!(
+                w[1].0 - w[0].0,
+                NS_PER_STEP,
+                "{what} {name}: gap in the command stream"
+            );
+        }
+        assert!(r.last_clock >= (steps - 1) * NS_PER_STEP);
+    }
+    let from = a.commands[0].0.max(b.commands[0].0);
+    let pick = |r: &Recording| -> Vec<(u64, Vec<u64>)> {
+        r.commands
+            .iter()
+            .filter(|c| c.0 >= from && c.0 < steps * NS_PER_STEP)
+            .cloned()
+            .collect()
+    };
+    let (ca, cb) = (pick(a), pick(b));
+    assert_eq!(ca.len(), cb.len());
+    let mut differ = 0;
+    for (x, y) in ca.iter().zip(&cb) {
+        assert_eq!(x.0, y.0);
+        if x.1 != y.1 {
+            differ += 1;
+        }
+    }
+    let first_diff = ca.iter().zip(&cb).position(|(x, y)| x.1 != y.1);
+    println!(
+        "{what}: {} steps compared (from {} ms), {differ} differ (first at {first_diff:?}); lock-step rate \
+         unloaded {:.0} steps/s, loaded {:.0} steps/s (real time: 1000); repeated commands {} / {}",
+        ca.len(),
+        from / NS_PER_STEP,
+        a.steps_per_s,
+        b.steps_per_s,
+        a.repeats,
+        b.repeats
+    );
+    assert_eq!(differ, 0, "{what}: the command streams differ");
+    assert!(
+        ca.len() as u64 >= steps - 100,
+        "{what}: only {} steps",
+        ca.len()
+    );
+    // the commands carry information: they are not all the same (a stream of zeros would also be "identical")
+    assert!(
+        ca.iter().any(|c| c.1 != ca[0].1),
+        "{what}: constant command stream"
+    );
+}
+
+fn s(v: &[&str]) -> Vec<String> {
+    v.iter().map(|x| x.to_string()).collect()
+}
+
+fn snake_args(node: &str, extra: &[&str]) -> Vec<String> {
+    let cfg = config("snake.yaml");
+    let mut a = s(&[
+        "--ros-args",
+        "-r",
+        &format!("__node:={node}"),
+        "--params-file",
+        &cfg,
+    ]);
+    a.extend(extra.iter().flat_map(|p| ["-p".to_string(), p.to_string()]));
+    a
+}
+
+fn snake_run(steps: u64, ctl_extra: &[&str]) -> Recording {
+    let sim = ["use_sim_time:=true"];
+    let mut t = sim.to_vec();
+    t.extend(ctl_extra);
+    record(
+        &[
+            (
+                "backbone_setpoints",
+                SETPOINTS,
+                snake_args("backbone_setpoints", &sim),
+            ),
+            (
+                "continuum_torques",
+                TORQUES,
+                snake_args("continuum_torques", &t),
+            ),
+        ],
+        snake_args("snake_hardware", &["lockstep:=true"]),
+        "/snake/actuator_commands",
+        steps,
+    )
+}
+
+#[test]
+fn snake_lockstep_commands_are_bit_identical_with_and_without_load() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    const STEPS: u64 = 2000;
+    let a = snake_run(STEPS, &[]);
+    let b = {
+        let _load = Load::start(2);
+        snake_run(STEPS, &[])
+    };
+    assert_identical("snake (3 nodes)", &a, &b, STEPS);
+}
+
+fn shoulder_run(steps: u64) -> Recording {
+    let cfg = config("shoulder.yaml");
+    record(
+        &[(
+            "shoulder_controller",
+            CTL,
+            s(&[
+                "--ros-args",
+                "--params-file",
+                &cfg,
+                "-p",
+                "use_sim_time:=true",
+            ]),
+        )],
+        s(&[
+            "--ros-args",
+            "-r",
+            "__node:=shoulder_hardware",
+            "--params-file",
+            &cfg,
+            "-p",
+            "lockstep:=true",
+        ]),
+        "/shoulder/actuator_commands",
+        steps,
+    )
+}
+
+#[test]
+fn shoulder_lockstep_commands_are_bit_identical_with_and_without_load() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    const STEPS: u64 = 2000;
+    let a = shoulder_run(STEPS);
+    let b = {
+        let _load = Load::start(2);
+        shoulder_run(STEPS)
+    };
+    assert_identical("shoulder", &a, &b, STEPS);
+}
+
+/// Leg-length tracking RMS (the torque node's `length_error_rms`, measured lengths) over sim time [from, to) s.
+fn snake_tracking(feedforward: bool, from: f64, to: f64) -> (f64, usize, usize) {
+    let domain = private_domain();
+    let mut procs = Procs::new(domain);
+    let sim = ["use_sim_time:=true"];
+    let ff = format!("feedforward:={feedforward}");
+    let a = snake_args("backbone_setpoints", &sim);
+    let b = snake_args("continuum_torques", &["use_sim_time:=true", &ff]);
+    let c = snake_args("snake_hardware", &["lockstep:=true"]);
+    let mut node = test_node(domain, "lockstep_tracking");
+    let sub = subscribe::<ModuleWrenches>(&mut node, "/snake/module_wrenches");
+    for (name, bin, args) in [
+        ("backbone_setpoints", SETPOINTS, &a),
+        ("continuum_torques", TORQUES, &b),
+        ("snake_hardware", HW, &c),
+    ] {
+        let v: Vec<&str> = args.iter().map(String::as_str).collect();
+        procs.spawn(name, bin, &v);
+    }
+    let (mut sq, mut n, mut other) = (0.0, 0usize, 0usize);
+    let done = take_until(&sub, Duration::from_secs(120), |m| {
+        let t = m.header.stamp.as_secs_f64();
+        if t >= from && t < to {
+            if m.mode == snake_mode::ACTIVE {
+                sq += m.length_error_rms * m.length_error_rms;
+                n += 1;
+            } else {
+                other += 1;
+            }
+        }
+        t >= to
+    });
+    procs.assert_alive();
+    assert!(done, "the lock-step run did not reach t = {to} s");
+    ((sq / n as f64).sqrt(), n, other)
+}
+
+#[test]
+fn snake_feedforward_beats_pd_alone_in_lockstep() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    // the default circle (r = 0.1 m, 1 s period, tip speed 0.63 m/s) under gravity, judged over t = 2 … 5 s
+    let (ff, ff_n, ff_other) = snake_tracking(true, 2.0, 5.0);
+    let (pd, pd_n, pd_other) = snake_tracking(false, 2.0, 5.0);
+    println!(
+        "snake lock-step: leg-length RMS continuum FF {ff:.3e} m vs PD alone {pd:.3e} m ({:.1}×); active samples \
+         {ff_n} / {pd_n}, other modes {ff_other} / {pd_other}",
+        pd / ff
+    );
+    // every step of the window is a controlled step in lock-step: no watchdog trip, no stale setpoint
+    assert_eq!(
+        (ff_other, pd_other),
+        (0, 0),
+        "a lock-step run left MODE_ACTIVE"
+    );
+    assert!(
+        ff_n >= 2900 && pd_n >= 2900,
+        "samples {ff_n}, {pd_n} of 3000"
+    );
+    assert!(ff < 5e-3, "tracking RMS with feed-forward {ff:.3e} m");
+    assert!(
+        pd > 3.0 * ff,
+        "PD alone {pd:.3e} m vs feed-forward {ff:.3e} m"
+    );
+}
