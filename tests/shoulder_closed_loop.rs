@@ -1,7 +1,9 @@
 //! Closed loop over real DDS on loopback: `fake_hardware` and `shoulder_controller` as separate processes,
 //! observed from this test process. Checks the paper 004 §VII claim (computed torque tracks far better than PD
-//! with the same gains), robustness to a +20 % mass mismatch (Eq 22-44: error stays bounded), the watchdog
-//! (safe state within two periods of stale input, back when it returns) and the clean shutdown.
+//! with the same gains) and robustness to a +20 % mass mismatch (Eq 22-44: error stays bounded) in lock-step
+//! simulation (`lockstep` / `use_sim_time`: every sample a controlled step, the figures the same on every run and
+//! machine load), and in real time the watchdog (safe state within two periods of stale input, back when it
+//! returns) and the clean shutdown.
 
 mod common;
 use common::*;
@@ -11,6 +13,10 @@ use std::time::Duration;
 const HW: &str = env!("CARGO_BIN_EXE_fake_hardware");
 const CTL: &str = env!("CARGO_BIN_EXE_shoulder_controller");
 
+/// The tests of this file run one after the other: lock-step runs as fast as the cores allow, which would starve
+/// the real-time watchdog test's loops.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 struct Run {
     rms: f64,
     max: f64,
@@ -19,8 +25,16 @@ struct Run {
 }
 
 /// Start the pair with extra `-p` overrides, wait for the controller to be active in `want_mode`, skip
-/// `warmup` seconds, then collect `secs` seconds of tracking error.
-fn run(ctl_params: &[&str], hw_params: &[&str], want_mode: u8, warmup: f64, secs: f64) -> Run {
+/// `warmup` seconds, then collect `secs` seconds of tracking error. `lockstep`: the pair in lock-step simulation,
+/// the window in absolute sim time [warmup, warmup + secs).
+fn run(
+    ctl_params: &[&str],
+    hw_params: &[&str],
+    want_mode: u8,
+    warmup: f64,
+    secs: f64,
+    lockstep: bool,
+) -> Run {
     let domain = private_domain();
     let mut procs = Procs::new(domain);
     let cfg = config("shoulder.yaml");
@@ -38,6 +52,10 @@ fn run(ctl_params: &[&str], hw_params: &[&str], want_mode: u8, warmup: f64, secs
     for p in ctl_params {
         ctl_args.extend(["-p", p]);
     }
+    if lockstep {
+        hw_args.extend(["-p", "lockstep:=true"]);
+        ctl_args.extend(["-p", "use_sim_time:=true"]);
+    }
     procs.spawn("shoulder_hardware", HW, &hw_args);
     procs.spawn("shoulder_controller", CTL, &ctl_args);
     let mut node = test_node(domain, "closed_loop_test");
@@ -46,7 +64,7 @@ fn run(ctl_params: &[&str], hw_params: &[&str], want_mode: u8, warmup: f64, secs
     procs.assert_alive();
     assert!(active, "controller never reached mode {want_mode}");
     // warm-up, then measure; time from the message stamps (system clock), not the receive loop
-    let mut t0 = None;
+    let mut t0 = lockstep.then_some(0.0);
     let (mut sum, mut max, mut n) = (0.0, 0.0f64, 0usize);
     let mut inactive = 0usize;
     let mut last_inactive = f64::NEG_INFINITY;
@@ -86,6 +104,14 @@ fn run(ctl_params: &[&str], hw_params: &[&str], want_mode: u8, warmup: f64, secs
         "controller left mode {want_mode} for {inactive} of {} samples (watchdog trips)",
         n + inactive
     );
+    if lockstep {
+        // no watchdog trip can happen in lock-step: each cycle answers a fresh state, and sim time waits for it
+        assert_eq!(inactive, 0, "lock-step run left mode {want_mode}");
+        assert!(
+            n as f64 >= 0.99 * secs * 1000.0,
+            "{n} samples in {secs} s of sim time"
+        );
+    }
     Run {
         rms: (sum / n as f64).sqrt(),
         max,
@@ -95,19 +121,21 @@ fn run(ctl_params: &[&str], hw_params: &[&str], want_mode: u8, warmup: f64, secs
 }
 
 #[test]
-fn computed_torque_beats_pd_and_is_robust_to_mass_mismatch() {
-    let ct = run(&[], &[], shoulder_mode::COMPUTED_TORQUE, 1.0, 6.0);
-    let pd = run(&["mode:=pd"], &[], shoulder_mode::PD, 1.0, 6.0);
+fn computed_torque_beats_pd_and_is_robust_to_mass_mismatch_in_lockstep() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let ct = run(&[], &[], shoulder_mode::COMPUTED_TORQUE, 1.0, 6.0, true);
+    let pd = run(&["mode:=pd"], &[], shoulder_mode::PD, 1.0, 6.0, true);
     let mm = run(
         &[],
         &["mass_scale:=1.2"],
         shoulder_mode::COMPUTED_TORQUE,
         1.0,
         6.0,
+        true,
     );
     let ratio = pd.rms / ct.rms;
     println!(
-        "DDS closed loop: CT rms {:.3e} rad (max {:.3e}, {} samples), PD rms {:.3e} rad (max {:.3e}), PD/CT = {ratio:.1}; \
+        "DDS closed loop, lock-step: CT rms {:.3e} rad (max {:.3e}, {} samples), PD rms {:.3e} rad (max {:.3e}), PD/CT = {ratio:.1}; \
          CT with +20 % mass: rms {:.3e} rad (max {:.3e}); samples in the safe state (watchdog trips): {}, {}, {}",
         ct.rms, ct.max, ct.samples, pd.rms, pd.max, mm.rms, mm.max, ct.inactive, pd.inactive, mm.inactive
     );
@@ -131,6 +159,7 @@ fn computed_torque_beats_pd_and_is_robust_to_mass_mismatch() {
 
 #[test]
 fn watchdog_safe_state_and_recovery_over_dds() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let domain = private_domain();
     let mut procs = Procs::new(domain);
     let cfg = config("shoulder.yaml");

@@ -206,80 +206,76 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     )?;
     let params = node.params.clone();
     let loop_stop = Arc::new(AtomicBool::new(false));
-    let body = {
-        let counters = counters.clone();
-        let mut gen = u64::MAX;
-        let mut timeout = Duration::from_millis(50);
-        let mut disconnect = false;
-        let mut offset = Vec4::zeros();
-        let names: Vec<String> = SHOULDER_LEGS.iter().map(|s| s.to_string()).collect();
-        let keep = lockstep.is_some();
-        let mut last: Option<JointState> = None;
-        move |tick: &Tick| -> bool {
-            if tick.repeat {
-                // lock-step: the same state again (its command was lost), not a new measurement
-                if let Some(m) = &last {
-                    counters.record_publish(state_pub.publish(m.clone()).is_ok());
-                }
-                return last.is_some();
-            }
-            let g = params.generation();
-            if g != gen {
-                let read =
-                    |t: &ParamTable| -> Result<(f64, bool, Vec4), crate::bus::params::ParamError> {
-                        let o = t.get_f64_array("lvdt_offset")?;
-                        Ok((
-                            t.get_f64("command_timeout")?,
-                            t.get_bool("simulate_disconnect")?,
-                            Vec4::new(o[0], o[1], o[2], o[3]),
-                        ))
-                    };
-                if let Some(Ok((to, dc, off))) = params.try_read(read) {
-                    timeout = Duration::from_secs_f64(to);
-                    disconnect = dc;
-                    offset = off;
-                    gen = g;
-                }
-            }
-            let cmd = cmd_slot.load();
-            let forces = match cmd {
-                Some(c) if tick.now.saturating_duration_since(c.stamp) <= timeout => {
-                    Vec4::from(c.value.effort)
-                }
-                _ => Vec4::zeros(),
-            };
-            counters.mode.store(u8::from(disconnect), Ordering::Relaxed);
-            plant.set_length_offset(offset);
-            // lock-step step 0 publishes the initial state; integration starts with the command answering it
-            if tick.sim_ns != Some(0) {
-                plant.step(tick.dt, &forces);
-            }
-            if disconnect {
-                return false;
-            }
-            let m = plant.measure();
-            let lengths = m.lengths;
-            let msg = JointState {
-                header: tick.header("shoulder_base"),
-                name: names.clone(),
-                position: lengths.as_slice().to_vec(),
-                velocity: m.rates.as_slice().to_vec(),
-                effort: m.forces.as_slice().to_vec(),
-            };
-            if keep {
-                last = Some(msg.clone());
-            }
-            counters.record_publish(state_pub.publish(msg).is_ok());
-            true
-        }
-    };
+    let keep = lockstep.is_some();
     let (handle, ls) = spawn_plant_loop(
         &mut node,
-        "shoulder_hw",
-        rate_hz,
+        LoopConfig {
+            name: "shoulder_hw".into(),
+            rate_hz,
+        },
         loop_stop.clone(),
         lockstep,
-        body,
+        {
+            let counters = counters.clone();
+            let mut gen = u64::MAX;
+            let mut timeout = Duration::from_millis(50);
+            let mut disconnect = false;
+            let mut offset = Vec4::zeros();
+            let names: Vec<String> = SHOULDER_LEGS.iter().map(|s| s.to_string()).collect();
+            let mut last: Option<JointState> = None;
+            move |tick: &Tick| -> bool {
+                if tick.repeat {
+                    // lock-step: the same state again (its command was lost), not a new measurement
+                    if let Some(m) = &last {
+                        counters.record_publish(state_pub.publish(m.clone()).is_ok());
+                    }
+                    return last.is_some();
+                }
+                let g = params.generation();
+                if g != gen {
+                    let read = |t: &ParamTable| -> Result<(f64, bool, Vec4), crate::bus::params::ParamError> {
+                    let o = t.get_f64_array("lvdt_offset")?;
+                    Ok((t.get_f64("command_timeout")?, t.get_bool("simulate_disconnect")?, Vec4::new(o[0], o[1], o[2], o[3])))
+                };
+                    if let Some(Ok((to, dc, off))) = params.try_read(read) {
+                        timeout = Duration::from_secs_f64(to);
+                        disconnect = dc;
+                        offset = off;
+                        gen = g;
+                    }
+                }
+                let cmd = cmd_slot.load();
+                let forces = match cmd {
+                    Some(c) if tick.now.saturating_duration_since(c.stamp) <= timeout => {
+                        Vec4::from(c.value.effort)
+                    }
+                    _ => Vec4::zeros(),
+                };
+                counters.mode.store(u8::from(disconnect), Ordering::Relaxed);
+                plant.set_length_offset(offset);
+                // lock-step step 0 publishes the initial state; integration starts with the command answering it
+                if tick.sim_ns != Some(0) {
+                    plant.step(tick.dt, &forces);
+                }
+                if disconnect {
+                    return false;
+                }
+                let m = plant.measure();
+                let lengths = m.lengths;
+                let msg = JointState {
+                    header: tick.header("shoulder_base"),
+                    name: names.clone(),
+                    position: lengths.as_slice().to_vec(),
+                    velocity: m.rates.as_slice().to_vec(),
+                    effort: m.forces.as_slice().to_vec(),
+                };
+                if keep {
+                    last = Some(msg.clone());
+                }
+                counters.record_publish(state_pub.publish(msg).is_ok());
+                true
+            }
+        },
     )?;
     {
         let counters = counters.clone();
@@ -325,8 +321,7 @@ pub fn lockstep_settings(node: &RosNode) -> anyhow::Result<Option<Lockstep>> {
 /// ([`spawn_lockstep`]). `body` returns whether it published a state (false while a disconnect is simulated).
 pub fn spawn_plant_loop<F>(
     node: &mut RosNode,
-    name: &str,
-    rate_hz: f64,
+    cfg: LoopConfig,
     stop: Arc<AtomicBool>,
     lockstep: Option<Lockstep>,
     mut body: F,
@@ -334,10 +329,6 @@ pub fn spawn_plant_loop<F>(
 where
     F: FnMut(&Tick) -> bool + Send + 'static,
 {
-    let cfg = LoopConfig {
-        name: name.into(),
-        rate_hz,
-    };
     let Some(l) = lockstep else {
         return Ok((
             spawn_loop(cfg, stop, move |t| {

@@ -21,7 +21,7 @@ use crate::bus::nodes::{
     rod_topics as topics, spawn_joint_input_timed, ROD_COMMAND_JOINTS, ROD_STATE_JOINTS,
 };
 use crate::bus::params::{ParamSpec, ParamTable};
-use crate::bus::rt::{Latest, Tick};
+use crate::bus::rt::{Latest, LoopConfig, Tick};
 use crate::bus::validate::{Fields, JointArrays};
 use crate::sim::rod::{RodSim, RodSimConfig};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -92,105 +92,108 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
     let loop_stop = Arc::new(AtomicBool::new(false));
     let integration_errors = Arc::new(std::sync::atomic::AtomicU64::new(0));
     let errs = integration_errors.clone();
-    let body = {
-        let counters = counters.clone();
-        let mut gen = u64::MAX;
-        let mut timeout = Duration::from_millis(50);
-        let mut disconnect = false;
-        let names: Vec<String> = ROD_STATE_JOINTS.iter().map(|s| s.to_string()).collect();
-        let g = sim.config().drive.ratio();
-        let keep = lockstep.is_some();
-        let mut last: Option<JointState> = None;
-        move |tick: &Tick| -> bool {
-            if tick.repeat {
-                if let Some(m) = &last {
-                    counters.record_publish(state_pub.publish(m.clone()).is_ok());
-                }
-                return last.is_some();
-            }
-            let gnow = params.generation();
-            if gnow != gen {
-                let read = |t: &ParamTable| -> Result<(f64, bool), crate::bus::params::ParamError> {
-                    Ok((
-                        t.get_f64("command_timeout")?,
-                        t.get_bool("simulate_disconnect")?,
-                    ))
-                };
-                if let Some(Ok((to, dc))) = params.try_read(read) {
-                    timeout = Duration::from_secs_f64(to);
-                    disconnect = dc;
-                    gen = gnow;
-                }
-            }
-            let tau = match cmd_slot.load() {
-                Some(c) if tick.now.saturating_duration_since(c.stamp) <= timeout => {
-                    c.value.effort[0]
-                }
-                _ => 0.0,
-            };
-            counters.mode.store(u8::from(disconnect), Ordering::Relaxed);
-            // lock-step step 0 publishes the initial state; integration starts with the command answering it
-            if tick.sim_ns != Some(0)
-                && (sim.set_motor_torque(tau).is_err() || sim.advance(substeps).is_err())
-            {
-                errs.fetch_add(1, Ordering::Relaxed);
-            }
-            if disconnect {
-                return false;
-            }
-            let tip = sim.tip();
-            if tick.index % marker_every == 0 {
-                // the rod shape for RViz at ~30 Hz: the clamped base, then x, y of every nodal triple
-                let q = sim.positions();
-                let mut points = Vec::with_capacity(q.len() / 3 + 1);
-                points.push(Point::default());
-                points.extend(q.chunks_exact(3).map(|n| Point {
-                    x: n[0],
-                    y: n[1],
-                    z: 0.0,
-                }));
-                let m = Marker {
-                    header: tick.header("rod_base"),
-                    ns: "rod".into(),
-                    kind: marker::LINE_STRIP,
-                    action: marker::ADD,
-                    scale: Vector3 {
-                        x: 0.004,
-                        y: 0.0,
-                        z: 0.0,
-                    },
-                    color: ColorRGBA {
-                        r: 0.2,
-                        g: 0.5,
-                        b: 0.9,
-                        a: 1.0,
-                    },
-                    points,
-                    ..Marker::default()
-                };
-                counters.record_publish(marker_pub.publish(m).is_ok());
-            }
-            let msg = JointState {
-                header: tick.header("rod_base"),
-                name: names.clone(),
-                position: vec![g * tip.angle, 0.0],
-                velocity: vec![g * tip.rate, 0.0],
-                effort: vec![tip.motor_torque, tip.tension],
-            };
-            if keep {
-                last = Some(msg.clone());
-            }
-            counters.record_publish(state_pub.publish(msg).is_ok());
-            true
-        }
-    };
+    let keep = lockstep.is_some();
     let (handle, ls) = spawn_plant_loop(
         &mut node,
-        "rod_hw",
-        rate_hz,
+        LoopConfig {
+            name: "rod_hw".into(),
+            rate_hz,
+        },
         loop_stop.clone(),
         lockstep,
-        body,
+        {
+            let counters = counters.clone();
+            let mut gen = u64::MAX;
+            let mut timeout = Duration::from_millis(50);
+            let mut disconnect = false;
+            let names: Vec<String> = ROD_STATE_JOINTS.iter().map(|s| s.to_string()).collect();
+            let g = sim.config().drive.ratio();
+            let mut last: Option<JointState> = None;
+            move |tick: &Tick| -> bool {
+                if tick.repeat {
+                    // lock-step: the same state again (its command was lost)
+                    if let Some(m) = &last {
+                        counters.record_publish(state_pub.publish(m.clone()).is_ok());
+                    }
+                    return last.is_some();
+                }
+                let gnow = params.generation();
+                if gnow != gen {
+                    let read =
+                        |t: &ParamTable| -> Result<(f64, bool), crate::bus::params::ParamError> {
+                            Ok((
+                                t.get_f64("command_timeout")?,
+                                t.get_bool("simulate_disconnect")?,
+                            ))
+                        };
+                    if let Some(Ok((to, dc))) = params.try_read(read) {
+                        timeout = Duration::from_secs_f64(to);
+                        disconnect = dc;
+                        gen = gnow;
+                    }
+                }
+                let tau = match cmd_slot.load() {
+                    Some(c) if tick.now.saturating_duration_since(c.stamp) <= timeout => {
+                        c.value.effort[0]
+                    }
+                    _ => 0.0,
+                };
+                counters.mode.store(u8::from(disconnect), Ordering::Relaxed);
+                // lock-step step 0 publishes the initial state; integration starts with the command answering it
+                if tick.sim_ns != Some(0)
+                    && (sim.set_motor_torque(tau).is_err() || sim.advance(substeps).is_err())
+                {
+                    errs.fetch_add(1, Ordering::Relaxed);
+                }
+                if disconnect {
+                    return false;
+                }
+                let tip = sim.tip();
+                if tick.index % marker_every == 0 {
+                    // the rod shape for RViz at ~30 Hz: the clamped base, then x, y of every nodal triple
+                    let q = sim.positions();
+                    let mut points = Vec::with_capacity(q.len() / 3 + 1);
+                    points.push(Point::default());
+                    points.extend(q.chunks_exact(3).map(|n| Point {
+                        x: n[0],
+                        y: n[1],
+                        z: 0.0,
+                    }));
+                    let m = Marker {
+                        header: tick.header("rod_base"),
+                        ns: "rod".into(),
+                        kind: marker::LINE_STRIP,
+                        action: marker::ADD,
+                        scale: Vector3 {
+                            x: 0.004,
+                            y: 0.0,
+                            z: 0.0,
+                        },
+                        color: ColorRGBA {
+                            r: 0.2,
+                            g: 0.5,
+                            b: 0.9,
+                            a: 1.0,
+                        },
+                        points,
+                        ..Marker::default()
+                    };
+                    counters.record_publish(marker_pub.publish(m).is_ok());
+                }
+                let msg = JointState {
+                    header: tick.header("rod_base"),
+                    name: names.clone(),
+                    position: vec![g * tip.angle, 0.0],
+                    velocity: vec![g * tip.rate, 0.0],
+                    effort: vec![tip.motor_torque, tip.tension],
+                };
+                if keep {
+                    last = Some(msg.clone());
+                }
+                counters.record_publish(state_pub.publish(msg).is_ok());
+                true
+            }
+        },
     )?;
     {
         let counters = counters.clone();
@@ -200,9 +203,9 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
             counters.clone(),
             move || {
                 let e = integration_errors.load(Ordering::Relaxed);
-                let mut v = vec![("integration_errors".into(), e.to_string())];
-                v.extend(lockstep_values(&ls));
-                diagnostics::hardware_status(&counters, "rod", v, e > 0)
+                let mut values = vec![("integration_errors".into(), e.to_string())];
+                values.extend(lockstep_values(&ls));
+                diagnostics::hardware_status(&counters, "rod", values, e > 0)
             },
         )?;
     }

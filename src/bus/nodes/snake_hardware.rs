@@ -29,7 +29,7 @@ use crate::bus::nodes::fake_hardware::{
 };
 use crate::bus::nodes::{snake_leg_names, snake_topics as topics, spawn_joint_input_dyn_timed};
 use crate::bus::params::{ParamSpec, ParamTable};
-use crate::bus::rt::Tick;
+use crate::bus::rt::{LoopConfig, Tick};
 use crate::bus::validate::{Fields, NameIndex};
 use crate::sim::snake::{SnakePlant, SnakePlantConfig};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -223,126 +223,129 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
     let loop_stop = Arc::new(AtomicBool::new(false));
     let guard_trips = Arc::new(AtomicU64::new(0));
     let braked = Arc::new(AtomicBool::new(brake));
-    let body = {
-        let counters = counters.clone();
-        let (guard_trips, braked) = (guard_trips.clone(), braked.clone());
-        let mut gen = u64::MAX;
-        let mut timeout = Duration::from_millis(50);
-        let mut disconnect = false;
-        let mut command = vec![0.0; legs];
-        let mut stamp: Option<Instant> = None;
-        let mut seen = 0u64;
-        let zero = vec![0.0; legs];
-        let mut is_braked = brake;
-        let names: Vec<String> = names.names().to_vec();
-        let lockstep_on = lockstep.is_some();
-        let mut last: Option<JointState> = None;
-        move |tick: &Tick| -> bool {
-            if tick.repeat {
-                if let Some(m) = &last {
-                    counters.record_publish(state_pub.publish(m.clone()).is_ok());
-                }
-                return last.is_some();
-            }
-            let gnow = params.generation();
-            if gnow != gen {
-                let read = |t: &ParamTable| -> Result<(f64, bool), crate::bus::params::ParamError> {
-                    Ok((
-                        t.get_f64("command_timeout")?,
-                        t.get_bool("simulate_disconnect")?,
-                    ))
-                };
-                if let Some(Ok((to, dc))) = params.try_read(read) {
-                    timeout = Duration::from_secs_f64(to);
-                    disconnect = dc;
-                    gen = gnow;
-                }
-            }
-            // under lock-step the command of the previous step is in the box (the runner waited for it): the
-            // loop must have it, so it waits for the lock instead of keeping an older command
-            let b = if lockstep_on {
-                cmd_box.lock().ok()
-            } else {
-                cmd_box.try_lock().ok()
-            };
-            if let Some(b) = b {
-                if b.seq != seen {
-                    seen = b.seq;
-                    command.copy_from_slice(&b.effort);
-                    stamp = b.stamp;
-                }
-            }
-            let fresh =
-                matches!(stamp, Some(s) if tick.now.saturating_duration_since(s) <= timeout);
-            if is_braked && stamp.is_some() {
-                // brake released on the first valid command; the force loops settled on it against the brake
-                let _ = plant.set_actuator_forces(&command);
-                is_braked = false;
-                braked.store(false, Ordering::Relaxed);
-            }
-            // lock-step step 0 publishes the initial state; integration starts with the command answering it
-            if !is_braked && tick.sim_ns != Some(0) {
-                let forces = if fresh { &command } else { &zero };
-                let _ = plant.step(tick.dt, forces);
-                guard_trips.store(plant.guard_trips(), Ordering::Relaxed);
-            }
-            counters.mode.store(u8::from(disconnect), Ordering::Relaxed);
-            if disconnect {
-                return false;
-            }
-            if tick.index % marker_every == 0 {
-                let points = plant
-                    .plate_poses()
-                    .iter()
-                    .map(|q| Point {
-                        x: q.x,
-                        y: q.y,
-                        z: 0.0,
-                    })
-                    .collect();
-                let m = Marker {
-                    header: tick.header("snake_base"),
-                    ns: "snake".into(),
-                    kind: marker::LINE_STRIP,
-                    action: marker::ADD,
-                    scale: Vector3 {
-                        x: 0.01,
-                        y: 0.0,
-                        z: 0.0,
-                    },
-                    color: ColorRGBA {
-                        r: 0.9,
-                        g: 0.5,
-                        b: 0.1,
-                        a: 1.0,
-                    },
-                    points,
-                    ..Marker::default()
-                };
-                counters.record_publish(marker_pub.publish(m).is_ok());
-            }
-            let s = plant.measure();
-            let msg = JointState {
-                header: tick.header("snake_base"),
-                name: names.clone(),
-                position: s.lengths.to_vec(),
-                velocity: s.rates.to_vec(),
-                effort: s.forces.to_vec(),
-            };
-            if lockstep_on {
-                last = Some(msg.clone());
-            }
-            counters.record_publish(state_pub.publish(msg).is_ok());
-            true
-        }
-    };
+    let lockstep_on = lockstep.is_some();
     let (handle, ls) = spawn_plant_loop(
         &mut node,
-        "snake_hw",
-        rate_hz,
+        LoopConfig {
+            name: "snake_hw".into(),
+            rate_hz,
+        },
         loop_stop.clone(),
         lockstep,
-        body,
+        {
+            let counters = counters.clone();
+            let (guard_trips, braked) = (guard_trips.clone(), braked.clone());
+            let mut gen = u64::MAX;
+            let mut timeout = Duration::from_millis(50);
+            let mut disconnect = false;
+            let mut command = vec![0.0; legs];
+            let mut stamp: Option<Instant> = None;
+            let mut seen = 0u64;
+            let zero = vec![0.0; legs];
+            let mut is_braked = brake;
+            let names: Vec<String> = names.names().to_vec();
+            let mut last: Option<JointState> = None;
+            move |tick: &Tick| -> bool {
+                if tick.repeat {
+                    // lock-step: the same state again (its command was lost), not a new measurement
+                    if let Some(m) = &last {
+                        counters.record_publish(state_pub.publish(m.clone()).is_ok());
+                    }
+                    return last.is_some();
+                }
+                let gnow = params.generation();
+                if gnow != gen {
+                    let read =
+                        |t: &ParamTable| -> Result<(f64, bool), crate::bus::params::ParamError> {
+                            Ok((
+                                t.get_f64("command_timeout")?,
+                                t.get_bool("simulate_disconnect")?,
+                            ))
+                        };
+                    if let Some(Ok((to, dc))) = params.try_read(read) {
+                        timeout = Duration::from_secs_f64(to);
+                        disconnect = dc;
+                        gen = gnow;
+                    }
+                }
+                // under lock-step the command of the previous step is in the box (the runner waited for it): wait
+                // for the lock rather than keep an older command
+                let b = if lockstep_on {
+                    cmd_box.lock().ok()
+                } else {
+                    cmd_box.try_lock().ok()
+                };
+                if let Some(b) = b {
+                    if b.seq != seen {
+                        seen = b.seq;
+                        command.copy_from_slice(&b.effort);
+                        stamp = b.stamp;
+                    }
+                }
+                let fresh =
+                    matches!(stamp, Some(s) if tick.now.saturating_duration_since(s) <= timeout);
+                if is_braked && stamp.is_some() {
+                    // brake released on the first valid command; the force loops settled on it against the brake
+                    let _ = plant.set_actuator_forces(&command);
+                    is_braked = false;
+                    braked.store(false, Ordering::Relaxed);
+                }
+                // lock-step step 0 publishes the initial state; integration starts with the command answering it
+                if !is_braked && tick.sim_ns != Some(0) {
+                    let forces = if fresh { &command } else { &zero };
+                    let _ = plant.step(tick.dt, forces);
+                    guard_trips.store(plant.guard_trips(), Ordering::Relaxed);
+                }
+                counters.mode.store(u8::from(disconnect), Ordering::Relaxed);
+                if disconnect {
+                    return false;
+                }
+                if tick.index % marker_every == 0 {
+                    let points = plant
+                        .plate_poses()
+                        .iter()
+                        .map(|q| Point {
+                            x: q.x,
+                            y: q.y,
+                            z: 0.0,
+                        })
+                        .collect();
+                    let m = Marker {
+                        header: tick.header("snake_base"),
+                        ns: "snake".into(),
+                        kind: marker::LINE_STRIP,
+                        action: marker::ADD,
+                        scale: Vector3 {
+                            x: 0.01,
+                            y: 0.0,
+                            z: 0.0,
+                        },
+                        color: ColorRGBA {
+                            r: 0.9,
+                            g: 0.5,
+                            b: 0.1,
+                            a: 1.0,
+                        },
+                        points,
+                        ..Marker::default()
+                    };
+                    counters.record_publish(marker_pub.publish(m).is_ok());
+                }
+                let s = plant.measure();
+                let msg = JointState {
+                    header: tick.header("snake_base"),
+                    name: names.clone(),
+                    position: s.lengths.to_vec(),
+                    velocity: s.rates.to_vec(),
+                    effort: s.forces.to_vec(),
+                };
+                if lockstep_on {
+                    last = Some(msg.clone());
+                }
+                counters.record_publish(state_pub.publish(msg).is_ok());
+                true
+            }
+        },
     )?;
     {
         let counters = counters.clone();
@@ -353,14 +356,14 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
             counters.clone(),
             move || {
                 let g = guard_trips.load(Ordering::Relaxed);
-                let mut v = vec![
+                let mut values = vec![
                     ("modules".into(), n.to_string()),
                     ("legs".into(), (3 * n).to_string()),
                     ("braked".into(), braked.load(Ordering::Relaxed).to_string()),
                     ("guard_trips".into(), g.to_string()),
                 ];
-                v.extend(lockstep_values(&ls));
-                diagnostics::hardware_status(&counters, "snake", v, g > 0)
+                values.extend(lockstep_values(&ls));
+                diagnostics::hardware_status(&counters, "snake", values, g > 0)
             },
         )?;
     }
