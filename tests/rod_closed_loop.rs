@@ -1,6 +1,8 @@
 //! The rod system over real DDS on loopback (paper 003): `fake_hardware` with `plant: rod` and `boundary_damper` as
 //! separate processes. After the first step of the §IX staircase (22.5°) the tip angle settles at the Eq 26
-//! steady state θd·(Kp L/EI)/(1 + Kp L/EI); a stopped plant puts the damper in its safe state (zero torque).
+//! steady state θd·(Kp L/EI)/(1 + Kp L/EI) (in lock-step simulation: every sample a controlled step, the same
+//! figure on every run); in real time, the shape marker for RViz, a stopped plant puts the damper in its safe
+//! state (zero torque), and the loop runs at 2 kHz.
 
 mod common;
 use common::*;
@@ -16,7 +18,97 @@ const DAMPER: &str = env!("CARGO_BIN_EXE_boundary_damper");
 static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 #[test]
-fn rod_settles_at_the_eq26_steady_state_and_goes_safe_without_state() {
+fn rod_settles_at_the_eq26_steady_state_in_lockstep() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let domain = private_domain();
+    let mut procs = Procs::new(domain);
+    let cfg = config("rod.yaml");
+    procs.spawn(
+        "rod_hardware",
+        HW,
+        &[
+            "--ros-args",
+            "-r",
+            "__node:=rod_hardware",
+            "--params-file",
+            &cfg,
+            "-p",
+            "lockstep:=true",
+        ],
+    );
+    procs.spawn(
+        "boundary_damper",
+        DAMPER,
+        &[
+            "--ros-args",
+            "--params-file",
+            &cfg,
+            "-p",
+            "step_hold:=6.0",
+            "-p",
+            "use_sim_time:=true",
+        ],
+    );
+    let mut node = test_node(domain, "rod_test");
+    let sub = subscribe::<RodControllerState>(&mut node, "/rod/controller_state");
+    // the first step for 5 s of sim time (stamps from 0), the mean of [4.5, 5) s compared with Eq 26
+    let mut last = vec![];
+    let mut predicted = f64::NAN;
+    let mut theta_d = f64::NAN;
+    let mut not_active = 0;
+    let done = take_until(&sub, Duration::from_secs(120), |m| {
+        let t = m.header.stamp.as_secs_f64();
+        assert!(
+            m.motor_torque.is_finite() && m.motor_torque.abs() <= 0.1 + 1e-12,
+            "torque {}",
+            m.motor_torque
+        );
+        if m.mode != rod_mode::ACTIVE {
+            not_active += 1;
+        }
+        if (4.5..5.0).contains(&t) {
+            last.push(m.tip_angle);
+            predicted = m.predicted_tip_angle;
+            theta_d = m.setpoint;
+        }
+        t >= 5.0
+    });
+    procs.assert_alive();
+    assert!(done, "the lock-step run did not reach 5 s of sim time");
+    assert_eq!(not_active, 0, "a lock-step run left MODE_ACTIVE");
+    assert_eq!(last.len(), 500, "one sample per step of [4.5, 5) s");
+    let mean = last.iter().sum::<f64>() / last.len() as f64;
+    let eq26 = eq26(theta_d);
+    assert!(
+        (predicted - eq26).abs() < 1e-12,
+        "node's Eq 26 {predicted} vs the paper's formula {eq26}"
+    );
+    let rel = (mean - eq26).abs() / theta_d.abs();
+    println!(
+        "rod over DDS, lock-step: θd {:.4} rad, tip {:.6} rad (mean of [4.5, 5) s), Eq 26 {:.6} rad, \
+         |error|/θd = {:.3e}",
+        theta_d, mean, predicted, rel
+    );
+    assert!(
+        (theta_d - 22.5f64.to_radians()).abs() < 1e-12,
+        "first step of the staircase: {theta_d}"
+    );
+    // the rod still rings a little after 5 s at 1 kHz sampling; Eq 26 itself is checked to 2e-7 in-process
+    assert!(rel < 0.03, "tip angle {mean} vs Eq 26 {eq26}");
+}
+
+/// Eq 26 written out from the paper's testbed numbers (papers README) and config/rod.yaml, not from our code:
+/// Kp = a·kp/(kc + b/r) (Eq 14), θ(L) = θd·(Kp L/EI)/(1 + Kp L/EI).
+fn eq26(theta_d: f64) -> f64 {
+    let (l, e, i, a) = (0.64, 2e11, 6.05e-13, 0.0127);
+    let (b, r, kp, kc) = (0.01, 20.0, 0.15, 0.001); // documented drive (model::rod::DriveParams) and gains
+    let kp_tip = a * kp / (kc + b / r);
+    let x = kp_tip * l / (e * i);
+    theta_d * x / (1.0 + x)
+}
+
+#[test]
+fn rod_in_real_time_settles_shows_its_shape_and_goes_safe_without_state() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let domain = private_domain();
     let mut procs = Procs::new(domain);
@@ -76,13 +168,7 @@ fn rod_settles_at_the_eq26_steady_state_and_goes_safe_without_state() {
         last.len()
     );
     let mean = last.iter().sum::<f64>() / last.len() as f64;
-    // Eq 26 written out from the paper's testbed numbers (papers README) and config/rod.yaml, not from our code:
-    // Kp = a·kp/(kc + b/r) (Eq 14), θ(L) = θd·(Kp L/EI)/(1 + Kp L/EI)
-    let (l, e, i, a) = (0.64, 2e11, 6.05e-13, 0.0127);
-    let (b, r, kp, kc) = (0.01, 20.0, 0.15, 0.001); // documented drive (model::rod::DriveParams) and gains
-    let kp_tip = a * kp / (kc + b / r);
-    let x = kp_tip * l / (e * i);
-    let eq26 = theta_d * x / (1.0 + x);
+    let eq26 = eq26(theta_d);
     assert!(
         (predicted - eq26).abs() < 1e-12,
         "node's Eq 26 {predicted} vs the paper's formula {eq26}"
