@@ -149,7 +149,7 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
                     return false;
                 }
                 let tip = sim.tip();
-                if tick.index % marker_every == 0 {
+                if tick.index.is_multiple_of(marker_every) {
                     // the rod shape for RViz at ~30 Hz: the clamped base, then x, y of every nodal triple
                     let q = sim.positions();
                     let mut points = Vec::with_capacity(q.len() / 3 + 1);

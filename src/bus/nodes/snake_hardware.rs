@@ -300,7 +300,7 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
                 if disconnect {
                     return false;
                 }
-                if tick.index % marker_every == 0 {
+                if tick.index.is_multiple_of(marker_every) {
                     let points = plant
                         .plate_poses()
                         .iter()
