@@ -26,11 +26,30 @@ impl Log for StderrLogger {
     }
     fn log(&self, r: &Record) {
         if self.enabled(r.metadata()) {
+            if is_clock_type_notice(r) && log::max_level() < LevelFilter::Debug {
+                return;
+            }
             let mut e = std::io::stderr().lock();
             let _ = writeln!(e, "{:<5} {}", r.level(), r.args());
         }
     }
     fn flush(&self) {}
+}
+
+/// ros2-client 0.12's spinner subscribes `/clock` as `builtin_interfaces/Time` (wire-identical to the
+/// `rosgraph_msgs/Clock` the lock-step hardware publishes, as ROS does); RustDDS reports the two type names as an
+/// "inconsistent topic update" at error level on every discovery of our `/clock` writer. That one known notice is
+/// shown at debug level only.
+fn is_clock_type_notice(r: &Record) -> bool {
+    r.level() == Level::Error
+        && r.target().starts_with("rustdds")
+        && r.args().as_str().is_none()
+        && {
+            let m = r.args().to_string();
+            m.starts_with("Inconsistent topic update")
+                && m.contains("builtin_interfaces::msg::dds_::Time_")
+                && m.contains("rosgraph_msgs::msg::dds_::Clock_")
+        }
 }
 
 static LOGGER: StderrLogger = StderrLogger;

@@ -333,7 +333,15 @@ where
                         waited += POLL;
                         if waited >= opts.timeout {
                             waited = Duration::ZERO;
-                            ls2.timeouts.fetch_add(1, Ordering::Relaxed);
+                            let n = ls2.timeouts.fetch_add(1, Ordering::Relaxed) + 1;
+                            if n == 1 || n.is_multiple_of(100) {
+                                log::warn!(
+                                    "lock-step: no command for t = {:.3} s after {:.3} s ({n} timeouts so far): \
+                                     re-sending the step",
+                                    ns as f64 * 1e-9,
+                                    opts.timeout.as_secs_f64()
+                                );
+                            }
                             body(&sim_tick(&clock, ns, period_ns, None, true));
                             publish_clock(Time::from_nanos(ns));
                         }
