@@ -18,11 +18,12 @@
 //!
 //! The command hand-over is a mutex the loop thread only `try_lock`s (it keeps the previous command when the
 //! subscription holds the lock), as ros2_control's realtime buffer: n is a run-time size, so the fixed-size
-//! `Latest` slot does not fit. Publishing a 3n-entry JointState allocates its vectors each cycle (as every node's
-//! publish does); the plant step itself does not allocate.
+//! `Latest` slot does not fit. Publishing a 3n-entry JointState allocates its three value vectors each cycle
+//! (ros2-client publishes by value); the 3n names are shared (`SharedNames`: one reference count, not 3n string
+//! copies); the plant step itself does not allocate.
 
 use crate::bus::diagnostics::{self, NodeCounters};
-use crate::bus::msgs::{marker, ColorRGBA, JointState, Marker, Point, Vector3};
+use crate::bus::msgs::{marker, ColorRGBA, JointStateOut, Marker, Point, SharedNames, Vector3};
 use crate::bus::node::RosNode;
 use crate::bus::nodes::fake_hardware::{
     lockstep_settings, lockstep_values, spawn_plant_loop, COMMAND_INPUT,
@@ -208,7 +209,7 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
     let names = NameIndex::new(snake_leg_names(cfg.modules));
     let lockstep = lockstep_settings(&node)?;
     let counters = Arc::new(NodeCounters::default());
-    let state_pub = node.publisher::<JointState>(topics::ACTUATOR_STATES)?;
+    let state_pub = node.publisher::<JointStateOut>(topics::ACTUATOR_STATES)?;
     let marker_pub = node.publisher::<Marker>(topics::SHAPE_MARKER)?;
     let marker_every = (rate_hz / 30.0).round().max(1.0) as u64;
     let cmd_box = spawn_joint_input_dyn_timed(
@@ -243,8 +244,8 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
             let mut seen = 0u64;
             let zero = vec![0.0; legs];
             let mut is_braked = brake;
-            let names: Vec<String> = names.names().to_vec();
-            let mut last: Option<JointState> = None;
+            let names = SharedNames::new(names.names().to_vec());
+            let mut last: Option<JointStateOut> = None;
             move |tick: &Tick| -> bool {
                 if tick.repeat {
                     // lock-step: the same state again (its command was lost), not a new measurement
@@ -332,7 +333,7 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
                     counters.record_publish(marker_pub.publish(m).is_ok());
                 }
                 let s = plant.measure();
-                let msg = JointState {
+                let msg = JointStateOut {
                     header: tick.header("snake_base"),
                     name: names.clone(),
                     position: s.lengths.to_vec(),
