@@ -10,4 +10,5 @@ pub mod params;
 pub mod record;
 pub mod ros_args;
 pub mod rt;
+pub mod sim_time;
 pub mod validate;

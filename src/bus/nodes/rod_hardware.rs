@@ -12,13 +12,16 @@
 //! - `simulate_disconnect` stops publishing (the controller must go to its safe state).
 
 use crate::bus::diagnostics::{self, NodeCounters};
-use crate::bus::msgs::{marker, ColorRGBA, Header, JointState, Marker, Point, Vector3};
+use crate::bus::msgs::{marker, ColorRGBA, JointState, Marker, Point, Vector3};
 use crate::bus::node::RosNode;
+use crate::bus::nodes::fake_hardware::{
+    lockstep_settings, lockstep_values, spawn_plant_loop, COMMAND_INPUT,
+};
 use crate::bus::nodes::{
-    rod_topics as topics, spawn_joint_input, ROD_COMMAND_JOINTS, ROD_STATE_JOINTS,
+    rod_topics as topics, spawn_joint_input_timed, ROD_COMMAND_JOINTS, ROD_STATE_JOINTS,
 };
 use crate::bus::params::{ParamSpec, ParamTable};
-use crate::bus::rt::{spawn_loop, Latest, LoopConfig};
+use crate::bus::rt::{Latest, LoopConfig, Tick};
 use crate::bus::validate::{Fields, JointArrays};
 use crate::sim::rod::{RodSim, RodSimConfig};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -70,29 +73,34 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
         );
     }
     let mut sim = RodSim::new(cfg).map_err(|e| anyhow::anyhow!("rod plant: {e}"))?;
+    let lockstep = lockstep_settings(&node)?;
     let counters = Arc::new(NodeCounters::default());
     let cmd_slot = Arc::new(Latest::<JointArrays<1>>::new());
     let state_pub = node.publisher::<JointState>(topics::ACTUATOR_STATES)?;
     let marker_pub = node.publisher::<Marker>(topics::SHAPE_MARKER)?;
     let marker_every = (rate_hz / 30.0).round().max(1.0) as u64;
-    spawn_joint_input(
+    spawn_joint_input_timed(
         &mut node,
         topics::ACTUATOR_COMMANDS,
         ROD_COMMAND_JOINTS,
         Fields::EFFORT,
         cmd_slot.clone(),
         counters.clone(),
+        lockstep.as_ref().map(|l| (l.clock.clone(), COMMAND_INPUT)),
     )?;
     let params = node.params.clone();
     let loop_stop = Arc::new(AtomicBool::new(false));
     let integration_errors = Arc::new(std::sync::atomic::AtomicU64::new(0));
     let errs = integration_errors.clone();
-    let handle = spawn_loop(
+    let keep = lockstep.is_some();
+    let (handle, ls) = spawn_plant_loop(
+        &mut node,
         LoopConfig {
             name: "rod_hw".into(),
             rate_hz,
         },
         loop_stop.clone(),
+        lockstep,
         {
             let counters = counters.clone();
             let mut gen = u64::MAX;
@@ -100,7 +108,15 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
             let mut disconnect = false;
             let names: Vec<String> = ROD_STATE_JOINTS.iter().map(|s| s.to_string()).collect();
             let g = sim.config().drive.ratio();
-            move |tick| {
+            let mut last: Option<JointState> = None;
+            move |tick: &Tick| -> bool {
+                if tick.repeat {
+                    // lock-step: the same state again (its command was lost)
+                    if let Some(m) = &last {
+                        counters.record_publish(state_pub.publish(m.clone()).is_ok());
+                    }
+                    return last.is_some();
+                }
                 let gnow = params.generation();
                 if gnow != gen {
                     let read =
@@ -123,14 +139,17 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
                     _ => 0.0,
                 };
                 counters.mode.store(u8::from(disconnect), Ordering::Relaxed);
-                if sim.set_motor_torque(tau).is_err() || sim.advance(substeps).is_err() {
+                // lock-step step 0 publishes the initial state; integration starts with the command answering it
+                if tick.sim_ns != Some(0)
+                    && (sim.set_motor_torque(tau).is_err() || sim.advance(substeps).is_err())
+                {
                     errs.fetch_add(1, Ordering::Relaxed);
                 }
                 if disconnect {
-                    return;
+                    return false;
                 }
                 let tip = sim.tip();
-                if tick.index % marker_every == 0 {
+                if tick.index.is_multiple_of(marker_every) {
                     // the rod shape for RViz at ~30 Hz: the clamped base, then x, y of every nodal triple
                     let q = sim.positions();
                     let mut points = Vec::with_capacity(q.len() / 3 + 1);
@@ -141,7 +160,7 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
                         z: 0.0,
                     }));
                     let m = Marker {
-                        header: Header::now("rod_base"),
+                        header: tick.header("rod_base"),
                         ns: "rod".into(),
                         kind: marker::LINE_STRIP,
                         action: marker::ADD,
@@ -162,13 +181,17 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
                     counters.record_publish(marker_pub.publish(m).is_ok());
                 }
                 let msg = JointState {
-                    header: Header::now("rod_base"),
+                    header: tick.header("rod_base"),
                     name: names.clone(),
                     position: vec![g * tip.angle, 0.0],
                     velocity: vec![g * tip.rate, 0.0],
                     effort: vec![tip.motor_torque, tip.tension],
                 };
+                if keep {
+                    last = Some(msg.clone());
+                }
                 counters.record_publish(state_pub.publish(msg).is_ok());
+                true
             }
         },
     )?;
@@ -180,12 +203,9 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
             counters.clone(),
             move || {
                 let e = integration_errors.load(Ordering::Relaxed);
-                diagnostics::hardware_status(
-                    &counters,
-                    "rod",
-                    vec![("integration_errors".into(), e.to_string())],
-                    e > 0,
-                )
+                let mut values = vec![("integration_errors".into(), e.to_string())];
+                values.extend(lockstep_values(&ls));
+                diagnostics::hardware_status(&counters, "rod", values, e > 0)
             },
         )?;
     }

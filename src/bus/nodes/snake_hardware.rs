@@ -23,13 +23,14 @@
 //! copies); the plant step itself does not allocate.
 
 use crate::bus::diagnostics::{self, NodeCounters};
-use crate::bus::msgs::{
-    marker, ColorRGBA, Header, JointStateOut, Marker, Point, SharedNames, Vector3,
-};
+use crate::bus::msgs::{marker, ColorRGBA, JointStateOut, Marker, Point, SharedNames, Vector3};
 use crate::bus::node::RosNode;
-use crate::bus::nodes::{snake_leg_names, snake_topics as topics, spawn_joint_input_dyn};
+use crate::bus::nodes::fake_hardware::{
+    lockstep_settings, lockstep_values, spawn_plant_loop, COMMAND_INPUT,
+};
+use crate::bus::nodes::{snake_leg_names, snake_topics as topics, spawn_joint_input_dyn_timed};
 use crate::bus::params::{ParamSpec, ParamTable};
-use crate::bus::rt::{spawn_loop, LoopConfig};
+use crate::bus::rt::{LoopConfig, Tick};
 use crate::bus::validate::{Fields, NameIndex};
 use crate::sim::snake::{SnakePlant, SnakePlantConfig};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -206,27 +207,32 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
     let mut plant = SnakePlant::new(cfg).map_err(|e| anyhow::anyhow!("snake plant: {e}"))?;
     let legs = plant.legs();
     let names = NameIndex::new(snake_leg_names(cfg.modules));
+    let lockstep = lockstep_settings(&node)?;
     let counters = Arc::new(NodeCounters::default());
     let state_pub = node.publisher::<JointStateOut>(topics::ACTUATOR_STATES)?;
     let marker_pub = node.publisher::<Marker>(topics::SHAPE_MARKER)?;
     let marker_every = (rate_hz / 30.0).round().max(1.0) as u64;
-    let cmd_box = spawn_joint_input_dyn(
+    let cmd_box = spawn_joint_input_dyn_timed(
         &mut node,
         topics::ACTUATOR_COMMANDS,
         names.clone(),
         Fields::EFFORT,
         counters.clone(),
+        lockstep.as_ref().map(|l| (l.clock.clone(), COMMAND_INPUT)),
     )?;
     let params = node.params.clone();
     let loop_stop = Arc::new(AtomicBool::new(false));
     let guard_trips = Arc::new(AtomicU64::new(0));
     let braked = Arc::new(AtomicBool::new(brake));
-    let handle = spawn_loop(
+    let lockstep_on = lockstep.is_some();
+    let (handle, ls) = spawn_plant_loop(
+        &mut node,
         LoopConfig {
             name: "snake_hw".into(),
             rate_hz,
         },
         loop_stop.clone(),
+        lockstep,
         {
             let counters = counters.clone();
             let (guard_trips, braked) = (guard_trips.clone(), braked.clone());
@@ -239,7 +245,15 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
             let zero = vec![0.0; legs];
             let mut is_braked = brake;
             let names = SharedNames::new(names.names().to_vec());
-            move |tick| {
+            let mut last: Option<JointStateOut> = None;
+            move |tick: &Tick| -> bool {
+                if tick.repeat {
+                    // lock-step: the same state again (its command was lost), not a new measurement
+                    if let Some(m) = &last {
+                        counters.record_publish(state_pub.publish(m.clone()).is_ok());
+                    }
+                    return last.is_some();
+                }
                 let gnow = params.generation();
                 if gnow != gen {
                     let read =
@@ -255,7 +269,14 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
                         gen = gnow;
                     }
                 }
-                if let Ok(b) = cmd_box.try_lock() {
+                // under lock-step the command of the previous step is in the box (the runner waited for it): wait
+                // for the lock rather than keep an older command
+                let b = if lockstep_on {
+                    cmd_box.lock().ok()
+                } else {
+                    cmd_box.try_lock().ok()
+                };
+                if let Some(b) = b {
                     if b.seq != seen {
                         seen = b.seq;
                         command.copy_from_slice(&b.effort);
@@ -270,16 +291,17 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
                     is_braked = false;
                     braked.store(false, Ordering::Relaxed);
                 }
-                if !is_braked {
+                // lock-step step 0 publishes the initial state; integration starts with the command answering it
+                if !is_braked && tick.sim_ns != Some(0) {
                     let forces = if fresh { &command } else { &zero };
                     let _ = plant.step(tick.dt, forces);
                     guard_trips.store(plant.guard_trips(), Ordering::Relaxed);
                 }
                 counters.mode.store(u8::from(disconnect), Ordering::Relaxed);
                 if disconnect {
-                    return;
+                    return false;
                 }
-                if tick.index % marker_every == 0 {
+                if tick.index.is_multiple_of(marker_every) {
                     let points = plant
                         .plate_poses()
                         .iter()
@@ -290,7 +312,7 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
                         })
                         .collect();
                     let m = Marker {
-                        header: Header::now("snake_base"),
+                        header: tick.header("snake_base"),
                         ns: "snake".into(),
                         kind: marker::LINE_STRIP,
                         action: marker::ADD,
@@ -312,13 +334,17 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
                 }
                 let s = plant.measure();
                 let msg = JointStateOut {
-                    header: Header::now("snake_base"),
+                    header: tick.header("snake_base"),
                     name: names.clone(),
                     position: s.lengths.to_vec(),
                     velocity: s.rates.to_vec(),
                     effort: s.forces.to_vec(),
                 };
+                if lockstep_on {
+                    last = Some(msg.clone());
+                }
                 counters.record_publish(state_pub.publish(msg).is_ok());
+                true
             }
         },
     )?;
@@ -331,17 +357,14 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
             counters.clone(),
             move || {
                 let g = guard_trips.load(Ordering::Relaxed);
-                diagnostics::hardware_status(
-                    &counters,
-                    "snake",
-                    vec![
-                        ("modules".into(), n.to_string()),
-                        ("legs".into(), (3 * n).to_string()),
-                        ("braked".into(), braked.load(Ordering::Relaxed).to_string()),
-                        ("guard_trips".into(), g.to_string()),
-                    ],
-                    g > 0,
-                )
+                let mut values = vec![
+                    ("modules".into(), n.to_string()),
+                    ("legs".into(), (3 * n).to_string()),
+                    ("braked".into(), braked.load(Ordering::Relaxed).to_string()),
+                    ("guard_trips".into(), g.to_string()),
+                ];
+                values.extend(lockstep_values(&ls));
+                diagnostics::hardware_status(&counters, "snake", values, g > 0)
             },
         )?;
     }
