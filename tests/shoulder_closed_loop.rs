@@ -197,7 +197,9 @@ fn watchdog_safe_state_and_recovery_over_dds() {
         seen >= 200
     });
     assert!(seen >= 200, "the test saw only {seen} actuator states");
-    procs.interrupt("shoulder_hardware");
+    // not `interrupt`, which waits for the exit: the hardware lingers on exit while the controller's state
+    // messages (keep-last 10 here) would overwrite the first SAFE ones
+    procs.interrupt_nowait("shoulder_hardware");
     let mut first_safe_stamp = None;
     let t0 = std::time::Instant::now();
     while first_safe_stamp.is_none() && t0.elapsed() < Duration::from_secs(10) {

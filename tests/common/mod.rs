@@ -22,6 +22,8 @@ pub fn private_domain() -> u16 {
 pub struct Procs {
     pub children: Vec<(String, Child)>,
     pub domain: u16,
+    /// Children sent SIGINT by [`Procs::interrupt_nowait`], reaped on drop.
+    pub stopping: Vec<Child>,
 }
 
 impl Procs {
@@ -29,6 +31,7 @@ impl Procs {
         Procs {
             children: vec![],
             domain,
+            stopping: vec![],
         }
     }
     /// Start `bin` (a cargo binary of this package) with `args`.
@@ -42,6 +45,16 @@ impl Procs {
             .spawn()
             .unwrap_or_else(|e| panic!("cannot start {bin}: {e}"));
         self.children.push((name.to_string(), child));
+    }
+    /// SIGINT one child without waiting for it to exit (a node lingers a while on exit, see
+    /// `bus::node::SHUTDOWN_LINGER`: a test that must watch the topics meanwhile cannot block); reaped on drop.
+    #[allow(dead_code)]
+    pub fn interrupt_nowait(&mut self, name: &str) {
+        if let Some(i) = self.children.iter().position(|(n, _)| n == name) {
+            let (_, c) = self.children.remove(i);
+            unsafe { libc::kill(c.id() as i32, libc::SIGINT) };
+            self.stopping.push(c);
+        }
     }
     /// SIGINT one child and wait for it (up to 5 s); returns its exit status code.
     pub fn interrupt(&mut self, name: &str) -> Option<i32> {
@@ -71,6 +84,17 @@ impl Procs {
 
 impl Drop for Procs {
     fn drop(&mut self) {
+        for c in self.stopping.iter_mut() {
+            let t0 = Instant::now();
+            while t0.elapsed() < Duration::from_secs(5) {
+                if let Ok(Some(_)) = c.try_wait() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            let _ = c.kill();
+            let _ = c.wait();
+        }
         for (_, c) in self.children.iter_mut() {
             unsafe { libc::kill(c.id() as i32, libc::SIGINT) };
         }
