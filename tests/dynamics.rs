@@ -406,7 +406,7 @@ fn parallel_is_bitwise_identical_to_serial() {
     let arc = Arc::new();
     let b = Bessel::new();
     let (a, ad, add) = (V2::new(1.3, 1.1), V2::new(0.7, -0.4), V2::new(2.0, 1.5));
-    for n in [1usize, 3, 1001] {
+    for n in [1usize, 3, 1001, 5003] {
         let mut s = workspace(n, full_mass(), 1);
         for threads in [2usize, 3] {
             let mut p = workspace(n, full_mass(), threads);
@@ -715,6 +715,7 @@ fn lane_kernel_equals_the_scalar_closed_form_bitwise() {
     let arc = Arc::new();
     for (a, n) in [
         (V2::new(1.3, 1.1), 1003),
+        (V2::new(1.3, 1.1), 5003),
         (V2::new(-0.6, 0.9), 7),
         (V2::new(0.0, 1.0), 5),
     ] {

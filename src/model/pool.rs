@@ -160,6 +160,39 @@ impl Drop for WorkerPool {
     }
 }
 
+impl WorkerPool {
+    /// Like [`run`](Self::run), but the range 0..n is handed out in pieces of `grain` from a shared counter,
+    /// so a thread that wakes late (or shares its core) simply takes fewer pieces: f is called on disjoint
+    /// [lo, hi) covering 0..n in an order that depends on timing, so f's results must not depend on the
+    /// chunking (true of the per-cut closed form: every cut is a pure function of its index).
+    pub fn run_dynamic(&self, n: usize, grain: usize, f: &(dyn Fn(usize, usize) + Sync)) {
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let g = grain.max(1);
+        let job = |_: usize, _: usize| loop {
+            let lo = next.fetch_add(g, Ordering::Relaxed);
+            if lo >= n {
+                break;
+            }
+            f(lo, (lo + g).min(n));
+        };
+        self.run(self.threads(), &job);
+    }
+}
+
+/// [`WorkerPool::run_dynamic`] when a pool is given and n ≥ `min_parallel`, else f(0, n) on this thread.
+pub fn run_dynamic_maybe(
+    pool: Option<&WorkerPool>,
+    n: usize,
+    grain: usize,
+    min_parallel: usize,
+    f: &(dyn Fn(usize, usize) + Sync),
+) {
+    match pool {
+        Some(p) if n >= min_parallel => p.run_dynamic(n, grain, f),
+        _ => f(0, n),
+    }
+}
+
 /// Runs `f` over 0..n on the pool if there is one, else serially as one chunk `f(0, n)`.
 pub fn run_maybe(pool: Option<&WorkerPool>, n: usize, f: &(dyn Fn(usize, usize) + Sync)) {
     match pool {

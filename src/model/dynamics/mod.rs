@@ -48,6 +48,9 @@ use crate::model::backbone::{BackboneError, FrameJet, PlanarBackbone, Quadrature
 use pool::WorkerPool;
 pub use truss::{CutStatus, TrussConfig};
 
+/// The closed form runs on the pool only from this many cuts (below, one core is faster).
+pub const ARC_MIN_PARALLEL: usize = 2048;
+
 /// Largest number of pieces of a piecewise-constant density.
 pub const MAX_PIECES: usize = 16;
 
@@ -428,7 +431,9 @@ impl PlanarDynamics {
                     },
                 );
             };
-            pool::run_maybe(self.pool.as_ref(), n, &job);
+            // pieces of 256 cuts from a shared counter (a late worker takes fewer); below 2048 cuts the pool's
+            // wake-up costs more than the second core gains (bench `continuum_torques`)
+            pool::run_dynamic_maybe(self.pool.as_ref(), n, 256, ARC_MIN_PARALLEL, &job);
         }
         Ok(&self.cuts)
     }
