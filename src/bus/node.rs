@@ -332,8 +332,9 @@ impl RosNode {
             }
         }
         Ok(CountedPublisher {
-            inner,
+            inner: Some(inner),
             sent: self.sent.register(&full),
+            node: self.sent.clone(),
         })
     }
 
@@ -399,6 +400,7 @@ impl Drop for RosNode {
         if self.sent.total() > 0 {
             std::thread::sleep(shutdown_linger());
         }
+        self.sent.release_retired();
         drop(self.node.take());
     }
 }
@@ -450,9 +452,20 @@ pub const SENT_COUNTS_ENV: &str = "CONTINUUM_SENT_COUNTS";
 
 /// Messages sent per topic by one node. Publishers register at creation (start-up, may allocate); each
 /// successful publish is one relaxed atomic increment of its topic's counter, nothing more.
-#[derive(Default, Debug)]
+#[derive(Default)]
 pub struct SentCounters {
     topics: Mutex<Vec<(String, Arc<AtomicU64>)>>,
+    /// Publishers dropped by their owners (e.g. a loop thread that ended), kept until the node's exit linger is
+    /// over: dropping a DDS writer discards the samples its reliable readers have not acknowledged yet.
+    retired: Mutex<Vec<Box<dyn Send>>>,
+}
+
+impl std::fmt::Debug for SentCounters {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SentCounters")
+            .field("topics", &self.snapshot())
+            .finish()
+    }
 }
 
 impl SentCounters {
@@ -475,6 +488,14 @@ impl SentCounters {
             .iter()
             .map(|(n, c)| (n.clone(), c.load(Ordering::Relaxed)))
             .collect()
+    }
+
+    /// Drop the retired publishers (after the exit linger).
+    pub fn release_retired(&self) {
+        self.retired
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clear();
     }
 
     /// All messages sent.
@@ -517,15 +538,33 @@ impl SentCounters {
 
 /// A [`Publisher`] that counts what it sends (a successful `publish` is one relaxed atomic increment).
 /// Dereferences to the ros2-client publisher for everything else (`guid`, matched subscriptions, ...).
-pub struct CountedPublisher<M: RosMessage> {
-    inner: Publisher<M>,
+/// Dropping it retires the writer to its node, which drops it after the exit linger (see [`SentCounters`]).
+pub struct CountedPublisher<M: RosMessage + 'static> {
+    inner: Option<Publisher<M>>,
     sent: Arc<AtomicU64>,
+    node: Arc<SentCounters>,
 }
 
-impl<M: RosMessage> CountedPublisher<M> {
+impl<M: RosMessage + 'static> Drop for CountedPublisher<M> {
+    fn drop(&mut self) {
+        if let Some(p) = self.inner.take() {
+            self.node
+                .retired
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .push(Box::new(p));
+        }
+    }
+}
+
+impl<M: RosMessage + 'static> CountedPublisher<M> {
+    fn writer(&self) -> &Publisher<M> {
+        self.inner.as_ref().expect("a live publisher")
+    }
+
     /// Publish (never blocks: a full send window is an error); counted when accepted.
     pub fn publish(&self, message: M) -> ros2_client::WriteResult<(), M> {
-        let r = self.inner.publish(message);
+        let r = self.writer().publish(message);
         if r.is_ok() {
             self.sent.fetch_add(1, Ordering::Relaxed);
         }
@@ -534,7 +573,7 @@ impl<M: RosMessage> CountedPublisher<M> {
 
     /// [`Publisher::async_publish`], counted when accepted.
     pub async fn async_publish(&self, message: M) -> ros2_client::WriteResult<(), M> {
-        let r = self.inner.async_publish(message).await;
+        let r = self.writer().async_publish(message).await;
         if r.is_ok() {
             self.sent.fetch_add(1, Ordering::Relaxed);
         }
@@ -547,10 +586,10 @@ impl<M: RosMessage> CountedPublisher<M> {
     }
 }
 
-impl<M: RosMessage> std::ops::Deref for CountedPublisher<M> {
+impl<M: RosMessage + 'static> std::ops::Deref for CountedPublisher<M> {
     type Target = Publisher<M>;
     fn deref(&self) -> &Publisher<M> {
-        &self.inner
+        self.writer()
     }
 }
 

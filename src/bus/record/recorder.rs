@@ -11,7 +11,8 @@
 //! does not overwrite unread samples); each reader task copies the bytes out and hands them to the disk thread
 //! through a bounded queue (`--queue`, default 200 000 messages); a full queue drops the message and counts it.
 //!
-//! Shutdown: on SIGINT/SIGTERM the readers keep reading for `--drain` seconds (default 1), then the disk thread
+//! Shutdown: on SIGINT/SIGTERM the readers keep reading until 0.5 s pass without a new sample (at most `--drain`
+//! seconds, default 30: a reader that fell behind under load drains its backlog), then the disk thread
 //! writes what is queued, closes the MCAP file (summary and footer) and writes `metadata.yaml`. The recorder
 //! prints one line `recorded_counts {"bag": DIR, "recorded": {topic: n}, "dropped": {topic: n},
 //! "sent_before_match": {topic: n}, "lost_after_match": {topic: n}, ...}` — the last two from the DDS sequence
@@ -77,7 +78,7 @@ pub struct RecorderArgs {
     pub topics: Option<Vec<String>>,
     /// Queue between readers and the disk thread, messages (`--queue`, 1000 ..= 10 000 000).
     pub queue: usize,
-    /// Reading goes on this long after SIGINT (`--drain`, seconds, 0 ..= 60).
+    /// Reading goes on after SIGINT until 0.5 s without a sample, at most this long (`--drain`, seconds, 0 ..= 60).
     pub drain: Duration,
 }
 
@@ -90,7 +91,7 @@ pub fn parse_args(args: &[String]) -> anyhow::Result<RecorderArgs> {
     let mut output = None;
     let mut topics = None;
     let mut queue = 200_000usize;
-    let mut drain = Duration::from_secs(1);
+    let mut drain = Duration::from_secs(30);
     let mut it = args.iter();
     while let Some(a) = it.next() {
         let (flag, inline) = match a.split_once('=') {
@@ -401,8 +402,31 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         args.drain.as_secs_f64()
     );
     node.wait_for_shutdown();
-    log::info!("draining for {:.1} s", args.drain.as_secs_f64());
-    std::thread::sleep(args.drain);
+    // Drain: keep reading while samples still come in (a reader that fell behind under load holds a backlog in
+    // its history, and reliable writers repair losses while they linger), until 0.5 s pass without a new sample
+    // or `--drain` is over.
+    log::info!(
+        "draining: until 0.5 s without a sample, at most {:.1} s",
+        args.drain.as_secs_f64()
+    );
+    let t_drain = std::time::Instant::now();
+    let total = || {
+        received
+            .iter()
+            .map(|c| c.load(Ordering::Relaxed))
+            .sum::<u64>()
+    };
+    let (mut last_total, mut last_change) = (total(), std::time::Instant::now());
+    while t_drain.elapsed() < args.drain {
+        std::thread::sleep(Duration::from_millis(50));
+        let now_total = total();
+        if now_total != last_total {
+            (last_total, last_change) = (now_total, std::time::Instant::now());
+        } else if last_change.elapsed() >= Duration::from_millis(500) {
+            break;
+        }
+    }
+    log::info!("drained {:.1} s", t_drain.elapsed().as_secs_f64());
     stop.store(true, Ordering::SeqCst);
     let _ = tx.send(Item::Stop);
     drop(tx);

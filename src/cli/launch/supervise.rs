@@ -3,6 +3,9 @@
 //! See the [parent module](super) for the behaviour; this is a single-task event loop on a current-thread
 //! tokio runtime (so every child is forked from the main thread, which matters for `PR_SET_PDEATHSIG`).
 
+/// Grace before SIGTERM for the `stop_after_others` wave (the recorder drains up to 30 s, then closes its bag).
+pub const LAST_WAVE_SIGTERM_TIMEOUT: Duration = Duration::from_secs(35);
+
 use std::fmt;
 use std::process::{ExitStatus, Stdio};
 use std::time::Duration;
@@ -435,7 +438,8 @@ impl Supervisor {
         }
     }
 
-    /// Every ordinary node is gone: SIGINT to the `stop_after_others` nodes, with fresh escalation timers.
+    /// Every ordinary node is gone: SIGINT to the `stop_after_others` nodes, with fresh escalation timers (at
+    /// least [`LAST_WAVE_SIGTERM_TIMEOUT`] before SIGTERM).
     fn begin_last_wave(&mut self) {
         let Some(sd) = self.shutdown.as_mut() else {
             return;
@@ -445,7 +449,8 @@ impl Supervisor {
         }
         sd.last_wave = true;
         sd.stage = Stage::Int;
-        sd.next_at = Some(Instant::now() + self.sigterm_timeout);
+        // the recorder drains its readers for up to 30 s (`recorder --drain`) before it closes the bag
+        sd.next_at = Some(Instant::now() + self.sigterm_timeout.max(LAST_WAVE_SIGTERM_TIMEOUT));
         let names = self.signal_all(libc::SIGINT);
         if !names.is_empty() {
             self.out.notice(
