@@ -363,3 +363,88 @@ fn snake_feedforward_beats_pd_alone_in_lockstep() {
         "PD alone {pd:.3e} m vs feed-forward {ff:.3e} m"
     );
 }
+
+/// Stale input in sim time: the shoulder in lock-step; after 500 steps the hardware is stopped and the test keeps
+/// sim time running by publishing `/clock` itself. The controller must reach MODE_SAFE at a sim time after its
+/// `state_timeout` (20 ms) has passed since the last state — as under the wall clock — and not before.
+#[test]
+fn lockstep_controller_goes_safe_when_states_stop_while_sim_time_runs() {
+    use continuum_control::bus::msgs::{shoulder_mode, ShoulderControllerState, Time};
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let cfg = config("shoulder.yaml");
+    let domain = private_domain();
+    let mut procs = Procs::new(domain);
+    let mut node = test_node(domain, "lockstep_safe_test");
+    let states = subscribe::<JointState>(&mut node, "/shoulder/actuator_states");
+    let ctl_state = subscribe::<ShoulderControllerState>(&mut node, "/shoulder/controller_state");
+    let clock_pub = publisher::<Clock>(&mut node, "/clock");
+    procs.spawn(
+        "shoulder_controller",
+        CTL,
+        &["--ros-args", "--params-file", &cfg, "-p", "use_sim_time:=true"],
+    );
+    std::thread::sleep(Duration::from_millis(1500));
+    procs.spawn(
+        "hardware",
+        HW,
+        &[
+            "--ros-args",
+            "-r",
+            "__node:=shoulder_hardware",
+            "--params-file",
+            &cfg,
+            "-p",
+            "lockstep:=true",
+        ],
+    );
+    let mut last_state = 0u64;
+    let t0 = Instant::now();
+    while last_state < 500 * NS_PER_STEP && t0.elapsed() < Duration::from_secs(60) {
+        while let Ok(Some((m, _))) = states.take() {
+            last_state = last_state.max(m.header.stamp.as_nanos().unwrap());
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    assert!(last_state >= 500 * NS_PER_STEP, "lock-step never reached step 500");
+    procs.interrupt_nowait("hardware");
+    std::thread::sleep(Duration::from_millis(800)); // the hardware has stopped stepping (it lingers on exit)
+    while let Ok(Some((m, _))) = states.take() {
+        last_state = last_state.max(m.header.stamp.as_nanos().unwrap());
+    }
+    while let Ok(Some(_)) = ctl_state.take() {}
+    // sim time goes on (1 ms per wall ms), no states
+    let mut t = last_state;
+    let mut first_safe = None;
+    let mut last_active = last_state;
+    let t1 = Instant::now();
+    while first_safe.is_none() && t1.elapsed() < Duration::from_secs(10) {
+        t += NS_PER_STEP;
+        let clock = Clock {
+            clock: Time {
+                sec: (t / 1_000_000_000) as i32,
+                nanosec: (t % 1_000_000_000) as u32,
+            },
+        };
+        clock_pub.publish(clock).unwrap();
+        while let Ok(Some((m, _))) = ctl_state.take() {
+            let ns = m.header.stamp.as_nanos().unwrap();
+            if m.mode == shoulder_mode::SAFE {
+                first_safe.get_or_insert(ns);
+            } else {
+                last_active = last_active.max(ns);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let safe = first_safe.expect("the controller never entered MODE_SAFE while sim time ran without states");
+    let age_ms = (safe - last_state) as f64 * 1e-6;
+    println!(
+        "lock-step: SAFE at sim time {:.3} s, {age_ms:.1} ms of sim time after the last state (state_timeout 20 ms)",
+        safe as f64 * 1e-9
+    );
+    assert!(
+        age_ms > 20.0 && age_ms < 80.0,
+        "SAFE {age_ms} ms after the last state"
+    );
+    assert!(last_active < safe, "an active cycle after SAFE");
+}

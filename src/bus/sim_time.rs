@@ -36,6 +36,12 @@ pub const CLOCK_TOPIC: &str = "/clock";
 /// Inputs a [`SimClock`] tracks (indices `0..MAX_INPUTS`).
 pub const MAX_INPUTS: usize = 4;
 
+/// The input a controller's `/clock` goes to ([`Cycles::watch_clock`]).
+pub const WATCH_INPUT: usize = MAX_INPUTS - 1;
+
+/// Sim time may run this many periods ahead of the last step before a watched runner ticks on `/clock` alone.
+pub const WATCH_LEAD_PERIODS: u64 = 5;
+
 /// How often a waiting runner looks at its stop flags.
 const POLL: Duration = Duration::from_millis(20);
 
@@ -158,6 +164,11 @@ pub enum Cycles {
         /// The node's shutdown request: while it is set the body is called every 20 ms (at the last sim time) so
         /// it can write its safe command and set the loop's stop flag, as under the wall-clock runner.
         node_shutdown: Arc<AtomicBool>,
+        /// `/clock` on this input ([`Cycles::watch_clock`]): when sim time runs more than
+        /// [`WATCH_LEAD_PERIODS`] periods past the last step without the inputs of a step (the hardware stopped
+        /// sending states, e.g. `simulate_disconnect`), the body runs at the `/clock` time, so its watchdog sees the
+        /// inputs age in sim time and the node reaches its safe state as under the wall clock.
+        watch: Option<usize>,
     },
 }
 
@@ -174,9 +185,28 @@ impl Cycles {
                 clock: clock.clone(),
                 inputs: inputs.to_vec(),
                 node_shutdown: node_shutdown.clone(),
+                watch: None,
             }
         } else {
             Cycles::RealTime
+        }
+    }
+
+    /// Under sim time, also follow `/clock` delivered to input `k` (see the `watch` field); no-op in real time.
+    pub fn watch_clock(self, k: usize) -> Cycles {
+        match self {
+            Cycles::SimTime {
+                clock,
+                inputs,
+                node_shutdown,
+                ..
+            } => Cycles::SimTime {
+                clock,
+                inputs,
+                node_shutdown,
+                watch: Some(k.min(MAX_INPUTS - 1)),
+            },
+            rt => rt,
         }
     }
 
@@ -200,13 +230,14 @@ impl Cycles {
     where
         F: FnMut(&Tick) + Send + 'static,
     {
-        let (clock, inputs, node_shutdown) = match self {
+        let (clock, inputs, node_shutdown, watch) = match self {
             Cycles::RealTime => return spawn_loop(cfg, stop, body),
             Cycles::SimTime {
                 clock,
                 inputs,
                 node_shutdown,
-            } => (clock, inputs, node_shutdown),
+                watch,
+            } => (clock, inputs, node_shutdown, watch),
         };
         let period = cfg
             .validate()
@@ -226,6 +257,7 @@ impl Cycles {
                 let mut last: Option<u64> = None;
                 let mut seen = 0u64;
                 let mut prev: Option<Instant> = None;
+                let mut watched: Option<u64> = None;
                 while !stop.load(Ordering::Acquire) {
                     let (ns, repeat) = match clock.wait_event(&inputs, last, &mut seen, POLL) {
                         Some(Event::Step(ns)) => {
@@ -234,7 +266,17 @@ impl Cycles {
                         }
                         Some(Event::Repeat) => (last.unwrap_or(0), true),
                         None if node_shutdown.load(Ordering::Acquire) => (last.unwrap_or(0), false),
-                        None => continue,
+                        None => match watch.and_then(|w| clock.latest(w)) {
+                            // sim time ran on without this node's inputs: a cycle at the /clock time
+                            Some(c)
+                                if c >= last.unwrap_or(0) + WATCH_LEAD_PERIODS * period_ns
+                                    && watched.is_none_or(|w| c > w) =>
+                            {
+                                watched = Some(c);
+                                (c, false)
+                            }
+                            _ => continue,
+                        },
                     };
                     let wall = Instant::now();
                     let measured = if repeat { None } else { prev.map(|p| wall - p) };

@@ -27,7 +27,7 @@ use crate::bus::nodes::{
 };
 use crate::bus::params::{ParamSpec, ParamTable};
 use crate::bus::rt::{Latest, LoopConfig};
-use crate::bus::sim_time::{Cycles, SimClock};
+use crate::bus::sim_time::SimClock;
 use crate::bus::validate::{Fields, JointArrays};
 use crate::control::damper::{
     DamperConfig, DamperController, DamperGains, DamperInput, DamperOutput,
@@ -271,14 +271,15 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             loop_stop_w.store(true, Ordering::SeqCst);
         }
     };
-    let handle = Cycles::new(use_sim_time, &sim_clock, &[0], &node.shutdown).spawn(
-        LoopConfig {
-            name: "rod_damper".into(),
-            rate_hz,
-        },
-        loop_stop,
-        body,
-    )?;
+    let handle = super::controller_cycles(&mut node, use_sim_time, &sim_clock, &[0], &counters)?
+        .spawn(
+            LoopConfig {
+                name: "rod_damper".into(),
+                rate_hz,
+            },
+            loop_stop,
+            body,
+        )?;
     {
         let counters = counters.clone();
         diagnostics::spawn(

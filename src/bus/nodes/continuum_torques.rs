@@ -26,7 +26,7 @@ use crate::bus::node::{NodeSpec, RosNode, Throttle};
 use crate::bus::nodes::{snake_leg_names, snake_topics as topics, spawn_joint_input_dyn_timed};
 use crate::bus::params::{ParamError, ParamSpec, ParamTable};
 use crate::bus::rt::{Latest, LoopConfig};
-use crate::bus::sim_time::{Cycles, SimClock};
+use crate::bus::sim_time::SimClock;
 use crate::bus::validate::{Fields, NameIndex};
 use crate::control::guard::{Guard, GuardMode};
 use crate::control::snake::{FeedforwardModel, SnakeController, SnakeControllerConfig};
@@ -516,14 +516,15 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             }
         }
     };
-    let handle = Cycles::new(use_sim_time, &sim_clock, &[0, 1], &node.shutdown).spawn(
-        LoopConfig {
-            name: "torques".into(),
-            rate_hz,
-        },
-        loop_stop,
-        body,
-    )?;
+    let handle = super::controller_cycles(&mut node, use_sim_time, &sim_clock, &[0, 1], &counters)?
+        .spawn(
+            LoopConfig {
+                name: "torques".into(),
+                rate_hz,
+            },
+            loop_stop,
+            body,
+        )?;
     {
         let counters = counters.clone();
         diagnostics::spawn(

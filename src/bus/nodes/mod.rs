@@ -85,7 +85,7 @@ use crate::bus::diagnostics::NodeCounters;
 use crate::bus::msgs::JointState;
 use crate::bus::node::{RosNode, Throttle};
 use crate::bus::rt::Latest;
-use crate::bus::sim_time::SimClock;
+use crate::bus::sim_time::{Cycles, SimClock, CLOCK_TOPIC, WATCH_INPUT};
 use crate::bus::validate::{self, Fields, JointArrays, NameIndex};
 use std::sync::Arc;
 use std::sync::Mutex;
@@ -227,4 +227,27 @@ pub fn spawn_joint_input_dyn_timed(
         }
     })?;
     Ok(out)
+}
+
+/// The cycles of a controller: real time, or under `use_sim_time` one cycle per step of `inputs` of `clock` —
+/// and then also `/clock` on [`WATCH_INPUT`], so that a plant that stops sending states (sim time still running)
+/// puts the controller in its safe state as under the wall clock ([`Cycles::watch_clock`]).
+pub fn controller_cycles(
+    node: &mut RosNode,
+    use_sim_time: bool,
+    clock: &Arc<SimClock>,
+    inputs: &[usize],
+    counters: &Arc<NodeCounters>,
+) -> anyhow::Result<Cycles> {
+    let cycles = Cycles::new(use_sim_time, clock, inputs, &node.shutdown);
+    if !use_sim_time {
+        return Ok(cycles);
+    }
+    let (c, counters) = (clock.clone(), counters.clone());
+    node.spawn_subscription::<crate::bus::msgs::Clock, _>(CLOCK_TOPIC, move |m, _| {
+        if c.arrive(WATCH_INPUT, &m.clock).is_none() {
+            counters.drop_input();
+        }
+    })?;
+    Ok(cycles.watch_clock(WATCH_INPUT))
 }

@@ -30,7 +30,7 @@ use crate::bus::nodes::shoulder_common::{model_from_params, model_params};
 use crate::bus::nodes::{shoulder_topics as topics, spawn_joint_input_timed, SHOULDER_LEGS};
 use crate::bus::params::{ParamError, ParamSpec, ParamTable};
 use crate::bus::rt::{Latest, LoopConfig};
-use crate::bus::sim_time::{Cycles, SimClock};
+use crate::bus::sim_time::SimClock;
 use crate::bus::validate::{self, Fields};
 use crate::control::blend::Blend;
 use crate::control::guard::{Guard, GuardMode};
@@ -413,14 +413,15 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             loop_stop_w.store(true, Ordering::SeqCst);
         }
     };
-    let handle = Cycles::new(use_sim_time, &sim_clock, &[0], &node.shutdown).spawn(
-        LoopConfig {
-            name: "shoulder_ctl".into(),
-            rate_hz,
-        },
-        loop_stop,
-        body,
-    )?;
+    let handle = super::controller_cycles(&mut node, use_sim_time, &sim_clock, &[0], &counters)?
+        .spawn(
+            LoopConfig {
+                name: "shoulder_ctl".into(),
+                rate_hz,
+            },
+            loop_stop,
+            body,
+        )?;
 
     {
         let counters = counters.clone();
