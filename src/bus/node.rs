@@ -28,6 +28,14 @@ pub fn qos() -> QosProfile {
         .history(ros2_client::qos::History::KeepLast { depth: 10 })
 }
 
+/// The writers' side of [`qos`]: the same profile with a keep-last-100 history (history depth is not part of QoS
+/// matching, so every reader of [`qos`] — rclpy's depth 10, `ros2 bag record` — still matches). The deeper writer
+/// history is the reliable repair window: 100 ms of a 1 kHz topic that a reader stalled by a loaded machine (a
+/// recorder behind 7 real-time nodes on 2 cores) can still have resent, instead of 10 ms.
+pub fn writer_qos() -> QosProfile {
+    qos().history(ros2_client::qos::History::KeepLast { depth: 100 })
+}
+
 /// Discovery range from the standard ROS 2 variables: `ROS_AUTOMATIC_DISCOVERY_RANGE` = `LOCALHOST` | `SUBNET`
 /// (`OFF` is treated as `LOCALHOST`), or the older `ROS_LOCALHOST_ONLY=1`. Unset, our nodes stay on
 /// **localhost** — unlike ROS 2's SUBNET default — so a control graph never appears on a LAN by accident; set
@@ -314,7 +322,7 @@ impl RosNode {
         let full = self.topic_name(topic)?;
         let inner = self
             .ros_mut()
-            .create_publisher::<M>(&t, Some(qos()))
+            .create_publisher::<M>(&t, Some(writer_qos()))
             .map_err(|e| anyhow!("publisher {topic}: {e:?}"))?;
         if let Some(wait) = wait_for_subscriber() {
             // start-up only: record from the first sample (see WAIT_FOR_SUBSCRIBER_ENV)

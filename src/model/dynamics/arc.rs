@@ -29,7 +29,7 @@ use nalgebra::SVector;
 
 pub use super::series::LANES;
 use super::series::{arc_fns, arc_fns2, arc_fns_lanes, compose, ArcFns, Lanes};
-use super::truss::{CongruentProjector, CutStatus};
+use super::truss::{saturate3, CongruentProjector, CutStatus};
 use super::{CutWrench, MassModel};
 use crate::model::backbone::arc::Arc;
 use crate::model::backbone::{jets_to_frame, FrameJet, Jet2, Vec2};
@@ -306,14 +306,8 @@ impl ArcPre {
                 acceleration: Vec2::new(x.dd.0[l], y.dd.0[l]),
                 theta: Jet2::new(u.v.0[l], u.d.0[l], u.dd.0[l]),
             };
-            let mut saturated = false;
-            for (r, fl) in fr.iter().enumerate() {
-                let f = fl.0[l];
-                let v = if f.is_nan() { 0.0 } else { f };
-                let cl = v.clamp(-limit, limit);
-                saturated |= cl != f;
-                out.legs[3 * l + r] = cl;
-            }
+            let (legs, saturated) = saturate3(&fr.map(|x| x.0[l]), limit);
+            out.legs[3 * l..3 * l + 3].copy_from_slice(&legs);
             out.status[l] = CutStatus {
                 conditioning,
                 singular,

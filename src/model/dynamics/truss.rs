@@ -133,14 +133,7 @@ impl TrussConfig {
             g1 * inv * q1.sqrt(),
             g2 * inv * q2.sqrt(),
         ];
-        let mut out = [0.0; 3];
-        let mut saturated = false;
-        for k in 0..3 {
-            let v = if f[k].is_nan() { 0.0 } else { f[k] };
-            let c = v.clamp(-self.force_limit, self.force_limit);
-            saturated |= c != f[k];
-            out[k] = c;
-        }
+        let (out, saturated) = saturate3(&f, self.force_limit);
         (
             out,
             CutStatus {
@@ -232,14 +225,7 @@ impl CongruentProjector {
         let w = &self.w;
         let f: [f64; 3] =
             std::array::from_fn(|r| w[(r, 0)] * xi.x + w[(r, 1)] * xi.y + w[(r, 2)] * xi.z);
-        let mut out = [0.0; 3];
-        let mut saturated = false;
-        for k in 0..3 {
-            let v = if f[k].is_nan() { 0.0 } else { f[k] };
-            let cl = v.clamp(-self.limit, self.limit);
-            saturated |= cl != f[k];
-            out[k] = cl;
-        }
+        let (out, saturated) = saturate3(&f, self.limit);
         (
             out,
             CutStatus {
@@ -294,6 +280,27 @@ fn normal(theta: f64) -> Vec2 {
     Vec2::new(-s, c)
 }
 
+/// Each force clamped to ±`limit` (NaN → 0), and whether any changed: the last step of every projection.
+#[inline(always)]
+pub fn saturate1(f: f64, limit: f64) -> (f64, bool) {
+    let v = if f.is_nan() { 0.0 } else { f };
+    let c = v.clamp(-limit, limit);
+    (c, c != f)
+}
+
+/// [`saturate1`] of three forces.
+#[inline(always)]
+pub fn saturate3(f: &[f64; 3], limit: f64) -> ([f64; 3], bool) {
+    let mut out = [0.0; 3];
+    let mut saturated = false;
+    for (o, &v) in out.iter_mut().zip(f) {
+        let (c, s) = saturate1(v, limit);
+        *o = c;
+        saturated |= s;
+    }
+    (out, saturated)
+}
+
 /// Conditioning and saturation of one cut's projection.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct CutStatus {
@@ -342,14 +349,7 @@ pub fn solve3(
         );
         adj * xi / det
     };
-    let mut out = [0.0; 3];
-    let mut saturated = false;
-    for k in 0..3 {
-        let v = if f[k].is_nan() { 0.0 } else { f[k] };
-        let c = v.clamp(-limit, limit);
-        saturated |= c != f[k];
-        out[k] = c;
-    }
+    let (out, saturated) = saturate3(&[f[0], f[1], f[2]], limit);
     (
         out,
         CutStatus {
