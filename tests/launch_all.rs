@@ -59,6 +59,21 @@ fn children_of(pid: u32) -> Vec<u32> {
     out
 }
 
+/// Kills the launcher's process group and its nodes' groups when dropped (a no-op once they have exited).
+struct Reaper(u32);
+
+impl Drop for Reaper {
+    fn drop(&mut self) {
+        if gone(self.0) {
+            return; // exited and reaped: its nodes were checked gone by the test
+        }
+        for c in children_of(self.0) {
+            unsafe { libc::kill(-(c as i32), libc::SIGKILL) };
+        }
+        unsafe { libc::kill(-(self.0 as i32), libc::SIGKILL) };
+    }
+}
+
 fn gone(pid: u32) -> bool {
     match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
         Err(_) => true,
@@ -84,6 +99,9 @@ fn launch_all_reports_every_system_at_1khz_and_stops_cleanly_on_ctrl_c() {
         .spawn()
         .expect("spawn continuum");
     let pid = child.id();
+    // whatever fails below, the launcher and its nodes must not outlive the test (they would load the machine for
+    // every later test)
+    let _reaper = Reaper(pid);
     let lines = Arc::new(Mutex::new(Vec::<String>::new()));
     let err = Arc::new(Mutex::new(String::new()));
     let out_reader = {
@@ -142,9 +160,15 @@ fn launch_all_reports_every_system_at_1khz_and_stops_cleanly_on_ctrl_c() {
             let mode_ok = f
                 .get("mode")
                 .is_some_and(|m| SYSTEMS[k].1.contains(&m.as_str()));
+            // and every node of the system reported fresh diagnostics (`nodes=k/k`)
+            let all_nodes = f
+                .get("nodes")
+                .and_then(|v| v.split_once('/'))
+                .is_some_and(|(a, b)| a == b);
             if near(num("rate_hz"))
                 && near(num("min_rate_hz"))
                 && mode_ok
+                && all_nodes
                 && num("error").is_some_and(f64::is_finite)
             {
                 good[k].get_or_insert_with(|| l.clone());

@@ -381,7 +381,13 @@ fn lockstep_controller_goes_safe_when_states_stop_while_sim_time_runs() {
     procs.spawn(
         "shoulder_controller",
         CTL,
-        &["--ros-args", "--params-file", &cfg, "-p", "use_sim_time:=true"],
+        &[
+            "--ros-args",
+            "--params-file",
+            &cfg,
+            "-p",
+            "use_sim_time:=true",
+        ],
     );
     std::thread::sleep(Duration::from_millis(1500));
     procs.spawn(
@@ -405,7 +411,10 @@ fn lockstep_controller_goes_safe_when_states_stop_while_sim_time_runs() {
         }
         std::thread::sleep(Duration::from_millis(1));
     }
-    assert!(last_state >= 500 * NS_PER_STEP, "lock-step never reached step 500");
+    assert!(
+        last_state >= 500 * NS_PER_STEP,
+        "lock-step never reached step 500"
+    );
     procs.interrupt_nowait("hardware");
     std::thread::sleep(Duration::from_millis(800)); // the hardware has stopped stepping (it lingers on exit)
     while let Ok(Some((m, _))) = states.take() {
@@ -436,7 +445,8 @@ fn lockstep_controller_goes_safe_when_states_stop_while_sim_time_runs() {
         }
         std::thread::sleep(Duration::from_millis(1));
     }
-    let safe = first_safe.expect("the controller never entered MODE_SAFE while sim time ran without states");
+    let safe = first_safe
+        .expect("the controller never entered MODE_SAFE while sim time ran without states");
     let age_ms = (safe - last_state) as f64 * 1e-6;
     println!(
         "lock-step: SAFE at sim time {:.3} s, {age_ms:.1} ms of sim time after the last state (state_timeout 20 ms)",
