@@ -177,24 +177,28 @@ fn spatial_table() {
         .unwrap_or(200);
     println!("\nspatial (4 modal coefficients, Stewart modules): µs per cycle (ns per module)");
     println!(
-        "{:>6} {:>20} {:>20} {:>8}",
-        "n", "exact jets", "FD reference", "FD/exact"
+        "{:>6} {:>20} {:>20} {:>8} {:>20} {:>8}",
+        "n", "exact jets", "FD reference", "FD/exact", "exact, 2 threads", "ser/par"
     );
     for n in [10usize, 100, 1000] {
         let sp = SpatialModal::<4>::new(ModeFamily::Legendre, 1, ModeFamily::Legendre, 64).unwrap();
-        let mut s = SpatialDynamics::<4>::new(SpatialDynamicsConfig {
-            modules: n,
-            mass: SpatialMassModel {
-                density: Density::uniform(2.0).unwrap(),
-                payload_mass: 0.1,
-                gravity: Vector3::new(0.0, 0.0, -9.81),
-                external_load: Vector3::zeros(),
-            },
-            stewart: StewartConfig::default(),
-            quadrature: Quadrature::new(8, 4).unwrap(),
-            fd_step: 2e-3,
-        })
-        .unwrap();
+        let make = || {
+            SpatialDynamics::<4>::new(SpatialDynamicsConfig {
+                modules: n,
+                mass: SpatialMassModel {
+                    density: Density::uniform(2.0).unwrap(),
+                    payload_mass: 0.1,
+                    gravity: Vector3::new(0.0, 0.0, -9.81),
+                    external_load: Vector3::zeros(),
+                },
+                stewart: StewartConfig::default(),
+                quadrature: Quadrature::new(8, 4).unwrap(),
+                fd_step: 2e-3,
+            })
+            .unwrap()
+        };
+        let mut s = make();
+        let mut sp2 = make().with_threads(2).unwrap();
         let v = |x: f64| SVector::<f64, 4>::new(0.3 * x, -0.2 * x, 0.5 * x, 0.05 * x);
         let mut time = |fd: bool| {
             let mut t = Vec::with_capacity(reps);
@@ -217,7 +221,27 @@ fn spatial_table() {
             t[t.len() / 2]
         };
         let (ex, fd) = (time(false), time(true));
+        let par = {
+            let mut t = Vec::with_capacity(reps);
+            for k in 0..reps + 5 {
+                let a = v(1.0 + 1e-6 * k as f64);
+                let t0 = Instant::now();
+                black_box(sp2.compute(&sp, &a, &v(0.5), &v(2.0)).unwrap());
+                if k >= 5 {
+                    t.push(t0.elapsed().as_secs_f64() * 1e6);
+                }
+            }
+            t.sort_by(f64::total_cmp);
+            t[t.len() / 2]
+        };
         let per = |us: f64| format!("{us:>9.2} ({:>7.1})", us * 1e3 / n as f64);
-        println!("{n:>6} {:>20} {:>20} {:>8.2}", per(ex), per(fd), fd / ex);
+        println!(
+            "{n:>6} {:>20} {:>20} {:>8.2} {:>20} {:>8.2}",
+            per(ex),
+            per(fd),
+            fd / ex,
+            per(par),
+            ex / par
+        );
     }
 }

@@ -754,3 +754,42 @@ fn lane_kernel_equals_the_scalar_closed_form_bitwise() {
         }
     }
 }
+
+/// The spatial form on the pool (node transport, per-module integrals and Stewart projection in parallel; the
+/// Magnus pass and the cumulative sweep serial) gives the bits of the serial run, for the exact jets and the
+/// finite-difference reference.
+#[test]
+fn spatial_parallel_is_bitwise_identical_to_serial() {
+    let sp = SpatialModal::<4>::new(ModeFamily::Legendre, 1, ModeFamily::Legendre, 64).unwrap();
+    let v = |x: f64| SVector::<f64, 4>::new(0.3 * x, -0.2 * x, 0.5 * x, 0.05 * x);
+    for n in [5usize, 257] {
+        let g = Vector3::new(0.0, 0.0, -9.81);
+        let mut s = SpatialDynamics::<4>::new(spatial_cfg(n, g)).unwrap();
+        for threads in [2usize, 3] {
+            let mut p = SpatialDynamics::<4>::new(spatial_cfg(n, g))
+                .unwrap()
+                .with_threads(threads)
+                .unwrap();
+            for k in 0..2 {
+                let a = v(1.0 + 0.1 * k as f64);
+                let cs = s.compute(&sp, &a, &v(0.7), &v(2.0)).unwrap().to_vec();
+                let cp = p.compute(&sp, &a, &v(0.7), &v(2.0)).unwrap().to_vec();
+                assert_eq!(cs, cp, "n {n} threads {threads}");
+                assert_eq!(s.member_forces(), p.member_forces());
+                let fs = s
+                    .compute_finite_difference(&sp, &a, &v(0.7), &v(2.0))
+                    .unwrap()
+                    .to_vec();
+                let fp = p
+                    .compute_finite_difference(&sp, &a, &v(0.7), &v(2.0))
+                    .unwrap()
+                    .to_vec();
+                assert_eq!(fs, fp);
+            }
+        }
+    }
+    assert!(SpatialDynamics::<4>::new(spatial_cfg(3, Vector3::zeros()))
+        .unwrap()
+        .with_threads(0)
+        .is_err());
+}

@@ -24,6 +24,7 @@
 
 use nalgebra::{Matrix6, SVector, Vector6};
 
+use super::pool::{self, WorkerPool};
 use super::{range, CutStatus, Density, DynamicsError};
 use crate::math::Vec3;
 use crate::model::backbone::spatial::{SpatialFrame, SpatialFrameJet, SpatialModal};
@@ -243,9 +244,30 @@ pub struct SpatialDynamics<const K: usize> {
     cuts: Vec<SpatialCutWrench>,
     legs: Vec<f64>,
     status: Vec<CutStatus>,
+    /// Per module: the integrals (∫(ρẍ − b), ∫(x − x_i) × (ρẍ − b)) over its own nodes.
+    loads: Vec<(Vec3, Vec3)>,
+    /// Worker pool for the per-module work ([`with_threads`](Self::with_threads)).
+    pool: Option<WorkerPool>,
 }
 
+/// Modules per piece handed to the pool.
+const SPATIAL_GRAIN: usize = 32;
+
+/// Below this many modules the spatial work stays on one thread.
+const SPATIAL_MIN_PARALLEL: usize = 64;
+
 impl<const K: usize> SpatialDynamics<K> {
+    /// Runs the per-module work (node transport, per-module integrals, Stewart projection) on `threads` threads
+    /// (1..=256; a persistent pool, bitwise the serial result); the Magnus frame pass and the cumulative sweep stay
+    /// serial.
+    pub fn with_threads(mut self, threads: usize) -> Result<Self, DynamicsError> {
+        if threads == 0 || threads > 256 {
+            return Err(range("threads", threads as f64, "1..=256"));
+        }
+        self.pool = (threads > 1).then(|| WorkerPool::new(threads - 1));
+        Ok(self)
+    }
+
     /// Validates and sizes every buffer.
     pub fn new(cfg: SpatialDynamicsConfig) -> Result<Self, DynamicsError> {
         let n = cfg.modules;
@@ -294,6 +316,8 @@ impl<const K: usize> SpatialDynamics<K> {
             cuts: vec![SpatialCutWrench::default(); n],
             legs: vec![0.0; 6 * n],
             status: vec![CutStatus::default(); n],
+            loads: vec![(Vec3::zeros(), Vec3::zeros()); n],
+            pool: None,
         })
     }
 
@@ -345,15 +369,31 @@ impl<const K: usize> SpatialDynamics<K> {
         backbone.validate(a)?;
         backbone.module_frame_jets(a, ad, add, &mut self.jets)?;
         let n = self.cfg.modules;
-        for i in 0..n {
-            let mut g = self.jets[i];
-            let mut prev = i as f64 / n as f64;
-            for idx in self.node_start[i]..self.node_start[i + 1] {
-                let s = self.nodes[idx].0;
-                g = backbone.transport_jet(&g, prev, s, a, ad, add);
-                prev = s;
-                self.node_xa[idx] = (g.position.v, g.position.dd);
-            }
+        {
+            let (jets, nodes, starts) = (&self.jets, &self.nodes, &self.node_start);
+            let xa = pool::SharedMut::new(&mut self.node_xa);
+            let job = |lo: usize, hi: usize| {
+                // SAFETY: module ranges [lo, hi) are disjoint, so are their node ranges.
+                let out = unsafe { xa.slice(starts[lo], starts[hi]) };
+                let base = starts[lo];
+                for i in lo..hi {
+                    let mut g = jets[i];
+                    let mut prev = i as f64 / n as f64;
+                    for idx in starts[i]..starts[i + 1] {
+                        let s = nodes[idx].0;
+                        g = backbone.transport_jet(&g, prev, s, a, ad, add);
+                        prev = s;
+                        out[idx - base] = (g.position.v, g.position.dd);
+                    }
+                }
+            };
+            pool::run_dynamic_maybe(
+                self.pool.as_ref(),
+                n,
+                SPATIAL_GRAIN,
+                SPATIAL_MIN_PARALLEL,
+                &job,
+            );
         }
         for (f, j) in self.frames.iter_mut().zip(&self.jets) {
             *f = j.frame();
@@ -424,23 +464,46 @@ impl<const K: usize> SpatialDynamics<K> {
 
     /// The backward sweep (parallel-axis shifts from the tip down) from the node positions and accelerations
     /// `node(idx) = (x, ẍ)` and the module frames in `self.frames`, then the Stewart projection.
-    fn sweep_and_project(&mut self, tip_acc: Vec3, node: impl Fn(usize) -> (Vec3, Vec3)) {
+    #[allow(clippy::needless_range_loop)] // nodes[idx] and node(idx) together
+    fn sweep_and_project(&mut self, tip_acc: Vec3, node: impl Fn(usize) -> (Vec3, Vec3) + Sync) {
         let n = self.cfg.modules;
         let fr = &self.frames;
         let m = &self.cfg.mass;
+        let (nodes, starts, stewart) = (&self.nodes, &self.node_start, &self.cfg.stewart);
+        // per module, its own nodes (parallel)
+        {
+            let loads = pool::SharedMut::new(&mut self.loads);
+            let job = |lo: usize, hi: usize| {
+                // SAFETY: disjoint module ranges.
+                let out = unsafe { loads.slice(lo, hi) };
+                for i in lo..hi {
+                    let xi = fr[i].position;
+                    let mut fi = Vec3::zeros();
+                    let mut mi = Vec3::zeros();
+                    for idx in starts[i]..starts[i + 1] {
+                        let (_, wr, wb) = nodes[idx];
+                        let (x, xdd) = node(idx);
+                        let load = xdd * wr - wb;
+                        fi += load;
+                        mi += (x - xi).cross(&load);
+                    }
+                    out[i - lo] = (fi, mi);
+                }
+            };
+            pool::run_dynamic_maybe(
+                self.pool.as_ref(),
+                n,
+                SPATIAL_GRAIN,
+                SPATIAL_MIN_PARALLEL,
+                &job,
+            );
+        }
+        // the cumulative sums from the tip down (serial, O(n))
         let mut f = (tip_acc - m.gravity) * m.payload_mass;
         let mut mom = Vec3::zeros();
         for i in (0..n).rev() {
             let xi = fr[i].position;
-            let mut fi = Vec3::zeros();
-            let mut mi = Vec3::zeros();
-            for idx in self.node_start[i]..self.node_start[i + 1] {
-                let (_, wr, wb) = self.nodes[idx];
-                let (x, xdd) = node(idx);
-                let load = xdd * wr - wb;
-                fi += load;
-                mi += (x - xi).cross(&load);
-            }
+            let (fi, mi) = self.loads[i];
             mom += (fr[i + 1].position - xi).cross(&f) + mi;
             f += fi;
             self.cuts[i] = SpatialCutWrench {
@@ -448,10 +511,27 @@ impl<const K: usize> SpatialDynamics<K> {
                 moment: mom,
             };
         }
-        for i in 0..n {
-            let (l, s) = self.cfg.stewart.project(&fr[i], &fr[i + 1], &self.cuts[i]);
-            self.legs[6 * i..6 * i + 6].copy_from_slice(&l);
-            self.status[i] = s;
+        // the projection of every cut (parallel)
+        {
+            let cuts = &self.cuts;
+            let legs = pool::SharedMut::new(&mut self.legs);
+            let status = pool::SharedMut::new(&mut self.status);
+            let job = |lo: usize, hi: usize| {
+                // SAFETY: disjoint module ranges.
+                let (l, st) = unsafe { (legs.slice(6 * lo, 6 * hi), status.slice(lo, hi)) };
+                for i in lo..hi {
+                    let (f, s) = stewart.project(&fr[i], &fr[i + 1], &cuts[i]);
+                    l[6 * (i - lo)..6 * (i - lo) + 6].copy_from_slice(&f);
+                    st[i - lo] = s;
+                }
+            };
+            pool::run_dynamic_maybe(
+                self.pool.as_ref(),
+                n,
+                SPATIAL_GRAIN,
+                SPATIAL_MIN_PARALLEL,
+                &job,
+            );
         }
     }
 }
