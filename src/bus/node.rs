@@ -81,6 +81,42 @@ pub struct NodeSpec {
     pub check: Option<crate::bus::params::ParamCheck>,
 }
 
+/// A loop thread's copy of some run-time parameters, re-read only when [`SharedParams::generation`] changed
+/// (one atomic load per cycle otherwise); a read that fails or meets a set in progress keeps the previous values
+/// and is tried again next cycle. No allocation unless `read` allocates.
+#[derive(Debug, Clone, Copy)]
+pub struct LiveParams<T: Copy> {
+    generation: u64,
+    /// The values in use.
+    pub value: T,
+}
+
+impl<T: Copy> LiveParams<T> {
+    /// Starts from `value` and reads on the first [`poll`](Self::poll).
+    pub fn new(value: T) -> Self {
+        Self {
+            generation: u64::MAX,
+            value,
+        }
+    }
+
+    /// Re-reads with `read` if the parameters changed since the last successful read; returns the values.
+    pub fn poll<E>(
+        &mut self,
+        params: &SharedParams,
+        read: impl FnOnce(&ParamTable) -> Result<T, E>,
+    ) -> T {
+        let g = params.generation();
+        if g != self.generation {
+            if let Some(Ok(v)) = params.try_read(read) {
+                self.value = v;
+                self.generation = g;
+            }
+        }
+        self.value
+    }
+}
+
 /// Parameters shared between the parameter services (tokio side) and the loop thread.
 ///
 /// Sets are validated against the specs and the cross-field check before anything changes; a successful set
@@ -640,3 +676,62 @@ impl Throttle {
 
 /// Keep `Latest` in the public API of this module for node code.
 pub type Slot<T> = Latest<T>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bus::params::{ParamSpec, ParamValue};
+
+    fn shared() -> SharedParams {
+        SharedParams {
+            table: Mutex::new(
+                ParamTable::new(vec![
+                    ParamSpec::double("command_timeout", 0.05, 0.0..=10.0, "s"),
+                    ParamSpec::bool("simulate_disconnect", false, "flag"),
+                ])
+                .unwrap(),
+            ),
+            generation: AtomicU64::new(0),
+        }
+    }
+
+    /// Reads on the first poll, then only after a set; a failing read keeps the values in use; a set in progress
+    /// (the table locked) keeps them too and the read is retried next poll.
+    #[test]
+    fn live_params_reread_only_after_a_set() {
+        let p = shared();
+        let mut reads = 0;
+        let mut live = LiveParams::new((Duration::ZERO, true));
+        let poll = |live: &mut LiveParams<(Duration, bool)>, reads: &mut i32| {
+            live.poll(&p, |t| {
+                *reads += 1;
+                crate::bus::nodes::hardware_live(t)
+            })
+        };
+        assert_eq!(
+            poll(&mut live, &mut reads),
+            (Duration::from_millis(50), false)
+        );
+        assert_eq!(
+            poll(&mut live, &mut reads),
+            (Duration::from_millis(50), false)
+        );
+        assert_eq!(reads, 1, "no re-read without a set");
+        p.set("simulate_disconnect", ParamValue::Bool(true))
+            .unwrap();
+        {
+            let _held = p.table.lock().unwrap(); // a set in progress
+            assert!(!poll(&mut live, &mut reads).1);
+        }
+        assert!(poll(&mut live, &mut reads).1);
+        assert_eq!(reads, 2);
+        p.set("command_timeout", ParamValue::Double(0.2)).unwrap();
+        let kept = live.poll(&p, |_| Err::<(Duration, bool), ()>(()));
+        assert_eq!(
+            kept,
+            (Duration::from_millis(50), true),
+            "a failed read keeps the values"
+        );
+        assert_eq!(poll(&mut live, &mut reads).0, Duration::from_millis(200));
+    }
+}

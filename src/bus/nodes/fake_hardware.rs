@@ -18,7 +18,7 @@
 
 use crate::bus::diagnostics::{self, NodeCounters};
 use crate::bus::msgs::{Clock, JointState};
-use crate::bus::node::{NodeSpec, RosNode};
+use crate::bus::node::{LiveParams, NodeSpec, RosNode};
 use crate::bus::nodes::shoulder_common::{model_from_params, model_params};
 use crate::bus::nodes::{shoulder_topics as topics, spawn_joint_input_timed, SHOULDER_LEGS};
 use crate::bus::params::{ParamSpec, ParamTable};
@@ -217,33 +217,22 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         lockstep,
         {
             let counters = counters.clone();
-            let mut gen = u64::MAX;
-            let mut timeout = Duration::from_millis(50);
-            let mut disconnect = false;
-            let mut offset = Vec4::zeros();
+            let mut live = LiveParams::new((Duration::from_millis(50), false, Vec4::zeros()));
             let names: Vec<String> = SHOULDER_LEGS.iter().map(|s| s.to_string()).collect();
             let mut last: Option<JointState> = None;
             move |tick: &Tick| -> bool {
-                if tick.repeat {
-                    // lock-step: the same state again (its command was lost), not a new measurement
-                    if let Some(m) = &last {
-                        counters.record_publish(state_pub.publish(m.clone()).is_ok());
-                    }
-                    return last.is_some();
+                if let Some(sent) = super::resend_on_repeat(tick, &last, &state_pub, &counters) {
+                    return sent;
                 }
-                let g = params.generation();
-                if g != gen {
-                    let read = |t: &ParamTable| -> Result<(f64, bool, Vec4), crate::bus::params::ParamError> {
+                let (timeout, disconnect, offset) = live.poll(&params, |t| {
+                    let (to, dc) = super::hardware_live(t)?;
                     let o = t.get_f64_array("lvdt_offset")?;
-                    Ok((t.get_f64("command_timeout")?, t.get_bool("simulate_disconnect")?, Vec4::new(o[0], o[1], o[2], o[3])))
-                };
-                    if let Some(Ok((to, dc, off))) = params.try_read(read) {
-                        timeout = Duration::from_secs_f64(to);
-                        disconnect = dc;
-                        offset = off;
-                        gen = g;
-                    }
-                }
+                    Ok::<_, crate::bus::params::ParamError>((
+                        to,
+                        dc,
+                        Vec4::new(o[0], o[1], o[2], o[3]),
+                    ))
+                });
                 let cmd = cmd_slot.load();
                 let forces = match cmd {
                     Some(c) if tick.now.saturating_duration_since(c.stamp) <= timeout => {

@@ -251,3 +251,30 @@ pub fn controller_cycles(
     })?;
     Ok(cycles.watch_clock(WATCH_INPUT))
 }
+
+/// The run-time parameters every fake hardware reads each cycle: (`command_timeout`, `simulate_disconnect`).
+pub fn hardware_live(
+    t: &crate::bus::params::ParamTable,
+) -> Result<(std::time::Duration, bool), crate::bus::params::ParamError> {
+    Ok((
+        std::time::Duration::from_secs_f64(t.get_f64("command_timeout")?),
+        t.get_bool("simulate_disconnect")?,
+    ))
+}
+
+/// Lock-step re-send of a hardware loop: on a `repeat` tick (the command of this step was lost) publish the
+/// cached state of the step again — not a new measurement — and return `Some(published?)`; `None` otherwise.
+pub fn resend_on_repeat<M: crate::bus::msgs::RosMessage + Clone + 'static>(
+    tick: &crate::bus::rt::Tick,
+    last: &Option<M>,
+    publisher: &crate::bus::node::CountedPublisher<M>,
+    counters: &NodeCounters,
+) -> Option<bool> {
+    if !tick.repeat {
+        return None;
+    }
+    if let Some(m) = last {
+        counters.record_publish(publisher.publish(m.clone()).is_ok());
+    }
+    Some(last.is_some())
+}

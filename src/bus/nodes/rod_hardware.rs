@@ -13,7 +13,7 @@
 
 use crate::bus::diagnostics::{self, NodeCounters};
 use crate::bus::msgs::{marker, ColorRGBA, JointState, Marker, Point, Vector3};
-use crate::bus::node::RosNode;
+use crate::bus::node::{LiveParams, RosNode};
 use crate::bus::nodes::fake_hardware::{
     lockstep_settings, lockstep_values, spawn_plant_loop, COMMAND_INPUT,
 };
@@ -103,35 +103,15 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
         lockstep,
         {
             let counters = counters.clone();
-            let mut gen = u64::MAX;
-            let mut timeout = Duration::from_millis(50);
-            let mut disconnect = false;
+            let mut live = LiveParams::new((Duration::from_millis(50), false));
             let names: Vec<String> = ROD_STATE_JOINTS.iter().map(|s| s.to_string()).collect();
             let g = sim.config().drive.ratio();
             let mut last: Option<JointState> = None;
             move |tick: &Tick| -> bool {
-                if tick.repeat {
-                    // lock-step: the same state again (its command was lost)
-                    if let Some(m) = &last {
-                        counters.record_publish(state_pub.publish(m.clone()).is_ok());
-                    }
-                    return last.is_some();
+                if let Some(sent) = super::resend_on_repeat(tick, &last, &state_pub, &counters) {
+                    return sent;
                 }
-                let gnow = params.generation();
-                if gnow != gen {
-                    let read =
-                        |t: &ParamTable| -> Result<(f64, bool), crate::bus::params::ParamError> {
-                            Ok((
-                                t.get_f64("command_timeout")?,
-                                t.get_bool("simulate_disconnect")?,
-                            ))
-                        };
-                    if let Some(Ok((to, dc))) = params.try_read(read) {
-                        timeout = Duration::from_secs_f64(to);
-                        disconnect = dc;
-                        gen = gnow;
-                    }
-                }
+                let (timeout, disconnect) = live.poll(&params, super::hardware_live);
                 let tau = match cmd_slot.load() {
                     Some(c) if tick.now.saturating_duration_since(c.stamp) <= timeout => {
                         c.value.effort[0]

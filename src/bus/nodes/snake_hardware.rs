@@ -24,7 +24,7 @@
 
 use crate::bus::diagnostics::{self, NodeCounters};
 use crate::bus::msgs::{marker, ColorRGBA, JointStateOut, Marker, Point, SharedNames, Vector3};
-use crate::bus::node::RosNode;
+use crate::bus::node::{LiveParams, RosNode};
 use crate::bus::nodes::fake_hardware::{
     lockstep_settings, lockstep_values, spawn_plant_loop, COMMAND_INPUT,
 };
@@ -236,9 +236,7 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
         {
             let counters = counters.clone();
             let (guard_trips, braked) = (guard_trips.clone(), braked.clone());
-            let mut gen = u64::MAX;
-            let mut timeout = Duration::from_millis(50);
-            let mut disconnect = false;
+            let mut live = LiveParams::new((Duration::from_millis(50), false));
             let mut command = vec![0.0; legs];
             let mut stamp: Option<Instant> = None;
             let mut seen = 0u64;
@@ -247,28 +245,10 @@ pub fn run(mut node: RosNode) -> anyhow::Result<()> {
             let names = SharedNames::new(names.names().to_vec());
             let mut last: Option<JointStateOut> = None;
             move |tick: &Tick| -> bool {
-                if tick.repeat {
-                    // lock-step: the same state again (its command was lost), not a new measurement
-                    if let Some(m) = &last {
-                        counters.record_publish(state_pub.publish(m.clone()).is_ok());
-                    }
-                    return last.is_some();
+                if let Some(sent) = super::resend_on_repeat(tick, &last, &state_pub, &counters) {
+                    return sent;
                 }
-                let gnow = params.generation();
-                if gnow != gen {
-                    let read =
-                        |t: &ParamTable| -> Result<(f64, bool), crate::bus::params::ParamError> {
-                            Ok((
-                                t.get_f64("command_timeout")?,
-                                t.get_bool("simulate_disconnect")?,
-                            ))
-                        };
-                    if let Some(Ok((to, dc))) = params.try_read(read) {
-                        timeout = Duration::from_secs_f64(to);
-                        disconnect = dc;
-                        gen = gnow;
-                    }
-                }
+                let (timeout, disconnect) = live.poll(&params, super::hardware_live);
                 // under lock-step the command of the previous step is in the box (the runner waited for it): wait
                 // for the lock rather than keep an older command
                 let b = if lockstep_on {
