@@ -6,6 +6,7 @@ pub mod logging;
 pub mod msgs;
 pub mod node;
 pub mod nodes;
+pub mod observer;
 pub mod params;
 pub mod record;
 pub mod ros_args;

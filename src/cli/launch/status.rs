@@ -1,7 +1,7 @@
 //! The live status of `continuum launch`: one line per system (loop rate, tracking error, mode).
 //!
-//! The launcher joins the DDS domain itself (ros2-client, `ROS_DOMAIN_ID`, the same discovery range as our
-//! nodes) with one node, `/continuum_launch` (no rosout), and reads:
+//! The launcher joins the DDS domain itself (a [`crate::bus::observer::Observer`]: `ROS_DOMAIN_ID`, the same
+//! discovery range as our nodes) with one node, `/continuum_launch` (no rosout), and reads:
 //! - `/diagnostics` (every node, 1 Hz): `rate_hz` and `mode` of each node of the plan;
 //! - the controller state topic of each system: `/shoulder/controller_state` (`tracking_error`, its norm, rad),
 //!   `/snake/module_wrenches` (`length_error_rms`, leg-length tracking RMS, m), `/rod/controller_state`
@@ -29,14 +29,12 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use anyhow::anyhow;
-use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions, Subscription};
-
 use super::file::Plan;
 use super::output::OutputTx;
 use crate::bus::msgs::{
-    DiagnosticArray, ModuleWrenches, RodControllerState, RosMessage, ShoulderControllerState,
+    DiagnosticArray, ModuleWrenches, RodControllerState, ShoulderControllerState,
 };
+use crate::bus::observer::{newest, Observer};
 
 /// A value older than this is shown as unknown.
 pub const STALE: Duration = Duration::from_secs(3);
@@ -237,19 +235,6 @@ impl Line {
     }
 }
 
-/// The DDS domain from `ROS_DOMAIN_ID` (default 0), as our nodes read it.
-pub fn domain_from_env() -> anyhow::Result<u16> {
-    match std::env::var("ROS_DOMAIN_ID") {
-        Ok(s) if !s.trim().is_empty() => s
-            .trim()
-            .parse::<u16>()
-            .ok()
-            .filter(|d| *d <= 232)
-            .ok_or_else(|| anyhow!("ROS_DOMAIN_ID = {s:?} is not an integer in [0, 232]")),
-        _ => Ok(0),
-    }
-}
-
 /// The running status monitor (its own thread, DDS participant and tokio runtime).
 pub struct Monitor {
     stop: Arc<AtomicBool>,
@@ -302,100 +287,34 @@ impl Monitor {
     }
 }
 
-fn subscribe<M: RosMessage>(
-    node: &mut Node,
-    topic: &str,
-    depth: usize,
-) -> anyhow::Result<Subscription<M>> {
-    let reader_qos = crate::bus::node::qos()
-        .reliability_best_effort()
-        .history(ros2_client::qos::History::KeepLast { depth });
-    let t = node
-        .create_topic(
-            &Name::parse(topic).map_err(|e| anyhow!("topic {topic}: {e:?}"))?,
-            MessageTypeName::new(M::PACKAGE, M::NAME),
-            &crate::bus::node::qos(),
-        )
-        .map_err(|e| anyhow!("topic {topic}: {e:?}"))?;
-    node.create_subscription::<M>(&t, Some(reader_qos))
-        .map_err(|e| anyhow!("subscription {topic}: {e:?}"))
-}
-
-/// The newest sample waiting in `sub` (older ones are taken and dropped).
-fn newest<M: RosMessage>(sub: &Subscription<M>) -> Option<M> {
-    let mut last = None;
-    while let Ok(Some((m, _))) = sub.take() {
-        last = Some(m);
-    }
-    last
-}
-
 fn run(
     systems: &[(SystemSpec, Vec<String>)],
     out: &OutputTx,
     interval: Duration,
     stop: &AtomicBool,
 ) -> anyhow::Result<()> {
-    let domain = domain_from_env()?;
-    if std::env::var_os("ROS_DISTRO").is_none() {
-        // ros2-client warns without it; we know the distribution we were built for (as our nodes do).
-        std::env::set_var(
-            "ROS_DISTRO",
-            if cfg!(feature = "kilted") {
-                "kilted"
-            } else {
-                "jazzy"
-            },
-        );
-    }
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()?;
-    let context = crate::bus::node::dds_context(domain)?;
-    let mut node = context
-        .new_node(
-            NodeName::new("/", "continuum_launch").map_err(|e| anyhow!("node name: {e:?}"))?,
-            NodeOptions::new().enable_rosout(false),
-        )
-        .map_err(|e| anyhow!("cannot create the status node: {e}"))?;
-    let spinner = node.spinner().map_err(|e| anyhow!("spinner: {e:?}"))?;
-    let spin = rt.spawn(async move {
-        let _ = spinner.spin().await;
-    });
-
+    let mut obs = Observer::join("continuum_launch")?;
     let has = |name: &str| systems.iter().any(|(s, _)| s.name == name);
-    let diag = subscribe::<DiagnosticArray>(&mut node, "/diagnostics", 64)?;
+    let diag = obs.reader::<DiagnosticArray>("/diagnostics", 64)?;
     let shoulder = if has("shoulder") {
-        Some(subscribe::<ShoulderControllerState>(
-            &mut node,
-            "/shoulder/controller_state",
-            1,
-        )?)
+        Some(obs.reader::<ShoulderControllerState>("/shoulder/controller_state", 1)?)
     } else {
         None
     };
     let snake = if has("snake") {
-        Some(subscribe::<ModuleWrenches>(
-            &mut node,
-            "/snake/module_wrenches",
-            1,
-        )?)
+        Some(obs.reader::<ModuleWrenches>("/snake/module_wrenches", 1)?)
     } else {
         None
     };
     let rod = if has("rod") {
-        Some(subscribe::<RodControllerState>(
-            &mut node,
-            "/rod/controller_state",
-            1,
-        )?)
+        Some(obs.reader::<RodControllerState>("/rod/controller_state", 1)?)
     } else {
         None
     };
 
     let mut board = Board::default();
     let mut next = Instant::now() + interval;
-    rt.block_on(async {
+    obs.block_on(async {
         let mut tick = tokio::time::interval(POLL);
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         while !stop.load(Ordering::SeqCst) {
@@ -446,15 +365,9 @@ fn run(
         }
     });
 
-    // Leave the domain: stop the spinner, drop the readers, the node, then the participant.
-    node.stop_spinner();
-    rt.block_on(async {
-        let _ = tokio::time::timeout(Duration::from_millis(500), spin).await;
-    });
+    // Leave the domain: the readers first, then the node and the participant.
     drop((diag, shoulder, snake, rod));
-    drop(node);
-    drop(context);
-    rt.shutdown_timeout(Duration::from_millis(200));
+    obs.leave();
     Ok(())
 }
 
