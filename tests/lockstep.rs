@@ -131,6 +131,15 @@ fn record(
             _ => std::thread::yield_now(),
         }
     }
+    // The clock of the last step was published before its command was computed, but it travels in its own
+    // reader: drain `/clock` until it has arrived too (a condition, not a sleep; bounded by the run's deadline).
+    let clock_deadline = Instant::now() + Duration::from_secs(10);
+    while last_clock < last_stamp && Instant::now() < clock_deadline {
+        match clock.take() {
+            Ok(Some((c, _))) => last_clock = last_clock.max(c.clock.as_nanos().unwrap()),
+            _ => std::thread::sleep(Duration::from_millis(1)),
+        }
+    }
     procs.assert_alive();
     let n = commands.len();
     assert!(
