@@ -81,3 +81,18 @@ nodes:
     backoff: {initial: 0.5, max: 10.0, reset_after: 30.0}
     startup_grace: 2.0
     required: true
+
+# All seven nodes in one process (`continuum_container`): one DDS participant, each node still its own ROS node
+# (name, parameters, /diagnostics) with its own loop thread; traffic between them is delivered in process (no DDS
+# unless a subscriber outside the process listens). Supervised as one process: a crash restarts all seven.
+# Chosen by measurement (README "Measured"): see the CPU and rate figures of `launch all` with and without it.
+containers:
+  - name: container
+    nodes: [shoulder_hardware, shoulder_controller, backbone_setpoints, snake_hardware, continuum_torques,
+            rod_hardware, boundary_damper]
+    env: {RUST_LOG: info}
+    restart: on-failure
+    max_restarts: 10
+    backoff: {initial: 0.5, max: 10.0, reset_after: 30.0}
+    startup_grace: 2.0
+    required: true

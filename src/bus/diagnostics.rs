@@ -1,19 +1,18 @@
-//! `/diagnostics` (`diagnostic_msgs/DiagnosticArray`) once a second from every node: loop rate, period
-//! jitter and compute time percentiles, overruns, inputs dropped as invalid, watchdog trips, current mode,
-//! plus node-specific figures.
+//! `/diagnostics` (`diagnostic_msgs/DiagnosticArray`) once a second from every node (published by the runner,
+//! [`crate::bus::runner`]): loop rate, period jitter and compute time percentiles, overruns, inputs dropped as
+//! invalid or undecodable, watchdog trips, current mode, plus node-specific figures.
 
-use crate::bus::msgs::{diag_level, DiagnosticArray, DiagnosticStatus, Header, KeyValue};
-use crate::bus::node::RosNode;
+use crate::bus::msgs::{diag_level, DiagnosticStatus, KeyValue};
 use crate::bus::rt::LoopStats;
 use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
-use std::sync::Arc;
-use std::time::Duration;
 
 /// Counters every node keeps; written lock-free from the subscription tasks and the loop thread.
 #[derive(Default, Debug)]
 pub struct NodeCounters {
     /// Input messages dropped as invalid (non-finite, wrong size, unknown names).
     pub inputs_dropped: AtomicU64,
+    /// DDS samples that could not be decoded (bad CDR) and were dropped.
+    pub inputs_undecodable: AtomicU64,
     /// Transitions into the safe state because an input went stale.
     pub watchdog_trips: AtomicU64,
     /// Publishes that failed (e.g. send window full: never blocks the loop).
@@ -91,6 +90,10 @@ pub fn status(
             counters.inputs_dropped.load(Ordering::Relaxed),
         ),
         kv(
+            "inputs_undecodable",
+            counters.inputs_undecodable.load(Ordering::Relaxed),
+        ),
+        kv(
             "watchdog_trips",
             counters.watchdog_trips.load(Ordering::Relaxed),
         ),
@@ -117,70 +120,6 @@ pub fn status(
         name: name.to_string(),
         message: extra.message,
         hardware_id: name.trim_start_matches('/').to_string(),
-        values,
-    }
-}
-
-/// Publish the node's status on `/diagnostics` once a second, on the node's tokio runtime.
-pub fn spawn(
-    node: &mut RosNode,
-    stats: Arc<LoopStats>,
-    counters: Arc<NodeCounters>,
-    extra: impl Fn() -> Extra + Send + 'static,
-) -> anyhow::Result<()> {
-    let publisher = node.publisher::<DiagnosticArray>("/diagnostics")?;
-    let name = node.name().to_string();
-    let shutdown = node.shutdown.clone();
-    let sent = node.sent.clone();
-    node.rt().spawn(async move {
-        let mut tick = tokio::time::interval(Duration::from_secs(1));
-        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-        tick.tick().await;
-        while !shutdown.load(Ordering::Relaxed) {
-            tick.tick().await;
-            let mut st = status(&name, &stats, &counters, extra());
-            st.values
-                .extend(sent.snapshot().into_iter().map(|(t, c)| KeyValue {
-                    key: format!("sent:{t}"),
-                    value: c.to_string(),
-                }));
-            let msg = DiagnosticArray {
-                header: Header::now(""),
-                status: vec![st],
-            };
-            if publisher.async_publish(msg).await.is_err() {
-                counters.publish_failures.fetch_add(1, Ordering::Relaxed);
-            }
-        }
-    });
-    Ok(())
-}
-
-/// The status of a fake-hardware plant: `counters.mode` is 1 while a disconnect is simulated.
-pub fn hardware_status(
-    counters: &NodeCounters,
-    plant: &str,
-    mut values: Vec<(String, String)>,
-    degraded: bool,
-) -> Extra {
-    let disconnected = counters.mode.load(Ordering::Relaxed) == 1;
-    values.insert(0, ("plant".into(), plant.into()));
-    Extra {
-        level: if disconnected || degraded {
-            diag_level::WARN
-        } else {
-            diag_level::OK
-        },
-        message: if disconnected {
-            "simulating a disconnect".into()
-        } else {
-            "running".into()
-        },
-        mode: if disconnected {
-            "disconnected".into()
-        } else {
-            "running".into()
-        },
         values,
     }
 }

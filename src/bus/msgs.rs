@@ -15,6 +15,19 @@ pub trait RosMessage: Serialize + for<'de> Deserialize<'de> + Send + Sync + 'sta
     const NAME: &'static str;
 }
 
+/// A message with a header stamp (`None` for types without a header): what sim time reads a step from.
+pub trait HasStamp {
+    /// The header stamp, if the type has one.
+    fn stamp(&self) -> Option<&Time>;
+}
+
+macro_rules! has_header {
+    ($($t:ty),*) => { $(impl HasStamp for $t { fn stamp(&self) -> Option<&Time> { Some(&self.header.stamp) } })* };
+}
+macro_rules! no_header {
+    ($($t:ty),*) => { $(impl HasStamp for $t { fn stamp(&self) -> Option<&Time> { None } })* };
+}
+
 macro_rules! ros_message {
     ($t:ty, $pkg:literal, $name:literal) => {
         impl RosMessage for $t {
@@ -115,48 +128,6 @@ pub struct JointState {
     pub effort: Vec<f64>,
 }
 ros_message!(JointState, "sensor_msgs", "JointState");
-
-/// Joint names shared between messages: a clone is one reference-count increment, not a copy of every name
-/// (3000 names per cycle for a 1000-module snake). Serializes as `string[]`, exactly like `Vec<String>`.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct SharedNames(pub std::sync::Arc<[String]>);
-
-impl SharedNames {
-    /// From owned names.
-    pub fn new(names: Vec<String>) -> Self {
-        Self(names.into())
-    }
-}
-
-impl Serialize for SharedNames {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        s.collect_seq(self.0.iter())
-    }
-}
-
-impl<'de> Deserialize<'de> for SharedNames {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        Vec::<String>::deserialize(d).map(Self::new)
-    }
-}
-
-/// `sensor_msgs/msg/JointState` for writers with many joints: the same wire format as [`JointState`] (test
-/// `joint_state_out_has_the_joint_state_wire_format`), with [`SharedNames`] so that a write path does not copy
-/// the names each cycle.
-#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
-pub struct JointStateOut {
-    /// Stamp and frame.
-    pub header: Header,
-    /// Actuator names.
-    pub name: SharedNames,
-    /// Positions.
-    pub position: Vec<f64>,
-    /// Velocities.
-    pub velocity: Vec<f64>,
-    /// Efforts.
-    pub effort: Vec<f64>,
-}
-ros_message!(JointStateOut, "sensor_msgs", "JointState");
 
 /// `diagnostic_msgs/msg/KeyValue`.
 #[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
@@ -618,42 +589,21 @@ pub mod marker {
     pub const ADD: i32 = 0;
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use byteorder::LittleEndian;
+has_header!(
+    JointState,
+    ShoulderSetpoint,
+    ShoulderControllerState,
+    RodControllerState,
+    BackboneSetpoint,
+    ModuleWrenches,
+    PointStamped,
+    Marker,
+    DiagnosticArray
+);
+no_header!(Float64);
 
-    /// A [`JointStateOut`] is written with the bytes of the [`JointState`] with the same content, and reads back
-    /// as it (CDR, as DDS puts it on the wire).
-    #[test]
-    fn joint_state_out_has_the_joint_state_wire_format() {
-        let names: Vec<String> = (1..=7).map(|k| format!("leg_{k}")).collect();
-        let plain = JointState {
-            header: Header {
-                stamp: Time {
-                    sec: 12,
-                    nanosec: 345,
-                },
-                frame_id: "snake_base".into(),
-            },
-            name: names.clone(),
-            position: vec![0.1, 0.2, 0.3],
-            velocity: vec![],
-            effort: (0..7).map(|k| k as f64 * 1.5 - 2.0).collect(),
-        };
-        let shared = JointStateOut {
-            header: plain.header.clone(),
-            name: SharedNames::new(names),
-            position: plain.position.clone(),
-            velocity: plain.velocity.clone(),
-            effort: plain.effort.clone(),
-        };
-        let a = cdr_encoding::to_vec::<_, LittleEndian>(&plain).unwrap();
-        let b = cdr_encoding::to_vec::<_, LittleEndian>(&shared).unwrap();
-        assert_eq!(a, b);
-        let (back, _) = cdr_encoding::from_bytes::<JointState, LittleEndian>(&b).unwrap();
-        assert_eq!(back, plain);
-        let (back, _) = cdr_encoding::from_bytes::<JointStateOut, LittleEndian>(&a).unwrap();
-        assert_eq!(back, shared);
+impl HasStamp for Clock {
+    fn stamp(&self) -> Option<&Time> {
+        Some(&self.clock)
     }
 }

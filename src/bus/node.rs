@@ -1,18 +1,17 @@
-//! Node setup on ros2-client with tokio: `--ros-args`, validated parameters served through the standard
-//! parameter services, QoS, publishers and subscriptions, the spinner, signals and clean shutdown.
-//!
-//! Every node of ours is the same three steps (DESIGN.md): subscriptions run on tokio and hand their latest
-//! validated value to the loop thread through [`Latest`]; the loop thread (see [`crate::bus::rt`]) reads,
-//! calls the controller's `update()`, writes the command. This module owns everything around that.
+//! One ROS node of ours on ros2-client ([`NodeCore`]): `--ros-args`, validated parameters served through the
+//! standard parameter services, QoS, publishers and subscriptions (through the process's in-process table and
+//! DDS, [`crate::bus::process`]), the spinner, the sent counters and the orderly exit. The node runner
+//! ([`crate::bus::runner`]) builds every node of ours on this.
 
+use crate::bus::diagnostics::NodeCounters;
 use crate::bus::msgs::RosMessage;
 use crate::bus::params::{ParamSpec, ParamTable, ParamValue};
+use crate::bus::process::{Drain, Origin, Process, Sink};
 use crate::bus::ros_args::RosArgs;
-use crate::bus::rt::Latest;
-use anyhow::{anyhow, Context as _};
+use crate::bus::topic::{DdsOut, Pub, RemoteCount, Republish, Wire};
+use anyhow::anyhow;
 use ros2_client::{
-    Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher,
-    QosProfile, Subscription,
+    Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile,
 };
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -71,74 +70,65 @@ pub fn dds_context(domain_id: u16) -> anyhow::Result<Context> {
     }
 }
 
-/// What a node is: its default name and its parameters.
-pub struct NodeSpec {
-    /// Default node name (overridden by `-r __node:=...`).
-    pub default_name: &'static str,
-    /// Declared parameters with types, defaults and allowed ranges.
-    pub params: Vec<ParamSpec>,
-    /// Cross-field check run on every start-up and every set (e.g. `force_min < force_max`).
-    pub check: Option<crate::bus::params::ParamCheck>,
-}
-
-/// A loop thread's copy of some run-time parameters, re-read only when [`SharedParams::generation`] changed
-/// (one atomic load per cycle otherwise); a read that fails or meets a set in progress keeps the previous values
-/// and is tried again next cycle. No allocation unless `read` allocates.
-#[derive(Debug, Clone, Copy)]
-pub struct LiveParams<T: Copy> {
-    generation: u64,
-    /// The values in use.
-    pub value: T,
-}
-
-impl<T: Copy> LiveParams<T> {
-    /// Starts from `value` and reads on the first [`poll`](Self::poll).
-    pub fn new(value: T) -> Self {
-        Self {
-            generation: u64::MAX,
-            value,
-        }
-    }
-
-    /// Re-reads with `read` if the parameters changed since the last successful read; returns the values.
-    pub fn poll<E>(
-        &mut self,
-        params: &SharedParams,
-        read: impl FnOnce(&ParamTable) -> Result<T, E>,
-    ) -> T {
-        let g = params.generation();
-        if g != self.generation {
-            if let Some(Ok(v)) = params.try_read(read) {
-                self.value = v;
-                self.generation = g;
-            }
-        }
-        self.value
+/// The ROS distribution our wire format targets: ros2-client warns when `ROS_DISTRO` is unset, and we know
+/// which one we were built for.
+pub fn distro_env() {
+    if std::env::var_os("ROS_DISTRO").is_none() {
+        std::env::set_var(
+            "ROS_DISTRO",
+            if cfg!(feature = "kilted") {
+                "kilted"
+            } else {
+                "jazzy"
+            },
+        );
     }
 }
+
+/// QoS of our readers on the control path (states, commands, setpoints, `/clock`): **best effort, keep-last 1**.
+/// A control loop wants the newest sample, never a late repair of an old one (a reliable reader holds back every
+/// sample behind a lost one until it is repaired). Our writers stay reliable ([`writer_qos`]), so users' default
+/// (reliable) subscriptions and recorders still match them and see every sample.
+pub fn control_qos() -> QosProfile {
+    qos()
+        .reliability_best_effort()
+        .history(ros2_client::qos::History::KeepLast { depth: 1 })
+}
+
+/// What runs after an accepted parameter set (on the thread of the parameter service).
+pub type SetHook = Box<dyn Fn(&ParamTable) + Send + Sync>;
 
 /// Parameters shared between the parameter services (tokio side) and the loop thread.
 ///
-/// Sets are validated against the specs and the cross-field check before anything changes; a successful set
-/// bumps [`SharedParams::generation`], which the loop thread polls (one atomic load per cycle) to re-read
-/// its gains with a non-blocking `try_lock`.
+/// Sets are validated against the specs and the cross-field checks before anything changes; a successful set
+/// bumps [`SharedParams::generation`] and runs the set hook (the runner's: it reads the node's typed parameter
+/// struct there, on the tokio thread, and hands it to the loop thread).
 pub struct SharedParams {
     table: Mutex<ParamTable>,
     generation: AtomicU64,
+    on_set: std::sync::OnceLock<SetHook>,
 }
 
 impl SharedParams {
+    /// Parameters with these values.
+    pub fn new(table: ParamTable) -> Self {
+        SharedParams {
+            table: Mutex::new(table),
+            generation: AtomicU64::new(0),
+            on_set: std::sync::OnceLock::new(),
+        }
+    }
     /// Generation counter, incremented by every accepted set.
     pub fn generation(&self) -> u64 {
         self.generation.load(Ordering::Acquire)
     }
-    /// Non-blocking access for the loop thread: `None` if a set is in progress right now (try again next cycle).
-    pub fn try_read<R>(&self, f: impl FnOnce(&ParamTable) -> R) -> Option<R> {
-        self.table.try_lock().ok().map(|t| f(&t))
-    }
     /// Blocking access (start-up, tokio tasks).
     pub fn read<R>(&self, f: impl FnOnce(&ParamTable) -> R) -> R {
         f(&self.table.lock().unwrap_or_else(|e| e.into_inner()))
+    }
+    /// Installs the hook run after every accepted set (once).
+    pub fn on_set(&self, hook: SetHook) {
+        let _ = self.on_set.set(hook);
     }
     /// Validate a set on a copy of the table (nothing changes). Setting the current value is always accepted
     /// (ros2-client re-validates the declared values when the node is created, read-only ones included).
@@ -157,48 +147,58 @@ impl SharedParams {
         }
         t.try_set(name, value).map_err(|e| e.to_string())?;
         self.generation.fetch_add(1, Ordering::AcqRel);
+        if let Some(h) = self.on_set.get() {
+            h(&t);
+        }
         Ok(())
     }
 }
 
-/// A running ROS 2 node of ours.
-pub struct RosNode {
-    /// Tokio runtime running the spinner, subscriptions and diagnostics (`None` only while dropping).
-    runtime: Option<tokio::runtime::Runtime>,
-    /// The ros2-client node (`None` only while dropping).
-    node: Option<Node>,
+/// One ROS node of ours inside a [`Process`]: its name, `--ros-args`, validated parameters (served through the
+/// standard parameter services), publishers and subscriptions, counters, and its orderly exit.
+pub struct NodeCore {
+    process: Arc<Process>,
+    /// The ros2-client node while topics are created (`&mut` needed), then shared with the graph task.
+    ros: Option<Node>,
+    shared: Option<Arc<Node>>,
     /// Parsed `--ros-args`.
     pub args: RosArgs,
     /// Validated parameters.
     pub params: Arc<SharedParams>,
-    /// Set by SIGINT/SIGTERM; the loop thread sends its safe command and stops.
-    pub shutdown: Arc<AtomicBool>,
-    /// Messages sent per topic by this node's publishers (reported in `/diagnostics` and at exit).
+    /// Counters of this node (diagnostics).
+    pub counters: Arc<NodeCounters>,
+    /// Messages sent per topic over DDS (diagnostics, exit report).
     pub sent: Arc<SentCounters>,
-    context: Context,
+    /// The cycle counter the runner sets before each cycle (publishers note when they published).
+    pub cycle: Arc<AtomicU64>,
+    /// Publishers keep their last message for a lock-step re-send (set before creating them).
+    pub keep_for_repeat: bool,
+    stop: Arc<AtomicBool>,
     name: String,
+    remote: Vec<Arc<dyn RemoteCount>>,
+    drains: Vec<Arc<dyn Drain>>,
+    republish: Vec<Arc<dyn Republish>>,
+    own_gids: Arc<std::sync::RwLock<Vec<ros2_client::Gid>>>,
 }
 
-impl RosNode {
-    /// Parse `argv` (without argv[0]), load and validate parameters (a bad one is an error naming it, its value
-    /// and the allowed range), create the DDS participant on `ROS_DOMAIN_ID`, the node with parameter services,
-    /// start the spinner and the signal handlers.
-    pub fn start(spec: NodeSpec, argv: Vec<String>) -> anyhow::Result<RosNode> {
+impl NodeCore {
+    /// Parses `argv` (without argv[0]), loads and validates the parameters `specs` (+ `check`; a bad one is an
+    /// error naming it, its value and the allowed range), creates the node with its parameter services on the
+    /// process's participant and starts its spinner.
+    pub fn start(
+        process: &Arc<Process>,
+        default_name: &str,
+        specs: Vec<ParamSpec>,
+        check: Option<crate::bus::params::ParamCheck>,
+        argv: Vec<String>,
+    ) -> anyhow::Result<NodeCore> {
         let args = crate::bus::ros_args::parse(argv).map_err(|e| anyhow!("{e}"))?;
         crate::bus::logging::init(args.log_level.as_deref());
-        let name = args
-            .node_name
-            .clone()
-            .unwrap_or_else(|| spec.default_name.to_string());
-        let ns = args.namespace.clone().unwrap_or_else(|| "/".to_string());
-        let fqn = if ns == "/" {
-            format!("/{name}")
-        } else {
-            format!("{ns}/{name}")
-        };
-
-        let mut table = ParamTable::new(spec.params).map_err(|e| anyhow!("node {fqn}: {e}"))?;
-        if let Some(check) = spec.check {
+        let name = args.node_name_or(default_name).to_string();
+        let ns = args.namespace_or_root().to_string();
+        let fqn = args.node_fqn(default_name);
+        let mut table = ParamTable::new(specs).map_err(|e| anyhow!("node {fqn}: {e}"))?;
+        if let Some(check) = check {
             table = table
                 .with_check(check)
                 .map_err(|e| anyhow!("node {fqn}: {e}"))?;
@@ -206,33 +206,7 @@ impl RosNode {
         table
             .apply_startup(&args.params_files, &args.params, &fqn)
             .map_err(|e| anyhow!("node {fqn}: {e}"))?;
-
-        let domain_id = match std::env::var("ROS_DOMAIN_ID") {
-            Ok(s) if !s.trim().is_empty() => s
-                .trim()
-                .parse::<u16>()
-                .ok()
-                .filter(|d| *d <= 232)
-                .ok_or_else(|| anyhow!("ROS_DOMAIN_ID = {s:?} is not an integer in [0, 232]"))?,
-            _ => 0,
-        };
-        // ros2-client warns when ROS_DISTRO is unset; we know which distribution we were built for.
-        if std::env::var_os("ROS_DISTRO").is_none() {
-            std::env::set_var(
-                "ROS_DISTRO",
-                if cfg!(feature = "kilted") {
-                    "kilted"
-                } else {
-                    "jazzy"
-                },
-            );
-        }
-        let context = dds_context(domain_id)?;
-
-        let shared = Arc::new(SharedParams {
-            table: Mutex::new(table),
-            generation: AtomicU64::new(0),
-        });
+        let shared = Arc::new(SharedParams::new(table));
         let mut options = NodeOptions::new()
             .enable_rosout(true)
             .start_parameter_services(true);
@@ -248,83 +222,72 @@ impl RosNode {
         options = options
             .parameter_validator(Box::new(move |n, val| v.check(n, to_param(n, val)?)))
             .parameter_set_action(Box::new(move |n, val| a.set(n, to_param(n, val)?)));
-
         let node_name =
             NodeName::new(&ns, &name).map_err(|e| anyhow!("node name {ns}/{name}: {e:?}"))?;
-        let mut node = context
+        let mut node = process
+            .context()
             .clone()
             .new_node(node_name, options)
             .map_err(|e| anyhow!("cannot create node {fqn}: {e}"))?;
-
-        let runtime = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(2)
-            .thread_name(format!("{name}-io"))
-            .enable_all()
-            .build()
-            .context("tokio runtime")?;
         let spinner = node.spinner().map_err(|e| anyhow!("spinner: {e:?}"))?;
-        runtime.spawn(async move {
+        process.rt().spawn(async move {
             if let Err(e) = spinner.spin().await {
                 log::error!("spinner stopped: {e:?}");
             }
         });
-        let shutdown = Arc::new(AtomicBool::new(false));
-        {
-            let shutdown = shutdown.clone();
-            runtime.spawn(async move {
-                use tokio::signal::unix::{signal, SignalKind};
-                let (Ok(mut int), Ok(mut term)) = (
-                    signal(SignalKind::interrupt()),
-                    signal(SignalKind::terminate()),
-                ) else {
-                    log::error!("cannot install signal handlers");
-                    return;
-                };
-                tokio::select! { _ = int.recv() => {}, _ = term.recv() => {} }
-                log::info!("shutdown requested");
-                shutdown.store(true, Ordering::SeqCst);
-            });
-        }
-        log::info!("node {fqn} up on ROS_DOMAIN_ID {domain_id}");
-        Ok(RosNode {
-            node: Some(node),
+        log::info!("node {fqn} up on ROS_DOMAIN_ID {}", process.domain());
+        Ok(NodeCore {
+            process: process.clone(),
+            ros: Some(node),
+            shared: None,
             args,
             params: shared,
-            shutdown,
+            counters: Arc::new(NodeCounters::default()),
             sent: Arc::new(SentCounters::default()),
-            context,
-            runtime: Some(runtime),
+            cycle: Arc::new(AtomicU64::new(0)),
+            keep_for_repeat: false,
+            stop: Arc::new(AtomicBool::new(false)),
             name: fqn,
+            remote: Vec::new(),
+            drains: Vec::new(),
+            republish: Vec::new(),
+            own_gids: Arc::default(),
         })
     }
 
-    /// Block the calling (main) thread until SIGINT/SIGTERM has been received.
-    pub fn wait_for_shutdown(&self) {
-        while !self.shutdown.load(Ordering::Relaxed) {
-            std::thread::sleep(Duration::from_millis(20));
-        }
+    /// The process this node lives in.
+    pub fn process(&self) -> &Arc<Process> {
+        &self.process
     }
-
-    /// The tokio runtime of the node.
+    /// The tokio runtime of the process.
     pub fn rt(&self) -> &tokio::runtime::Runtime {
-        self.runtime.as_ref().expect("runtime present until drop")
+        self.process.rt()
     }
-    /// The ros2-client node.
-    pub fn ros(&self) -> &Node {
-        self.node.as_ref().expect("node present until drop")
-    }
-    fn ros_mut(&mut self) -> &mut Node {
-        self.node.as_mut().expect("node present until drop")
-    }
-
-    /// The DDS context (participant) of the node.
+    /// The DDS participant of the process.
     pub fn context(&self) -> &Context {
-        &self.context
+        self.process.context()
     }
-
     /// Fully qualified node name.
     pub fn name(&self) -> &str {
         &self.name
+    }
+    /// Set when this node stops (its tasks end).
+    pub fn stop_flag(&self) -> &Arc<AtomicBool> {
+        &self.stop
+    }
+    /// The GIDs of this node's writers (to ignore its own samples on a topic it also reads).
+    pub fn own_writers(&self) -> Arc<std::sync::RwLock<Vec<ros2_client::Gid>>> {
+        self.own_gids.clone()
+    }
+    /// The lock-step re-senders of this node's publishers.
+    pub fn republishers(&self) -> &[Arc<dyn Republish>] {
+        &self.republish
+    }
+
+    fn ros_mut(&mut self) -> anyhow::Result<&mut Node> {
+        self.ros
+            .as_mut()
+            .ok_or_else(|| anyhow!("node {}: topics are created before it starts", self.name))
     }
 
     /// Resolve a topic name: remaps, then the node namespace for relative names.
@@ -334,87 +297,137 @@ impl RosNode {
             .map_err(|e| anyhow!("topic {topic}: {e}"))
     }
 
-    fn topic<M: RosMessage>(&self, topic: &str) -> anyhow::Result<rustdds::Topic> {
-        self.topic_of_type(topic, M::PACKAGE, M::NAME)
-    }
-
     /// The DDS topic of ROS topic `topic` (resolved) with type `package/msg/name`.
     pub fn topic_of_type(
-        &self,
+        &mut self,
         topic: &str,
         package: &str,
         name: &str,
     ) -> anyhow::Result<rustdds::Topic> {
         let full = self.topic_name(topic)?;
         let n = Name::parse(&full).map_err(|e| anyhow!("topic name {full}: {e:?}"))?;
-        self.ros()
+        self.ros_mut()?
             .create_topic(&n, MessageTypeName::new(package, name), &qos())
             .map_err(|e| anyhow!("topic {full}: {e:?}"))
     }
 
-    /// A publisher with [`qos`], counting the messages it sends (see [`SentCounters`]).
-    pub fn publisher<M: RosMessage>(&mut self, topic: &str) -> anyhow::Result<CountedPublisher<M>> {
-        let t = self.topic::<M>(topic)?;
+    /// A publisher of `topic` (see [`Pub`]): in-process subscriptions first, DDS ([`writer_qos`]) while an
+    /// outside subscriber is matched.
+    pub fn publisher<M: Wire>(&mut self, topic: &str) -> anyhow::Result<Pub<M>> {
         let full = self.topic_name(topic)?;
+        let local = self.process.local().topic::<M>(&full)?;
+        let t = self.topic_of_type(&full, M::PACKAGE, M::NAME)?;
         let inner = self
-            .ros_mut()
+            .ros_mut()?
             .create_publisher::<M>(&t, Some(writer_qos()))
-            .map_err(|e| anyhow!("publisher {topic}: {e:?}"))?;
+            .map_err(|e| anyhow!("publisher {full}: {e:?}"))?;
+        let dds = Arc::new(DdsOut::new(
+            inner,
+            self.sent.register(&full),
+            self.counters.clone(),
+        ));
+        use rustdds::TopicDescription as _;
+        self.process.watch_remote(t.name(), dds.clone());
         if let Some(wait) = wait_for_subscriber() {
             // start-up only: record from the first sample (see WAIT_FOR_SUBSCRIBER_ENV)
             let deadline = Instant::now() + wait;
-            while inner.get_subscription_count(self.ros()) == 0 && Instant::now() < deadline {
+            while dds.remote() == 0 && Instant::now() < deadline {
                 std::thread::sleep(Duration::from_millis(5));
             }
-            if inner.get_subscription_count(self.ros()) == 0 {
+            if dds.remote() == 0 {
                 log::warn!(
                     "{full}: no subscriber matched within {:.1} s",
                     wait.as_secs_f64()
                 );
             } else {
+                // discovered: give the writer the time to match it
                 std::thread::sleep(Duration::from_millis(100));
             }
         }
-        Ok(CountedPublisher {
-            inner: Some(inner),
-            sent: self.sent.register(&full),
-            node: self.sent.clone(),
-        })
+        self.process.writer().register(dds.clone());
+        self.remote.push(dds.clone());
+        self.drains.push(dds.clone());
+        let p = Pub::new(
+            full,
+            local,
+            dds,
+            self.process.writer().clone(),
+            self.counters.clone(),
+            self.cycle.clone(),
+            self.keep_for_repeat,
+        );
+        self.own_gids
+            .write()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(p.gid());
+        self.republish.push(p.republisher());
+        Ok(p)
     }
 
-    /// A subscription with [`qos`].
-    pub fn subscription<M: RosMessage>(&mut self, topic: &str) -> anyhow::Result<Subscription<M>> {
-        let t = self.topic::<M>(topic)?;
-        self.ros_mut()
-            .create_subscription::<M>(&t, Some(qos()))
-            .map_err(|e| anyhow!("subscription {topic}: {e:?}"))
-    }
-
-    /// Subscribe and run `handle` on every message, on tokio. `handle` validates the message and stores it
-    /// into a [`Latest`] slot for the loop thread (or counts it as dropped).
-    pub fn spawn_subscription<M, F>(&mut self, topic: &str, mut handle: F) -> anyhow::Result<()>
-    where
-        M: RosMessage,
-        F: FnMut(M, ros2_client::MessageInfo) + Send + 'static,
-    {
+    /// Subscribes `handler` to `topic`: in-process publishers call it on their thread, DDS samples (`qos`) on the
+    /// tokio runtime; samples of this process's own writers arriving over DDS are ignored; undecodable samples
+    /// are counted (`inputs_undecodable`) with one warning per 2 s.
+    pub fn subscribe<M: RosMessage>(
+        &mut self,
+        topic: &str,
+        qos: QosProfile,
+        handler: Sink<M>,
+    ) -> anyhow::Result<()> {
         use futures::StreamExt;
-        let sub = self.subscription::<M>(topic)?;
-        let topic = self.topic_name(topic)?;
-        let shutdown = self.shutdown.clone();
+        let full = self.topic_name(topic)?;
+        let local = self.process.local().topic::<M>(&full)?;
+        local.add_sink(handler.clone());
+        let t = self.topic_of_type(&full, M::PACKAGE, M::NAME)?;
+        let sub = self
+            .ros_mut()?
+            .create_subscription::<M>(&t, Some(qos))
+            .map_err(|e| anyhow!("subscription {full}: {e:?}"))?;
+        let stop = self.stop.clone();
+        let counters = self.counters.clone();
+        let warn = Throttle::new(Duration::from_secs(2));
         self.rt().spawn(async move {
             let stream = sub.async_stream();
             futures::pin_mut!(stream);
             while let Some(item) = stream.next().await {
-                match item {
-                    Ok((msg, info)) => handle(msg, info),
-                    Err(e) => log::warn!("{topic}: read error {e:?}"),
-                }
-                if shutdown.load(Ordering::Relaxed) {
+                if stop.load(Ordering::Relaxed) {
                     break;
+                }
+                match item {
+                    Ok((msg, info)) => {
+                        let writer = info.publisher_gid();
+                        if !local.is_local_writer(&writer) {
+                            handler(
+                                &msg,
+                                Origin {
+                                    writer,
+                                    local: false,
+                                },
+                            );
+                        }
+                    }
+                    Err(e) => {
+                        counters.inputs_undecodable.fetch_add(1, Ordering::Relaxed);
+                        warn.warn(|| format!("{full}: dropped an undecodable sample: {e:?}"));
+                    }
                 }
             }
         });
         Ok(())
+    }
+
+    /// Ends the set-up: no topic can be created afterwards.
+    pub fn go(&mut self) {
+        if let Some(node) = self.ros.take() {
+            self.shared = Some(Arc::new(node));
+        }
+    }
+
+    /// The ros2-client node (set-up: before [`go`](Self::go)).
+    pub fn ros(&self) -> &Node {
+        self.ros
+            .as_ref()
+            .or(self.shared.as_deref())
+            .expect("node present until drop")
     }
 }
 
@@ -423,29 +436,30 @@ fn to_param(name: &str, v: &ros2_client::ParameterValue) -> Result<ParamValue, S
         .map_err(|_| format!("parameter `{name}` cannot be unset (NOT_SET)"))
 }
 
-impl Drop for RosNode {
-    /// Orderly exit: stop the spinner, end the tokio tasks (and the subscriptions they own), report the sent
-    /// counts, linger [`SHUTDOWN_LINGER`] so reliable readers can acknowledge (or have repaired) the last
-    /// samples, then drop the node and with it the DDS participant, so peers see the node leave.
+impl Drop for NodeCore {
+    /// Orderly exit: send what is still queued for DDS, stop the node's tasks and spinner, report the sent counts,
+    /// linger [`SHUTDOWN_LINGER`] so reliable readers can acknowledge (or have repaired) the last samples, then
+    /// release the node's DDS writers and the node, so peers see it leave.
     fn drop(&mut self) {
-        self.shutdown.store(true, Ordering::SeqCst);
-        // ros2-client/RustDDS log "cannot remove entity" errors for entities removed after their event loop
-        // has stopped; at teardown that is expected, so their messages are muted from here on.
-        crate::bus::logging::mute_dependencies();
-        if let Some(n) = &self.node {
+        self.stop.store(true, Ordering::SeqCst);
+        self.process.writer().flush();
+        if let Some(n) = self.ros.as_ref().or(self.shared.as_deref()) {
             n.stop_spinner();
         }
-        std::thread::sleep(Duration::from_millis(30));
-        if let Some(rt) = self.runtime.take() {
-            rt.shutdown_timeout(Duration::from_millis(200));
-        }
-        // Nothing publishes any more (the loop thread was joined before, the diagnostics task just ended).
         self.sent.report(&self.name);
         if self.sent.total() > 0 {
             std::thread::sleep(shutdown_linger());
         }
-        self.sent.release_retired();
-        drop(self.node.take());
+        // ros2-client/RustDDS log "cannot remove entity" errors for entities removed after their event loop has
+        // stopped; at teardown that is expected, so their messages are muted from here on.
+        crate::bus::logging::mute_dependencies();
+        self.process.writer().unregister(&self.drains);
+        self.process.unwatch_remote(&self.remote);
+        self.remote.clear();
+        self.drains.clear();
+        self.republish.clear();
+        drop(self.ros.take());
+        drop(self.shared.take());
     }
 }
 
@@ -499,9 +513,6 @@ pub const SENT_COUNTS_ENV: &str = "CONTINUUM_SENT_COUNTS";
 #[derive(Default)]
 pub struct SentCounters {
     topics: Mutex<Vec<(String, Arc<AtomicU64>)>>,
-    /// Publishers dropped by their owners (e.g. a loop thread that ended), kept until the node's exit linger is
-    /// over: dropping a DDS writer discards the samples its reliable readers have not acknowledged yet.
-    retired: Mutex<Vec<Box<dyn Send>>>,
 }
 
 impl std::fmt::Debug for SentCounters {
@@ -532,14 +543,6 @@ impl SentCounters {
             .iter()
             .map(|(n, c)| (n.clone(), c.load(Ordering::Relaxed)))
             .collect()
-    }
-
-    /// Drop the retired publishers (after the exit linger).
-    pub fn release_retired(&self) {
-        self.retired
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .clear();
     }
 
     /// All messages sent.
@@ -580,63 +583,6 @@ impl SentCounters {
     }
 }
 
-/// A [`Publisher`] that counts what it sends (a successful `publish` is one relaxed atomic increment).
-/// Dereferences to the ros2-client publisher for everything else (`guid`, matched subscriptions, ...).
-/// Dropping it retires the writer to its node, which drops it after the exit linger (see [`SentCounters`]).
-pub struct CountedPublisher<M: RosMessage + 'static> {
-    inner: Option<Publisher<M>>,
-    sent: Arc<AtomicU64>,
-    node: Arc<SentCounters>,
-}
-
-impl<M: RosMessage + 'static> Drop for CountedPublisher<M> {
-    fn drop(&mut self) {
-        if let Some(p) = self.inner.take() {
-            self.node
-                .retired
-                .lock()
-                .unwrap_or_else(|e| e.into_inner())
-                .push(Box::new(p));
-        }
-    }
-}
-
-impl<M: RosMessage + 'static> CountedPublisher<M> {
-    fn writer(&self) -> &Publisher<M> {
-        self.inner.as_ref().expect("a live publisher")
-    }
-
-    /// Publish (never blocks: a full send window is an error); counted when accepted.
-    pub fn publish(&self, message: M) -> ros2_client::WriteResult<(), M> {
-        let r = self.writer().publish(message);
-        if r.is_ok() {
-            self.sent.fetch_add(1, Ordering::Relaxed);
-        }
-        r
-    }
-
-    /// [`Publisher::async_publish`], counted when accepted.
-    pub async fn async_publish(&self, message: M) -> ros2_client::WriteResult<(), M> {
-        let r = self.writer().async_publish(message).await;
-        if r.is_ok() {
-            self.sent.fetch_add(1, Ordering::Relaxed);
-        }
-        r
-    }
-
-    /// Messages this topic's publishers of the node have sent so far.
-    pub fn sent(&self) -> u64 {
-        self.sent.load(Ordering::Relaxed)
-    }
-}
-
-impl<M: RosMessage + 'static> std::ops::Deref for CountedPublisher<M> {
-    type Target = Publisher<M>;
-    fn deref(&self) -> &Publisher<M> {
-        self.writer()
-    }
-}
-
 /// A throttled warning: at most one line per `every`, with the number of suppressed repeats.
 pub struct Throttle {
     every: Duration,
@@ -671,67 +617,5 @@ impl Throttle {
         } else {
             log::warn!("{}", msg());
         }
-    }
-}
-
-/// Keep `Latest` in the public API of this module for node code.
-pub type Slot<T> = Latest<T>;
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::bus::params::{ParamSpec, ParamValue};
-
-    fn shared() -> SharedParams {
-        SharedParams {
-            table: Mutex::new(
-                ParamTable::new(vec![
-                    ParamSpec::double("command_timeout", 0.05, 0.0..=10.0, "s"),
-                    ParamSpec::bool("simulate_disconnect", false, "flag"),
-                ])
-                .unwrap(),
-            ),
-            generation: AtomicU64::new(0),
-        }
-    }
-
-    /// Reads on the first poll, then only after a set; a failing read keeps the values in use; a set in progress
-    /// (the table locked) keeps them too and the read is retried next poll.
-    #[test]
-    fn live_params_reread_only_after_a_set() {
-        let p = shared();
-        let mut reads = 0;
-        let mut live = LiveParams::new((Duration::ZERO, true));
-        let poll = |live: &mut LiveParams<(Duration, bool)>, reads: &mut i32| {
-            live.poll(&p, |t| {
-                *reads += 1;
-                crate::bus::nodes::hardware_live(t)
-            })
-        };
-        assert_eq!(
-            poll(&mut live, &mut reads),
-            (Duration::from_millis(50), false)
-        );
-        assert_eq!(
-            poll(&mut live, &mut reads),
-            (Duration::from_millis(50), false)
-        );
-        assert_eq!(reads, 1, "no re-read without a set");
-        p.set("simulate_disconnect", ParamValue::Bool(true))
-            .unwrap();
-        {
-            let _held = p.table.lock().unwrap(); // a set in progress
-            assert!(!poll(&mut live, &mut reads).1);
-        }
-        assert!(poll(&mut live, &mut reads).1);
-        assert_eq!(reads, 2);
-        p.set("command_timeout", ParamValue::Double(0.2)).unwrap();
-        let kept = live.poll(&p, |_| Err::<(Duration, bool), ()>(()));
-        assert_eq!(
-            kept,
-            (Duration::from_millis(50), true),
-            "a failed read keeps the values"
-        );
-        assert_eq!(poll(&mut live, &mut reads).0, Duration::from_millis(200));
     }
 }

@@ -84,22 +84,24 @@ pub struct LoopOptions {
 }
 
 impl Default for LoopOptions {
-    /// Chosen by measurement (`benches/loop_jitter.rs`, 1 kHz, 2 × 20 s, 2-core VM, root so FIFO was granted):
-    /// period jitter p50/p99 was 0.07–0.08 / 0.3–24 µs with FIFO + 50 µs yield-spin, 1.6–1.7 / 38–52 µs with FIFO
-    /// and no spin, 1.1–1.3 / 270–540 µs with neither, against 62 / 87–3200 µs for a naive `sleep(period)` loop
-    /// (which also ran 7–19 % slow). The spin costs ~5 % of a core at 1 kHz (1 % without). Multi-millisecond
-    /// stalls of the VM hit every variant alike (max 13–99 ms).
+    /// SCHED_FIFO 50 where permitted, memory locked where it cannot make allocations fail, **no yield-spin**.
+    /// Measured (`benches/loop_jitter.rs`, 1 kHz, 2 × 20 s, 2-core VM, root so FIFO was granted): period jitter
+    /// p50/p99 0.07–0.08 / 0.3–24 µs with FIFO + 50 µs yield-spin, 1.6–1.7 / 38–52 µs with FIFO and no spin,
+    /// 1.1–1.3 / 270–540 µs with neither, against 62 / 87–3200 µs for a naive `sleep(period)` loop. The spin
+    /// costs ~5 % of a core per 1 kHz loop (≈ 1 % without): seven such loops spent a third of a core spinning, so
+    /// the default is FIFO without spin (tens of µs of jitter, far below the 1 ms period); `spin` buys sub-µs
+    /// jitter for one loop that needs it.
     fn default() -> Self {
         LoopOptions {
-            spin: DEFAULT_SPIN,
+            spin: Duration::ZERO,
             fifo_priority: Some(50),
             lock_memory: true,
         }
     }
 }
 
-/// Default yield-spin margin before each deadline.
-pub const DEFAULT_SPIN: Duration = Duration::from_micros(50);
+/// The yield-spin margin the jitter benchmark compares (not the default: see [`LoopOptions::default`]).
+pub const BENCH_SPIN: Duration = Duration::from_micros(50);
 
 /// The deadline arithmetic of the loop, separate from any clock so it can be tested exactly.
 ///
@@ -328,6 +330,12 @@ impl LoopStats {
         self.cycles.fetch_add(1, Ordering::Relaxed);
     }
 
+    /// Notes whether the loop thread got SCHED_FIFO and locked memory ([`setup_loop_thread`]).
+    pub fn set_flags(&self, (realtime, memory_locked): (bool, bool)) {
+        self.realtime.store(realtime, Ordering::Relaxed);
+        self.memory_locked.store(memory_locked, Ordering::Relaxed);
+    }
+
     /// Adds an overrun and `skipped` skipped deadlines.
     pub fn record_overrun(&self, skipped: u64) {
         self.overruns.fetch_add(1, Ordering::Relaxed);
@@ -407,11 +415,6 @@ pub struct LoopHandle {
 }
 
 impl LoopHandle {
-    /// A handle for a loop thread started elsewhere (the sim-time runners).
-    pub(crate) fn from_parts(stats: Arc<LoopStats>, thread: JoinHandle<()>) -> LoopHandle {
-        LoopHandle { stats, thread }
-    }
-
     /// Waits for the thread to end (after the shutdown flag is set); `Err` carries a panic of the body.
     pub fn join(self) -> std::thread::Result<()> {
         self.thread.join()
@@ -436,10 +439,8 @@ where
     spawn_loop_with(cfg, LoopOptions::default(), shutdown, body)
 }
 
-/// Runs `body` on a new thread at a fixed rate: cycle `k` starts at the absolute deadline `start + k·period`
-/// (the first one at once). The body is not called again once `shutdown` is seen set (checked before every
-/// cycle and at least every 100 ms while sleeping). Fails with `InvalidInput` for a bad config, or if the
-/// thread cannot be spawned.
+/// Runs `body` on a new thread at a fixed rate ([`timer_loop`]). The body is not called again once `shutdown`
+/// is seen set. Fails with `InvalidInput` for a bad config, or if the thread cannot be spawned.
 pub fn spawn_loop_with<F>(
     cfg: LoopConfig,
     opts: LoopOptions,
@@ -457,23 +458,33 @@ where
     let thread = std::thread::Builder::new()
         .name(cfg.name.clone())
         .spawn(move || {
-            st.realtime
-                .store(os::setup_thread(opts.fifo_priority), Ordering::Relaxed);
-            if opts.lock_memory {
-                st.memory_locked
-                    .store(os::lock_memory_once(), Ordering::Relaxed);
-            }
-            run(&st, period, opts.spin, &shutdown, &mut body);
+            st.set_flags(setup_loop_thread(&opts));
+            timer_loop(period, opts.spin, &shutdown, &st, |t| {
+                body(t);
+                false
+            });
         })?;
     Ok(LoopHandle { stats, thread })
 }
 
-fn run<F: FnMut(&Tick)>(
-    stats: &LoopStats,
+/// Makes the calling thread a loop thread: minimal timer slack, SCHED_FIFO at `opts.fifo_priority` if permitted,
+/// memory locked if `opts.lock_memory` (and it cannot make allocations fail). Returns (FIFO on, memory locked).
+pub fn setup_loop_thread(opts: &LoopOptions) -> (bool, bool) {
+    let fifo = os::setup_thread(opts.fifo_priority);
+    let locked = opts.lock_memory && os::lock_memory_once();
+    (fifo, locked)
+}
+
+/// The fixed-rate loop of every wall-clock runner: cycle `k` starts at the absolute deadline `start + k·period`
+/// (the first one at once), sleeping (then yield-spinning `spin`) to it; its measured period and compute time go
+/// to `stats`, an overrun skips to the next future deadline ([`Schedule::after_cycle`]). Ends when `stop` is seen
+/// set (checked before every cycle and at least every 100 ms while sleeping) or `body` returns true.
+pub fn timer_loop(
     period: Duration,
     spin: Duration,
-    shutdown: &AtomicBool,
-    body: &mut F,
+    stop: &AtomicBool,
+    stats: &LoopStats,
+    mut body: impl FnMut(&Tick) -> bool,
 ) {
     let sched = Schedule {
         period_ns: period.as_nanos() as u64,
@@ -483,11 +494,10 @@ fn run<F: FnMut(&Tick)>(
     let mut k: u64 = 0;
     let mut prev_wake: Option<Instant> = None;
     loop {
-        if shutdown.load(Ordering::Acquire) {
+        if stop.load(Ordering::Acquire) {
             return;
         }
-        let deadline_ns = sched.deadline_ns(k);
-        if !clock.sleep_until(deadline_ns, spin, shutdown) {
+        if !clock.sleep_until(sched.deadline_ns(k), spin, stop) {
             return;
         }
         let now = Instant::now();
@@ -501,9 +511,12 @@ fn run<F: FnMut(&Tick)>(
             sim_ns: None,
             repeat: false,
         };
-        body(&tick);
+        let done = body(&tick);
         let end = Instant::now();
         stats.record(measured, end - now);
+        if done {
+            return;
+        }
         prev_wake = Some(now);
         let next = sched.after_cycle(k, clock.elapsed_ns(end));
         if next.overrun {

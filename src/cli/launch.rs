@@ -214,6 +214,7 @@ pub fn add_recorder(
             required: false,
             start_delay: 0.0,
             stop_after_others: true,
+            hosts: vec![],
         },
     );
     Ok(())

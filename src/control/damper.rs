@@ -268,6 +268,162 @@ impl DamperController {
     }
 }
 
+/// What the damper loop did in a period (`RodControllerState.mode`: DISABLED 0, ACTIVE 1, SAFE 3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DamperLoopMode {
+    /// Zero torque: disabled (or inactive).
+    Disabled,
+    /// Eq 12 running.
+    Active,
+    /// Zero torque: state stale or invalid.
+    Safe,
+}
+
+/// The sensors of one period and an outside setpoint, if one was received.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct DamperLoopInput {
+    /// Motor encoder angle θm [rad].
+    pub motor_angle: f64,
+    /// Motor rate θ̇m [rad/s].
+    pub motor_rate: f64,
+    /// Differential cable tension F [N] (load cell).
+    pub tension: f64,
+    /// A tip-angle setpoint θd [rad] from another node (the internal staircase otherwise).
+    pub external: Option<f64>,
+}
+
+/// What the damper loop writes in one period.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct DamperLoopOutput {
+    /// Eq 12 output (the motor torque is the command).
+    pub control: DamperOutput,
+    /// The setpoint θd of this period [rad].
+    pub theta_d: f64,
+    /// The setpoint came from another node.
+    pub external: bool,
+    /// Eq 26: the tip angle the loop settles at for this θd, θd + θ̃ss [rad].
+    pub predicted_tip_angle: f64,
+}
+
+/// Configuration of [`DamperLoop`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DamperLoopConfig {
+    /// The controller.
+    pub damper: DamperConfig,
+    /// The internal staircase θd [rad], each step held `step_hold` s, then the last one held.
+    pub steps: [f64; 6],
+    /// Hold time of each step, s.
+    pub step_hold: f64,
+    /// Rod length L [m] and bending stiffness EI [N·m²] for the Eq 26 prediction.
+    pub length: f64,
+    /// See `length`.
+    pub ei: f64,
+}
+
+/// The damper's whole period, pure: the setpoint (outside, or the paper's §IX staircase on a clock that only
+/// runs while the law runs), Eq 12, the Eq 26 prediction. Safe command: zero torque.
+#[derive(Debug, Clone, Copy)]
+pub struct DamperLoop {
+    ctl: DamperController,
+    cfg: DamperLoopConfig,
+    seq_t: f64,
+}
+
+impl DamperLoop {
+    /// Validates the configuration.
+    pub fn new(cfg: DamperLoopConfig) -> Result<Self, DamperError> {
+        Ok(DamperLoop {
+            ctl: DamperController::new(cfg.damper)?,
+            cfg,
+            seq_t: 0.0,
+        })
+    }
+    /// New gains and staircase timing (validated; on error nothing changes).
+    pub fn reconfigure(&mut self, cfg: DamperLoopConfig) -> Result<(), DamperError> {
+        self.ctl.set_gains(cfg.damper.gains)?;
+        self.cfg = cfg;
+        Ok(())
+    }
+    /// The controller.
+    pub fn controller(&self) -> &DamperController {
+        &self.ctl
+    }
+    fn theta_d(&self, input: Option<&DamperLoopInput>) -> (f64, bool) {
+        match input.and_then(|i| i.external) {
+            Some(t) => (t, true),
+            None => {
+                let s = &self.cfg.steps;
+                let k = ((self.seq_t / self.cfg.step_hold) as usize).min(s.len() - 1);
+                (s[k], false)
+            }
+        }
+    }
+    fn report(&self, out: &mut DamperLoopOutput, theta_d: f64, external: bool) {
+        out.theta_d = theta_d;
+        out.external = external;
+        out.predicted_tip_angle = theta_d
+            + self
+                .ctl
+                .effective_gains()
+                .steady_state_error(theta_d, self.cfg.length, self.cfg.ei);
+    }
+}
+
+impl crate::control::Controller for DamperLoop {
+    type Input = DamperLoopInput;
+    type Output = DamperLoopOutput;
+    type Mode = DamperLoopMode;
+
+    fn update(
+        &mut self,
+        _t: f64,
+        dt: f64,
+        input: &DamperLoopInput,
+        out: &mut DamperLoopOutput,
+    ) -> DamperLoopMode {
+        let (theta_d, external) = self.theta_d(Some(input));
+        self.report(out, theta_d, external);
+        let inp = DamperInput {
+            motor_angle: input.motor_angle,
+            motor_rate: input.motor_rate,
+            tension: input.tension,
+            theta_d,
+        };
+        match self.ctl.update(&inp, &mut out.control) {
+            Ok(()) => {
+                self.seq_t += dt;
+                DamperLoopMode::Active
+            }
+            Err(_) => DamperLoopMode::Safe,
+        }
+    }
+
+    fn safe(
+        &mut self,
+        input: Option<&DamperLoopInput>,
+        out: &mut DamperLoopOutput,
+        reason: crate::control::SafeReason,
+    ) -> DamperLoopMode {
+        let (theta_d, external) = self.theta_d(input);
+        self.report(out, theta_d, external);
+        out.control.motor_torque = self.ctl.safe_command();
+        if reason == crate::control::SafeReason::Disabled {
+            DamperLoopMode::Disabled
+        } else {
+            DamperLoopMode::Safe
+        }
+    }
+
+    fn command(out: &mut DamperLoopOutput) -> &mut [f64] {
+        std::slice::from_mut(&mut out.control.motor_torque)
+    }
+
+    fn limits(&self) -> (f64, f64) {
+        let l = self.ctl.config().torque_limit;
+        (-l, l)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -82,6 +82,23 @@ impl Guard {
         self.finalize_slice(cmd.as_mut_slice(), safe.as_slice(), lo, hi)
     }
 
+    /// Counts one command replaced because it was not finite.
+    pub fn count_rejected(&mut self) {
+        self.rejected_commands += 1;
+    }
+
+    /// Saturates every entry of `cmd` to `[lo, hi]`; a non-finite entry (even of a safe command) becomes
+    /// `0` clamped to `[lo, hi]`: nothing non-finite ever reaches an actuator.
+    pub fn saturate(cmd: &mut [f64], lo: f64, hi: f64) {
+        for v in cmd.iter_mut() {
+            *v = if v.is_finite() {
+                v.clamp(lo, hi)
+            } else {
+                0.0f64.clamp(lo, hi)
+            };
+        }
+    }
+
     /// [`finalize`](Self::finalize) for commands whose size is known only at run time (`safe` as long as `cmd`).
     pub fn finalize_slice(&mut self, cmd: &mut [f64], safe: &[f64], lo: f64, hi: f64) -> bool {
         let replaced = cmd.iter().any(|v| !v.is_finite());
@@ -89,14 +106,8 @@ impl Guard {
             self.rejected_commands += 1;
             cmd.copy_from_slice(safe);
         }
-        for v in cmd.iter_mut() {
-            // a non-finite safe command must still never reach an actuator
-            *v = if v.is_finite() {
-                v.clamp(lo, hi)
-            } else {
-                0.0f64.clamp(lo, hi)
-            };
-        }
+        // a non-finite safe command must still never reach an actuator
+        Self::saturate(cmd, lo, hi);
         replaced
     }
 }

@@ -488,6 +488,211 @@ impl ShoulderController {
     }
 }
 
+/// What the shoulder loop did in a period (`ShoulderControllerState.mode`: DISABLED 0, COMPUTED_TORQUE 1, PD 2,
+/// SAFE 3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ShoulderLoopMode {
+    /// The safe command because the controller is disabled (or inactive).
+    Disabled,
+    /// Computed torque (Eq 17-21).
+    ComputedTorque,
+    /// Linear PD (§VII comparison).
+    Pd,
+    /// The safe command: state stale, or the estimate failed.
+    Safe,
+}
+
+/// Where the tracked setpoint came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SetpointSource {
+    /// The internal multi-sine trajectory.
+    #[default]
+    Internal,
+    /// An outside setpoint (another node).
+    External,
+}
+
+/// Everything the shoulder loop reads in one period.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ShoulderLoopInput {
+    /// The legs' sensors.
+    pub measurement: ShoulderMeasurement,
+    /// An outside setpoint and whether it is fresh (age ≤ `setpoint_timeout`); `None` = the internal trajectory.
+    /// A stale outside setpoint is held: its angles with zero rates and accelerations.
+    pub external: Option<(ShoulderSetpoint, bool)>,
+}
+
+/// What the shoulder loop writes in one period.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ShoulderLoopOutput {
+    /// The controller's output: leg forces (the command), estimate, errors, FK residual.
+    pub control: ShoulderOutput,
+    /// The setpoint the law tracked (blended after a (re-)entry into control).
+    pub tracked: ShoulderSetpoint,
+    /// The setpoint as commanded (the internal trajectory's, or the outside one), before blending.
+    pub commanded: ShoulderSetpoint,
+    /// Where `commanded` came from.
+    pub source: SetpointSource,
+}
+
+/// Configuration of [`ShoulderLoop`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShoulderLoopConfig {
+    /// The control law.
+    pub controller: ShoulderControllerConfig,
+    /// Speed of the internal trajectory (1 = its own; accelerations scale with the square).
+    pub time_scale: f64,
+    /// Blend time from the measured pose into the setpoint on every (re-)entry into control, s (0 = none).
+    pub recovery_time: f64,
+}
+
+/// The shoulder's whole period (paper 004 §V-VII), pure: setpoint selection (internal trajectory or an outside
+/// setpoint, held when stale), a blend from the measured pose on every (re-)entry into control ([`Blend`]: after
+/// a watchdog trip the platform may have drifted far from the setpoint, and the law must not see that as a
+/// step), then [`ShoulderController::update`]. The internal trajectory's clock only advances while the law runs,
+/// so a run that starts in the safe state still starts the trajectory from rest.
+#[derive(Debug, Clone, Copy)]
+pub struct ShoulderLoop {
+    ctl: ShoulderController,
+    cfg: ShoulderLoopConfig,
+    blend: crate::control::blend::Blend<3>,
+    traj_t: f64,
+    was_active: bool,
+}
+
+impl ShoulderLoop {
+    /// Validates the configuration.
+    pub fn new(cfg: ShoulderLoopConfig) -> Result<Self, ShoulderControlError> {
+        Ok(ShoulderLoop {
+            ctl: ShoulderController::new(cfg.controller)?,
+            cfg,
+            blend: crate::control::blend::Blend::idle(),
+            traj_t: 0.0,
+            was_active: false,
+        })
+    }
+
+    /// A new configuration (gains, mode, model) keeping the state estimate (FK warm start), the trajectory time
+    /// and the blend; an invalid one is refused and nothing changes.
+    pub fn reconfigure(&mut self, cfg: ShoulderLoopConfig) -> Result<(), ShoulderControlError> {
+        let mut c = ShoulderController::new(cfg.controller)?;
+        c.reset(self.ctl.estimate());
+        self.ctl = c;
+        self.cfg = cfg;
+        Ok(())
+    }
+
+    /// The controller.
+    pub fn controller(&self) -> &ShoulderController {
+        &self.ctl
+    }
+
+    /// The commanded setpoint of this period: the outside one (held still when stale) or the internal
+    /// trajectory at its clock.
+    fn commanded(&self, input: Option<&ShoulderLoopInput>) -> (ShoulderSetpoint, SetpointSource) {
+        match input.and_then(|i| i.external) {
+            Some((e, true)) => (e, SetpointSource::External),
+            Some((e, false)) => (
+                ShoulderSetpoint {
+                    angles: e.angles,
+                    ..ShoulderSetpoint::default()
+                },
+                SetpointSource::External,
+            ),
+            None => {
+                let k = self.cfg.time_scale;
+                let s = self.ctl.config().trajectory.setpoint(self.traj_t * k);
+                (
+                    ShoulderSetpoint {
+                        angles: s.angles,
+                        rates: s.rates * k,
+                        accelerations: s.accelerations * (k * k),
+                    },
+                    SetpointSource::Internal,
+                )
+            }
+        }
+    }
+}
+
+impl crate::control::Controller for ShoulderLoop {
+    type Input = ShoulderLoopInput;
+    type Output = ShoulderLoopOutput;
+    type Mode = ShoulderLoopMode;
+
+    fn update(
+        &mut self,
+        _t: f64,
+        dt: f64,
+        input: &ShoulderLoopInput,
+        out: &mut ShoulderLoopOutput,
+    ) -> ShoulderLoopMode {
+        let (sp, source) = self.commanded(Some(input));
+        let meas = &input.measurement;
+        if !self.was_active {
+            // (re-)entering active control: start the setpoint at the pose the platform has now
+            let c = self.ctl.config();
+            let from = forward_kinematics(&c.nominal, &meas.lengths, &self.ctl.estimate(), &c.fk)
+                .map(|fk| fk.angles)
+                .unwrap_or_else(|_| self.ctl.estimate());
+            self.ctl.reset(from);
+            self.blend.start(from, self.cfg.recovery_time);
+        }
+        let (a, r, acc) = self
+            .blend
+            .apply((sp.angles, sp.rates, sp.accelerations), dt);
+        let tracked = ShoulderSetpoint {
+            angles: a,
+            rates: r,
+            accelerations: acc,
+        };
+        out.commanded = sp;
+        out.source = source;
+        out.tracked = tracked;
+        let mode = match self.ctl.update(&tracked, meas, &mut out.control) {
+            Ok(()) => {
+                if source == SetpointSource::Internal {
+                    self.traj_t += dt;
+                }
+                match self.ctl.config().mode {
+                    ShoulderMode::Pd => ShoulderLoopMode::Pd,
+                    ShoulderMode::ComputedTorque => ShoulderLoopMode::ComputedTorque,
+                }
+            }
+            Err(_) => ShoulderLoopMode::Safe, // `out.control` already holds the safe command
+        };
+        self.was_active = mode != ShoulderLoopMode::Safe;
+        mode
+    }
+
+    fn safe(
+        &mut self,
+        input: Option<&ShoulderLoopInput>,
+        out: &mut ShoulderLoopOutput,
+        reason: crate::control::SafeReason,
+    ) -> ShoulderLoopMode {
+        self.was_active = false;
+        let (sp, source) = self.commanded(input);
+        out.commanded = sp;
+        out.tracked = sp;
+        out.source = source;
+        self.ctl.safe_command(&mut out.control);
+        if reason == crate::control::SafeReason::Disabled {
+            ShoulderLoopMode::Disabled
+        } else {
+            ShoulderLoopMode::Safe
+        }
+    }
+
+    fn command(out: &mut ShoulderLoopOutput) -> &mut [f64] {
+        out.control.forces.as_mut_slice()
+    }
+
+    fn limits(&self) -> (f64, f64) {
+        (self.ctl.config().force_min, self.ctl.config().force_max)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -417,6 +417,221 @@ impl SnakeController {
     }
 }
 
+/// What the snake loop did in a period (`ModuleWrenches.mode`: WAITING 0, ACTIVE 1, HOLD 2, SAFE 3,
+/// DISABLED 4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SnakeLoopMode {
+    /// No setpoint, shape or leg state yet: no command is sent (the hardware keeps its brake).
+    Waiting,
+    /// Feed-forward + PD on the setpoint.
+    Active,
+    /// The setpoint is stale: its last pose held still, with PD.
+    Hold,
+    /// The static gravity load of the last setpoint pose, no feedback: leg states stale, or the model refused.
+    Safe,
+    /// As `Safe`, because the controller is disabled (or inactive).
+    Disabled,
+}
+
+/// A validated backbone setpoint: its parametrization code (`param_code`) and coefficient jet.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SnakeSetpoint {
+    /// `param_code::ARC`, `BESSEL` or `TUNNEL`.
+    pub code: u8,
+    /// Coefficients with their exact rates and accelerations.
+    pub jet: SetpointJet,
+}
+
+/// Everything the snake loop reads in one period (buffers sized 3n once, filled in place).
+#[derive(Debug, Clone, Default)]
+pub struct SnakeLoopInput {
+    /// Measured leg lengths (m), DESIGN.md order.
+    pub lengths: Vec<f64>,
+    /// Measured leg rates (m/s).
+    pub rates: Vec<f64>,
+    /// A leg state has arrived (ever).
+    pub have_state: bool,
+    /// The latest setpoint, if any arrived.
+    pub setpoint: Option<SnakeSetpoint>,
+    /// It is fresh (age ≤ `setpoint_timeout`); a stale one is held still.
+    pub setpoint_fresh: bool,
+}
+
+/// What the snake loop writes in one period.
+#[derive(Debug, Clone, Default)]
+pub struct SnakeLoopOutput {
+    /// Commanded leg forces (N, 3n), positive in compression.
+    pub forces: Vec<f64>,
+    /// Tracking figures of the period (zero when no law ran).
+    pub info: SnakeUpdate,
+    /// Why the model refused the setpoint this period (the command is then the hold of the last good one).
+    pub refused: Option<SnakeControlError>,
+}
+
+impl SnakeLoopOutput {
+    /// Sized for `modules`.
+    pub fn new(modules: usize) -> Self {
+        SnakeLoopOutput {
+            forces: vec![0.0; 3 * modules],
+            ..Default::default()
+        }
+    }
+}
+
+/// The snake's whole period, pure (paper 000 §3-4): the shape of the setpoint's parametrization, the guard's
+/// decision carried out (ACTIVE, HOLD when the setpoint is stale, the static load of the last setpoint pose when
+/// the legs are stale), and never the previous command after a refusal: the static load of the last setpoint
+/// that evaluated, else zero force.
+pub struct SnakeLoop {
+    ctl: SnakeController,
+    shape: Option<(u8, u64, Shape)>,
+    last_good: Option<SnakeSetpoint>,
+}
+
+impl SnakeLoop {
+    /// Sizes every buffer for `cfg.modules`.
+    pub fn new(cfg: SnakeControllerConfig) -> Result<Self, SnakeControlError> {
+        Ok(SnakeLoop {
+            ctl: SnakeController::new(cfg)?,
+            shape: None,
+            last_good: None,
+        })
+    }
+    /// The controller (model forces, wrenches, desired legs of the last evaluation).
+    pub fn controller(&self) -> &SnakeController {
+        &self.ctl
+    }
+    /// The controller, for gains.
+    pub fn controller_mut(&mut self) -> &mut SnakeController {
+        &mut self.ctl
+    }
+    /// The shape in use: (parametrization code, version).
+    pub fn shape_key(&self) -> Option<(u8, u64)> {
+        self.shape.as_ref().map(|(c, v, _)| (*c, *v))
+    }
+    /// Installs the shape of parametrization `code` (version `version`: a new tunnel geometry is a new version).
+    pub fn set_shape(&mut self, code: u8, version: u64, shape: Shape) {
+        self.shape = Some((code, version, shape));
+    }
+
+    fn hold_last_good(&mut self, code: u8, out: &mut [f64]) {
+        let held = match (&self.shape, self.last_good) {
+            (Some((_, _, sh)), Some(g)) if g.code == code => {
+                self.ctl.safe_command(sh, &g.jet, out).is_ok()
+            }
+            _ => false,
+        };
+        if !held {
+            out.fill(0.0);
+        }
+    }
+
+    fn run(
+        &mut self,
+        input: &SnakeLoopInput,
+        out: &mut SnakeLoopOutput,
+        law: Option<SnakeLoopMode>,
+    ) -> SnakeLoopMode {
+        out.info = SnakeUpdate::default();
+        out.refused = None;
+        let (Some(sp), true) = (input.setpoint, input.have_state) else {
+            return SnakeLoopMode::Waiting;
+        };
+        let Some((code, _, sh)) = &self.shape else {
+            return SnakeLoopMode::Waiting;
+        };
+        if *code != sp.code {
+            // the shape of this setpoint's parametrization is not built yet
+            let c = sp.code;
+            self.hold_last_good(c, &mut out.forces);
+            return SnakeLoopMode::Safe;
+        }
+        let r = match law {
+            Some(m) => {
+                let jet = if m == SnakeLoopMode::Hold {
+                    SetpointJet {
+                        a: sp.jet.a,
+                        ..SetpointJet::default()
+                    }
+                } else {
+                    sp.jet
+                };
+                self.ctl
+                    .update(sh, &jet, &input.lengths, &input.rates, &mut out.forces)
+                    .map(|i| {
+                        out.info = i;
+                        m
+                    })
+            }
+            None => self
+                .ctl
+                .safe_command(sh, &sp.jet, &mut out.forces)
+                .map(|()| SnakeLoopMode::Safe),
+        };
+        match r {
+            Ok(m) => {
+                self.last_good = Some(sp);
+                m
+            }
+            Err(e) => {
+                out.refused = Some(e);
+                self.hold_last_good(sp.code, &mut out.forces);
+                SnakeLoopMode::Safe
+            }
+        }
+    }
+}
+
+impl crate::control::Controller for SnakeLoop {
+    type Input = SnakeLoopInput;
+    type Output = SnakeLoopOutput;
+    type Mode = SnakeLoopMode;
+
+    fn update(
+        &mut self,
+        _t: f64,
+        _dt: f64,
+        input: &SnakeLoopInput,
+        out: &mut SnakeLoopOutput,
+    ) -> SnakeLoopMode {
+        let law = if input.setpoint_fresh {
+            SnakeLoopMode::Active
+        } else {
+            SnakeLoopMode::Hold
+        };
+        self.run(input, out, Some(law))
+    }
+
+    fn safe(
+        &mut self,
+        input: Option<&SnakeLoopInput>,
+        out: &mut SnakeLoopOutput,
+        reason: crate::control::SafeReason,
+    ) -> SnakeLoopMode {
+        let m = match input {
+            Some(i) => self.run(i, out, None),
+            None => SnakeLoopMode::Waiting,
+        };
+        match (m, reason) {
+            (SnakeLoopMode::Safe, crate::control::SafeReason::Disabled) => SnakeLoopMode::Disabled,
+            (SnakeLoopMode::Safe, crate::control::SafeReason::Invalid) => {
+                out.forces.fill(0.0);
+                SnakeLoopMode::Safe
+            }
+            (m, _) => m,
+        }
+    }
+
+    fn command(out: &mut SnakeLoopOutput) -> &mut [f64] {
+        &mut out.forces
+    }
+
+    fn limits(&self) -> (f64, f64) {
+        let l = self.ctl.config().force_limit;
+        (-l, l)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -341,6 +341,24 @@ impl ShoulderPlant {
     }
 }
 
+impl crate::sim::Plant for ShoulderPlant {
+    type Command = Vec4;
+    type Measurement = ShoulderMeasurement;
+    fn update(
+        &mut self,
+        _t: f64,
+        dt: f64,
+        cmd: Option<&Vec4>,
+        out: &mut ShoulderMeasurement,
+    ) -> Result<(), crate::sim::PlantError> {
+        if dt > 0.0 {
+            self.step(dt, &cmd.copied().unwrap_or_else(Vec4::zeros));
+        }
+        *out = self.measure();
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

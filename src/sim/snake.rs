@@ -861,6 +861,8 @@ pub struct SnakePlant {
     m_len: Vec<f64>,
     m_rate: Vec<f64>,
     m_force: Vec<f64>,
+    /// The zero command (3n zeros): passive legs.
+    zero_cmd: Vec<f64>,
     rng: SplitMix64,
     time: f64,
     guard_trips: u64,
@@ -923,6 +925,7 @@ impl SnakePlant {
             m_len: vec![0.0; 3 * n],
             m_rate: vec![0.0; 3 * n],
             m_force: vec![0.0; 3 * n],
+            zero_cmd: vec![0.0; 3 * n],
             rng: SplitMix64::new(cfg.seed),
             time: 0.0,
             guard_trips: 0,
@@ -1379,5 +1382,53 @@ impl SnakePlant {
             l += m * (q.x * v.y - q.y * v.x) + j * v.z;
         }
         (p, l)
+    }
+}
+
+/// The snake's sensors, as [`crate::sim::Plant`] writes them (3n entries each, sized once).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SnakeReadout {
+    /// Leg lengths (m) + noise.
+    pub lengths: Vec<f64>,
+    /// Leg length rates (m/s) + noise.
+    pub rates: Vec<f64>,
+    /// Actuator forces (N, positive in compression) + noise.
+    pub forces: Vec<f64>,
+}
+
+impl SnakeReadout {
+    /// Sized for `legs` legs.
+    pub fn new(legs: usize) -> Self {
+        SnakeReadout {
+            lengths: vec![0.0; legs],
+            rates: vec![0.0; legs],
+            forces: vec![0.0; legs],
+        }
+    }
+}
+
+impl crate::sim::Plant for SnakePlant {
+    type Command = [f64];
+    type Measurement = SnakeReadout;
+    fn update(
+        &mut self,
+        _t: f64,
+        dt: f64,
+        cmd: Option<&[f64]>,
+        out: &mut SnakeReadout,
+    ) -> Result<(), crate::sim::PlantError> {
+        let r = if dt > 0.0 {
+            let zero = std::mem::take(&mut self.zero_cmd);
+            let r = self.step(dt, cmd.unwrap_or(&zero));
+            self.zero_cmd = zero;
+            r
+        } else {
+            Ok(())
+        };
+        let m = self.measure();
+        out.lengths.copy_from_slice(m.lengths);
+        out.rates.copy_from_slice(m.rates);
+        out.forces.copy_from_slice(m.forces);
+        r.map_err(|e| crate::sim::PlantError(e.to_string()))
     }
 }

@@ -19,16 +19,12 @@
 //! `use_sim_time: true`: one setpoint per step of `/clock` (the lock-step fake hardware), evaluated at and stamped
 //! with that sim time, so `continuum_torques` can pair it with the leg states of the same step.
 
-use crate::bus::diagnostics::{self, Extra, NodeCounters};
-use crate::bus::msgs::{
-    backbone_status, diag_level, marker, BackboneSetpoint, Clock, ColorRGBA, Marker, Point,
-    PointStamped, Vector3,
-};
-use crate::bus::node::{NodeSpec, RosNode, Throttle};
-use crate::bus::nodes::snake_topics as topics;
-use crate::bus::params::{ParamError, ParamSpec, ParamTable};
-use crate::bus::rt::{Latest, LoopConfig};
-use crate::bus::sim_time::{Cycles, SimClock, CLOCK_TOPIC};
+use crate::bus::msgs::{backbone_status, BackboneSetpoint, ColorRGBA, Marker, PointStamped};
+use crate::bus::node::Throttle;
+use crate::bus::nodes::{line_strip, snake_topics as topics};
+use crate::bus::params::ParamError;
+use crate::bus::runner::{set_text, Cycle, Io, Latest, Need, NodeLogic, Role};
+use crate::bus::topic::Pub;
 use crate::model::backbone::arc::Arc;
 use crate::model::backbone::bessel::Bessel;
 use crate::model::backbone::fit::truss_leg_lengths;
@@ -36,166 +32,71 @@ use crate::model::backbone::slither::Slither;
 use crate::model::backbone::trajectory::{Generator, GoalTiming, Shape, Source, TipPath};
 use crate::model::backbone::tunnel::{Tunnel, TunnelConfig, TunnelSegment};
 use crate::model::backbone::{Frame2, Quadrature, Vec2};
+use crate::{declare_params, named_enum, node_modes};
 use nalgebra::Isometry2;
 use std::f64::consts::PI;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc as Shared;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-/// Parameters of the node.
-pub fn param_specs() -> Vec<ParamSpec> {
-    let xy = |name: &str, d: [f64; 2], what: &str| {
-        ParamSpec::double_array(name, d.to_vec(), Some(2), -100.0..=100.0, what).read_only()
-    };
-    let k = PI / 0.2;
-    vec![
-        ParamSpec::double("rate_hz", 1000.0, 1.0..=10000.0, "control rate, Hz").read_only(),
-        ParamSpec::string(
-            "parametrization",
-            "arc",
-            &["arc", "bessel", "tunnel"],
-            "backbone parametrization",
-        )
-        .read_only(),
-        ParamSpec::string(
-            "source",
-            "circle",
-            &["static", "line", "circle", "waypoints", "tunnel"],
-            "setpoint source until a tip goal arrives",
-        )
-        .read_only(),
-        ParamSpec::int("modules", 10, 1..=10000, "number of modules n").read_only(),
-        ParamSpec::double("module_width", 0.1, 1e-6..=10.0, "truss face width w, m").read_only(),
-        ParamSpec::double_array(
-            "static_coeffs",
-            vec![1.0, 1.0],
-            None,
-            -100.0..=100.0,
-            "coefficients of source `static` (arc: a1 rad, a2; bessel: a1, a2 rad; tunnel: s1)",
-        )
-        .read_only(),
-        xy("line_from", [0.8, 0.3], "line start (x, y), m"),
-        xy("line_to", [0.6, -0.3], "line end (x, y), m"),
-        ParamSpec::double("line_duration", 3.0, 1e-3..=1e6, "line duration, s").read_only(),
-        xy("circle_centre", [0.75, 0.25], "circle centre (x, y), m"),
-        ParamSpec::double("circle_radius", 0.1, 1e-6..=10.0, "circle radius, m").read_only(),
-        ParamSpec::double(
-            "circle_period",
-            1.0,
-            -1e6..=1e6,
-            "circle period, s (negative: clockwise)",
-        )
-        .read_only(),
-        ParamSpec::double("circle_phase", 0.0, -10.0..=10.0, "circle start angle, rad").read_only(),
-        ParamSpec::double(
-            "circle_ramp",
-            1.0,
-            0.0..=1e6,
-            "ramp-up of the angular rate, s",
-        )
-        .read_only(),
-        ParamSpec::double_array(
-            "waypoints_x",
-            vec![0.8, 0.6, 0.6, 0.8],
-            None,
-            -100.0..=100.0,
-            "waypoint x, m",
-        )
-        .read_only(),
-        ParamSpec::double_array(
-            "waypoints_y",
-            vec![0.0, 0.3, -0.3, 0.0],
-            None,
-            -100.0..=100.0,
-            "waypoint y, m",
-        )
-        .read_only(),
-        ParamSpec::double_array(
-            "waypoints_times",
-            vec![0.0, 1.5, 3.5, 5.0],
-            None,
-            0.0..=1e6,
-            "arrival time of each waypoint, s (strictly increasing)",
-        )
-        .read_only(),
-        ParamSpec::bool(
-            "waypoints_repeat",
-            true,
-            "repeat the waypoint path (it must end where it starts)",
-        )
-        .read_only(),
-        ParamSpec::double(
-            "tunnel_h",
-            0.4,
-            1e-6..=1.0,
-            "tunnel entrance distance h along +x, m",
-        )
-        .read_only(),
-        ParamSpec::double_array(
-            "tunnel_segment_lengths",
-            vec![0.2, 0.2, 0.2],
-            None,
-            1e-9..=100.0,
-            "tunnel centre-line piece lengths, m (paper 001 §4: three semicircles)",
-        )
-        .read_only(),
-        ParamSpec::double_array(
-            "tunnel_segment_curvatures",
-            vec![-k, k, -k],
-            None,
-            -1e6..=1e6,
-            "tunnel centre-line piece curvatures, 1/m (0 = straight)",
-        )
-        .read_only(),
-        ParamSpec::double_array(
-            "tunnel_times",
-            vec![0.0, 6.0, 8.0, 14.0],
-            None,
-            0.0..=1e6,
-            "s1 schedule times, s",
-        )
-        .read_only(),
-        ParamSpec::double_array(
-            "tunnel_s1",
-            vec![1.0, 0.44, 0.44, 1.0],
-            None,
-            0.0..=1.0,
-            "s1 schedule values (exterior length; h < s1 <= 1)",
-        )
-        .read_only(),
-        ParamSpec::double(
-            "goal_speed",
-            0.2,
-            1e-6..=100.0,
-            "peak tip speed toward a goal, m/s",
-        ),
-        ParamSpec::double(
-            "goal_min_time",
-            0.5,
-            1e-3..=1e3,
-            "shortest goal transition, s",
-        ),
-        ParamSpec::double(
-            "marker_rate_hz",
-            30.0,
-            0.1..=1000.0,
-            "backbone marker rate, Hz",
-        )
-        .read_only(),
-        ParamSpec::int(
-            "marker_samples",
-            101,
-            2..=10001,
-            "points of the marker line strip",
-        )
-        .read_only(),
-        crate::bus::nodes::use_sim_time_param(),
-    ]
+named_enum! {
+    /// Backbone parametrization (`parametrization` parameter).
+    pub enum Parametrization { Arc = "arc", Bessel = "bessel", Tunnel = "tunnel" }
 }
 
-fn xy(t: &ParamTable, name: &str) -> Result<Vec2, ParamError> {
-    let v = t.get_f64_array(name)?;
-    Ok(Vec2::new(v[0], v[1]))
+named_enum! {
+    /// Setpoint source until a tip goal arrives (`source` parameter).
+    pub enum SourceKind {
+        /// `static_coeffs`.
+        Static = "static",
+        /// A tip line.
+        Line = "line",
+        /// A tip circle.
+        Circle = "circle",
+        /// Tip waypoints.
+        Waypoints = "waypoints",
+        /// The s1(t) schedule of paper 001 §4.
+        Tunnel = "tunnel",
+    }
+}
+
+const K: f64 = PI / 0.2;
+
+declare_params! {
+    /// Parameters of `backbone_setpoints` (besides the runner's `rate_hz`, `use_sim_time`).
+    pub struct BackboneSetpointsParams {
+        #[ro] parametrization: Parametrization = Parametrization::Arc, "backbone parametrization";
+        #[ro] source: SourceKind = SourceKind::Circle, "setpoint source until a tip goal arrives";
+        #[ro] modules: usize [1, 10000] = 10, "number of modules n";
+        #[ro] module_width: f64 [1e-6, 10.0] = 0.1, "truss face width w, m";
+        #[ro] static_coeffs: Vec<f64> [-100.0, 100.0] = vec![1.0, 1.0], "coefficients of source `static` (arc: a1 rad, a2; bessel: a1, a2 rad; tunnel: s1)";
+        #[ro] line_from: [f64; 2] [-100.0, 100.0] = [0.8, 0.3], "line start (x, y), m";
+        #[ro] line_to: [f64; 2] [-100.0, 100.0] = [0.6, -0.3], "line end (x, y), m";
+        #[ro] line_duration: f64 [1e-3, 1e6] = 3.0, "line duration, s";
+        #[ro] circle_centre: [f64; 2] [-100.0, 100.0] = [0.75, 0.25], "circle centre (x, y), m";
+        #[ro] circle_radius: f64 [1e-6, 10.0] = 0.1, "circle radius, m";
+        #[ro] circle_period: f64 [-1e6, 1e6] = 1.0, "circle period, s (negative: clockwise)";
+        #[ro] circle_phase: f64 [-10.0, 10.0] = 0.0, "circle start angle, rad";
+        #[ro] circle_ramp: f64 [0.0, 1e6] = 1.0, "ramp-up of the angular rate, s";
+        #[ro] waypoints_x: Vec<f64> [-100.0, 100.0] = vec![0.8, 0.6, 0.6, 0.8], "waypoint x, m";
+        #[ro] waypoints_y: Vec<f64> [-100.0, 100.0] = vec![0.0, 0.3, -0.3, 0.0], "waypoint y, m";
+        #[ro] waypoints_times: Vec<f64> [0.0, 1e6] = vec![0.0, 1.5, 3.5, 5.0], "arrival time of each waypoint, s (strictly increasing)";
+        #[ro] waypoints_repeat: bool = true, "repeat the waypoint path (it must end where it starts)";
+        #[ro] tunnel_h: f64 [1e-6, 1.0] = 0.4, "tunnel entrance distance h along +x, m";
+        #[ro] tunnel_segment_lengths: Vec<f64> [1e-9, 100.0] = vec![0.2, 0.2, 0.2], "tunnel centre-line piece lengths, m (paper 001 §4: three semicircles)";
+        #[ro] tunnel_segment_curvatures: Vec<f64> [-1e6, 1e6] = vec![-K, K, -K], "tunnel centre-line piece curvatures, 1/m (0 = straight)";
+        #[ro] tunnel_times: Vec<f64> [0.0, 1e6] = vec![0.0, 6.0, 8.0, 14.0], "s1 schedule times, s";
+        #[ro] tunnel_s1: Vec<f64> [0.0, 1.0] = vec![1.0, 0.44, 0.44, 1.0], "s1 schedule values (exterior length; h < s1 <= 1)";
+        goal_speed: f64 [1e-6, 100.0] = 0.2, "peak tip speed toward a goal, m/s";
+        goal_min_time: f64 [1e-3, 1e3] = 0.5, "shortest goal transition, s";
+        #[ro] marker_rate_hz: f64 [0.1, 1000.0] = 30.0, "backbone marker rate, Hz";
+        #[ro] marker_samples: usize [2, 10001] = 101, "points of the marker line strip";
+    }
+    check = check;
+}
+
+fn check(p: &BackboneSetpointsParams) -> Result<(), ParamError> {
+    generator(p).map(|_| ())
 }
 
 fn check_reason(field: &str, e: impl std::fmt::Display) -> ParamError {
@@ -204,39 +105,39 @@ fn check_reason(field: &str, e: impl std::fmt::Display) -> ParamError {
     }
 }
 
+fn tunnel_config(p: &BackboneSetpointsParams) -> Result<TunnelConfig, ParamError> {
+    let (l, k) = (&p.tunnel_segment_lengths, &p.tunnel_segment_curvatures);
+    if l.len() != k.len() {
+        return Err(check_reason(
+            "tunnel_segment_lengths / tunnel_segment_curvatures",
+            format!("have {} and {} elements; they must match", l.len(), k.len()),
+        ));
+    }
+    Ok(TunnelConfig {
+        h: p.tunnel_h,
+        segments: l
+            .iter()
+            .zip(k)
+            .map(|(&length, &curvature)| TunnelSegment { length, curvature })
+            .collect(),
+    })
+}
+
 /// The shape and source the parameters describe (every field checked; the error names it).
-pub fn generator(t: &ParamTable) -> Result<Generator, ParamError> {
+pub fn generator(p: &BackboneSetpointsParams) -> Result<Generator, ParamError> {
     let quad = Quadrature::new(64, 8).expect("static rule");
-    let shape = match t.get_str("parametrization")? {
-        "bessel" => Shape::Bessel(Bessel::new()),
-        "tunnel" => {
-            let (l, k) = (
-                t.get_f64_array("tunnel_segment_lengths")?,
-                t.get_f64_array("tunnel_segment_curvatures")?,
-            );
-            if l.len() != k.len() {
-                return Err(check_reason(
-                    "tunnel_segment_lengths / tunnel_segment_curvatures",
-                    format!("have {} and {} elements; they must match", l.len(), k.len()),
-                ));
-            }
-            let cfg = TunnelConfig {
-                h: t.get_f64("tunnel_h")?,
-                segments: l
-                    .iter()
-                    .zip(k)
-                    .map(|(&length, &curvature)| TunnelSegment { length, curvature })
-                    .collect(),
-            };
-            let tunnel = Tunnel::new(&cfg).map_err(|e| check_reason("tunnel", e))?;
+    let shape = match p.parametrization {
+        Parametrization::Bessel => Shape::Bessel(Bessel::new()),
+        Parametrization::Tunnel => {
+            let tunnel = Tunnel::new(&tunnel_config(p)?).map_err(|e| check_reason("tunnel", e))?;
             Shape::Slither(Slither::new(tunnel, quad))
         }
-        _ => Shape::Arc(Arc::new()),
+        Parametrization::Arc => Shape::Arc(Arc::new()),
     };
-    let source_name = t.get_str("source")?;
-    let source = match source_name {
-        "static" => {
-            let c = t.get_f64_array("static_coeffs")?;
+    let xy = |v: [f64; 2]| Vec2::new(v[0], v[1]);
+    let source = match p.source {
+        SourceKind::Static => {
+            let c = &p.static_coeffs;
             if c.len() != shape.len() {
                 return Err(ParamError::WrongLength {
                     name: "static_coeffs".into(),
@@ -248,23 +149,20 @@ pub fn generator(t: &ParamTable) -> Result<Generator, ParamError> {
             a[..c.len()].copy_from_slice(c);
             Source::Static(a)
         }
-        "line" => Source::Tip(TipPath::Line {
-            from: xy(t, "line_from")?,
-            to: xy(t, "line_to")?,
-            duration: t.get_f64("line_duration")?,
+        SourceKind::Line => Source::Tip(TipPath::Line {
+            from: xy(p.line_from),
+            to: xy(p.line_to),
+            duration: p.line_duration,
         }),
-        "circle" => Source::Tip(TipPath::Circle {
-            centre: xy(t, "circle_centre")?,
-            radius: t.get_f64("circle_radius")?,
-            period: t.get_f64("circle_period")?,
-            phase: t.get_f64("circle_phase")?,
-            ramp: t.get_f64("circle_ramp")?,
+        SourceKind::Circle => Source::Tip(TipPath::Circle {
+            centre: xy(p.circle_centre),
+            radius: p.circle_radius,
+            period: p.circle_period,
+            phase: p.circle_phase,
+            ramp: p.circle_ramp,
         }),
-        "waypoints" => {
-            let (x, y) = (
-                t.get_f64_array("waypoints_x")?,
-                t.get_f64_array("waypoints_y")?,
-            );
+        SourceKind::Waypoints => {
+            let (x, y) = (&p.waypoints_x, &p.waypoints_y);
             if x.len() != y.len() {
                 return Err(check_reason(
                     "waypoints_x / waypoints_y",
@@ -273,11 +171,11 @@ pub fn generator(t: &ParamTable) -> Result<Generator, ParamError> {
             }
             Source::Tip(TipPath::Waypoints {
                 points: x.iter().zip(y).map(|(&x, &y)| Vec2::new(x, y)).collect(),
-                times: t.get_f64_array("waypoints_times")?.to_vec(),
-                repeat: t.get_bool("waypoints_repeat")?,
+                times: p.waypoints_times.clone(),
+                repeat: p.waypoints_repeat,
             })
         }
-        _ => {
+        SourceKind::Tunnel => {
             let Shape::Slither(sl) = &shape else {
                 return Err(check_reason(
                     "source",
@@ -286,319 +184,271 @@ pub fn generator(t: &ParamTable) -> Result<Generator, ParamError> {
             };
             let sch = sl
                 .tunnel()
-                .schedule(
-                    t.get_f64_array("tunnel_times")?,
-                    t.get_f64_array("tunnel_s1")?,
-                )
+                .schedule(&p.tunnel_times, &p.tunnel_s1)
                 .map_err(|e| check_reason("tunnel_times / tunnel_s1", e))?;
             Source::Tunnel(sch)
         }
     };
     let timing = GoalTiming {
-        speed: t.get_f64("goal_speed")?,
-        min_time: t.get_f64("goal_min_time")?,
+        speed: p.goal_speed,
+        min_time: p.goal_min_time,
     };
     Generator::new(shape, source, timing).map_err(|e| {
         check_reason(
             &format!(
-                "parametrization `{}` with source `{source_name}`",
-                t.get_str("parametrization").unwrap_or("?")
+                "parametrization `{}` with source `{}`",
+                p.parametrization, p.source
             ),
             e,
         )
     })
 }
 
-fn check(t: &ParamTable) -> Result<(), ParamError> {
-    generator(t).map(|_| ())
+/// What the source did in a period.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BackboneMode {
+    /// The setpoint of the source (or goal) is feasible.
+    Ok,
+    /// Infeasible: the last feasible setpoint is held (`status_message` says why).
+    Holding,
 }
 
-/// Run the node until SIGINT/SIGTERM.
-pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
-    let spec = NodeSpec {
-        default_name: "backbone_setpoints",
-        params: param_specs(),
-        check: Some(check),
-    };
-    let mut node = RosNode::start(spec, argv)?;
-    let rate_hz = node.params.read(|t| t.get_f64("rate_hz"))?;
-    let mut gen = node.params.read(generator)?;
-    let n = node.params.read(|t| t.get_i64("modules"))? as usize;
-    let width = node.params.read(|t| t.get_f64("module_width"))?;
-    let marker_every = node
-        .params
-        .read(|t| t.get_f64("marker_rate_hz"))
-        .map(|r| (rate_hz / r).round().max(1.0) as u64)?;
-    let samples = node.params.read(|t| t.get_i64("marker_samples"))? as usize;
+node_modes!(BackboneMode {
+    Ok = (0, "ok", OK, "ok"),
+    Holding = (1, "holding", WARN, "holding the last feasible setpoint"),
+});
 
-    let counters = Shared::new(NodeCounters::default());
-    let goal_slot = Shared::new(Latest::<Vec2>::new());
-    let use_sim_time = node.params.read(|t| t.get_bool("use_sim_time"))?;
-    // sim time: one setpoint per step of `/clock` (input 0), stamped with it
-    let sim_clock = SimClock::new();
-    if use_sim_time {
-        let (clock, counters) = (sim_clock.clone(), counters.clone());
-        node.spawn_subscription::<Clock, _>(CLOCK_TOPIC, move |m, _| {
-            if clock.arrive(0, &m.clock).is_none() {
-                counters.drop_input();
+/// The node (see the module docs).
+pub struct BackboneSetpointsNode {
+    gen: Generator,
+    goal: Shared<Latest<Vec2>>,
+    last_goal: Option<Instant>,
+    sp_pub: Pub<BackboneSetpoint>,
+    marker_pub: Pub<Marker>,
+    msg: BackboneSetpoint,
+    marker: Marker,
+    marker_every: u64,
+    frames: Vec<Frame2>,
+    curve: Vec<Frame2>,
+    iso: Vec<Isometry2<f64>>,
+    last_index: u64,
+    last_err: Option<crate::model::backbone::BackboneError>,
+    holding: Shared<AtomicU64>,
+    goals: [Shared<AtomicU64>; 2],
+    reason: Shared<std::sync::Mutex<String>>,
+    warn: Throttle,
+}
+
+impl NodeLogic for BackboneSetpointsNode {
+    type Params = BackboneSetpointsParams;
+    type Mode = BackboneMode;
+    const NAME: &'static str = "backbone_setpoints";
+    const THREAD: &'static str = "backbone";
+    const ROLE: Role = Role::Source;
+
+    fn build(p: &Self::Params, io: &mut Io) -> anyhow::Result<Self> {
+        let gen = generator(p)?;
+        let n = p.modules;
+        let goal = io.input(topics::TIP_GOAL, Need::Optional, |m: &PointStamped| {
+            let q = m.point;
+            if q.x.is_finite() && q.y.is_finite() && q.z.is_finite() {
+                Ok(Vec2::new(q.x, q.y))
+            } else {
+                Err(format!("non-finite tip goal ({}, {}, {})", q.x, q.y, q.z))
             }
         })?;
+        let (h, seg_l, seg_k) = match gen.shape() {
+            Shape::Slither(s) => (
+                s.tunnel().h(),
+                s.tunnel().segments().iter().map(|g| g.length).collect(),
+                s.tunnel().segments().iter().map(|g| g.curvature).collect(),
+            ),
+            _ => (0.0, vec![], vec![]),
+        };
+        let k = gen.shape().len();
+        let mut msg = BackboneSetpoint {
+            coefficients: vec![0.0; k],
+            rates: vec![0.0; k],
+            accelerations: vec![0.0; k],
+            module_count: n as u32,
+            module_width: p.module_width,
+            frame_x: vec![0.0; n + 1],
+            frame_y: vec![0.0; n + 1],
+            frame_theta: vec![0.0; n + 1],
+            leg_lengths: vec![0.0; 3 * n],
+            tunnel_h: h,
+            tunnel_segment_lengths: seg_l,
+            tunnel_segment_curvatures: seg_k,
+            ..BackboneSetpoint::default()
+        };
+        msg.header.frame_id = "snake_base".into();
+        let green = ColorRGBA {
+            r: 0.1,
+            g: 0.8,
+            b: 0.3,
+            a: 1.0,
+        };
+        Ok(BackboneSetpointsNode {
+            goal,
+            last_goal: None,
+            sp_pub: io.publisher(topics::BACKBONE_SETPOINT)?,
+            marker_pub: io.publisher(topics::BACKBONE_MARKER)?,
+            msg,
+            marker: line_strip("snake_base", "backbone", 0.005, green, p.marker_samples),
+            marker_every: (1.0 / (p.marker_rate_hz * io.period())).round().max(1.0) as u64,
+            frames: vec![Frame2::default(); n + 1],
+            curve: vec![Frame2::default(); p.marker_samples],
+            iso: vec![Isometry2::identity(); n + 1],
+            last_index: 0,
+            last_err: None,
+            holding: io.diag_counter("holding_count"),
+            goals: [
+                io.diag_counter("goals_accepted"),
+                io.diag_counter("goals_rejected"),
+            ],
+            reason: io.diag_text("last_infeasible_reason"),
+            warn: Throttle::new(Duration::from_secs(2)),
+            gen,
+        })
     }
-    let sp_pub = node.publisher::<BackboneSetpoint>(topics::BACKBONE_SETPOINT)?;
-    let marker_pub = node.publisher::<Marker>(topics::BACKBONE_MARKER)?;
-    {
-        let (slot, counters) = (goal_slot.clone(), counters.clone());
-        let warn = Throttle::new(Duration::from_secs(2));
-        node.spawn_subscription::<PointStamped, _>(topics::TIP_GOAL, move |m, _| {
-            let p = m.point;
-            if p.x.is_finite() && p.y.is_finite() && p.z.is_finite() {
-                slot.store(Vec2::new(p.x, p.y))
-            } else {
-                counters.drop_input();
-                warn.warn(|| format!("dropped a non-finite tip goal ({}, {}, {})", p.x, p.y, p.z));
-            }
-        })?;
+
+    fn reconfigure(&mut self, p: &Self::Params) {
+        self.gen.set_timing(GoalTiming {
+            speed: p.goal_speed,
+            min_time: p.goal_min_time,
+        });
     }
-    let (tunnel_h, seg_l, seg_k) = match gen.shape() {
-        Shape::Slither(s) => (
-            s.tunnel().h(),
-            s.tunnel().segments().iter().map(|g| g.length).collect(),
-            s.tunnel().segments().iter().map(|g| g.curvature).collect(),
-        ),
-        _ => (0.0, vec![], vec![]),
-    };
-    let holding = Shared::new(AtomicU64::new(0));
-    let goal_stats = Shared::new([AtomicU64::new(0), AtomicU64::new(0)]);
-    let status_text = Shared::new(std::sync::Mutex::new(String::new()));
-    let params = node.params.clone();
-    let shutdown = node.shutdown.clone();
-    let loop_stop = Shared::new(AtomicBool::new(false));
-    let body = {
-        let (counters, holding, goal_stats, status_text) = (
-            counters.clone(),
-            holding.clone(),
-            goal_stats.clone(),
-            status_text.clone(),
-        );
-        let loop_stop = loop_stop.clone();
-        let mut pgen = params.generation();
-        let mut frames = vec![Frame2::default(); n + 1];
-        let mut curve = vec![Frame2::default(); samples];
-        let mut iso = vec![Isometry2::identity(); n + 1];
-        let mut legs = vec![0.0; 3 * n];
-        let mut last_goal = goal_slot.load().map(|g| g.stamp);
-        let mut last_status = String::new();
-        let mut last_index = 0u64;
-        let mut last_err = None;
-        let mut last_sp: Option<BackboneSetpoint> = None;
-        let warn = Throttle::new(Duration::from_secs(2));
-        move |tick: &crate::bus::rt::Tick| {
-            if tick.repeat {
-                // sim time: `/clock` re-sent for a step already served (its reply was lost): the same setpoint
-                if let Some(m) = &last_sp {
-                    counters.record_publish(sp_pub.publish(m.clone()).is_ok());
+
+    fn cycle(&mut self, c: &mut Cycle) -> BackboneMode {
+        if let Some(g) = self.goal.load() {
+            if self.last_goal != Some(g.stamp) {
+                self.last_goal = Some(g.stamp);
+                if let Err(e) = self.gen.set_goal(g.value) {
+                    self.warn
+                        .warn(|| format!("tip goal ({}, {}) refused: {e}", g.value.x, g.value.y));
                 }
-                return;
-            }
-            if params.generation() != pgen {
-                let read = |t: &ParamTable| -> Result<(f64, f64), ParamError> {
-                    Ok((t.get_f64("goal_speed")?, t.get_f64("goal_min_time")?))
-                };
-                if let Some(Ok((speed, min_time))) = params.try_read(read) {
-                    gen.set_timing(GoalTiming { speed, min_time });
-                    pgen = params.generation();
-                }
-            }
-            if let Some(g) = goal_slot.load() {
-                if last_goal != Some(g.stamp) {
-                    last_goal = Some(g.stamp);
-                    if let Err(e) = gen.set_goal(g.value) {
-                        warn.warn(|| {
-                            format!("tip goal ({}, {}) refused: {e}", g.value.x, g.value.y)
-                        });
-                    }
-                }
-            }
-            // advance by the deadlines that passed (the runner skips missed ones after an overrun)
-            let periods = tick.index.saturating_sub(last_index).max(1) as f64;
-            last_index = tick.index;
-            let sp = *gen.step(if tick.index == 0 {
-                0.0
-            } else {
-                periods * tick.dt
-            });
-            let k = gen.shape().len();
-            let feasible = gen.status().is_none();
-            let mut frames_ok = gen.shape().module_frames(&sp.a, &mut frames).is_ok();
-            if frames_ok {
-                for (h, f) in iso.iter_mut().zip(&frames) {
-                    *h = f.isometry();
-                }
-                frames_ok = truss_leg_lengths(&iso, width, &mut legs).is_ok();
-            }
-            let tip = gen.tip();
-            if gen.status() != last_err.as_ref() {
-                last_err = gen.status().cloned();
-                last_status = last_err.as_ref().map(|e| e.to_string()).unwrap_or_default();
-                if last_err.is_some() {
-                    *status_text.lock().unwrap_or_else(|p| p.into_inner()) = last_status.clone();
-                }
-            }
-            let status_msg = last_status.clone();
-            holding.store(gen.holding_ticks(), Ordering::Relaxed);
-            let (acc, rej) = gen.goal_counts();
-            goal_stats[0].store(acc, Ordering::Relaxed);
-            goal_stats[1].store(rej, Ordering::Relaxed);
-            counters.mode.store(u8::from(!feasible), Ordering::Relaxed);
-            let header = tick.header("snake_base");
-            if tick.index.is_multiple_of(marker_every) {
-                // the curve at s = j/(samples − 1) in one cumulative pass (module frames of samples − 1 pieces)
-                let ok = gen.shape().module_frames(&sp.a, &mut curve).is_ok();
-                let points = curve
-                    .iter()
-                    .filter(|_| ok)
-                    .map(|f| Point {
-                        x: f.position.x,
-                        y: f.position.y,
-                        z: 0.0,
-                    })
-                    .collect();
-                let m = Marker {
-                    header: header.clone(),
-                    ns: "backbone".into(),
-                    kind: marker::LINE_STRIP,
-                    action: marker::ADD,
-                    scale: Vector3 {
-                        x: 0.005,
-                        y: 0.0,
-                        z: 0.0,
-                    },
-                    color: if feasible {
-                        ColorRGBA {
-                            r: 0.1,
-                            g: 0.8,
-                            b: 0.3,
-                            a: 1.0,
-                        }
-                    } else {
-                        ColorRGBA {
-                            r: 0.9,
-                            g: 0.5,
-                            b: 0.1,
-                            a: 1.0,
-                        }
-                    },
-                    points,
-                    ..Marker::default()
-                };
-                counters.record_publish(marker_pub.publish(m).is_ok());
-            }
-            let msg = BackboneSetpoint {
-                header,
-                parametrization: gen.shape().code(),
-                parametrization_name: gen.shape().name().into(),
-                coefficients: sp.a[..k].to_vec(),
-                rates: sp.ad[..k].to_vec(),
-                accelerations: sp.add[..k].to_vec(),
-                source: gen.source().code(),
-                source_name: gen.source().name().into(),
-                trajectory_time: gen.time(),
-                status: if feasible {
-                    backbone_status::OK
-                } else {
-                    backbone_status::HOLDING
-                },
-                status_message: status_msg,
-                holding_count: gen.holding_ticks(),
-                goals_accepted: acc,
-                goals_rejected: rej,
-                tip: [tip.p.x, tip.p.y],
-                tip_velocity: [tip.v.x, tip.v.y],
-                tip_acceleration: [tip.a.x, tip.a.y],
-                module_count: n as u32,
-                module_width: width,
-                frame_x: if frames_ok {
-                    frames.iter().map(|f| f.position.x).collect()
-                } else {
-                    vec![]
-                },
-                frame_y: if frames_ok {
-                    frames.iter().map(|f| f.position.y).collect()
-                } else {
-                    vec![]
-                },
-                frame_theta: if frames_ok {
-                    frames.iter().map(|f| f.theta).collect()
-                } else {
-                    vec![]
-                },
-                leg_lengths: if frames_ok { legs.clone() } else { vec![] },
-                tunnel_h,
-                tunnel_segment_lengths: seg_l.clone(),
-                tunnel_segment_curvatures: seg_k.clone(),
-            };
-            if use_sim_time {
-                last_sp = Some(msg.clone());
-            }
-            counters.record_publish(sp_pub.publish(msg).is_ok());
-            if shutdown.load(Ordering::Relaxed) {
-                loop_stop.store(true, Ordering::SeqCst);
             }
         }
-    };
-    let handle = Cycles::new(use_sim_time, &sim_clock, &[0], &node.shutdown).spawn(
-        LoopConfig {
-            name: "backbone".into(),
-            rate_hz,
-        },
-        loop_stop,
-        body,
-    )?;
-    {
-        let counters = counters.clone();
-        let source = node
-            .params
-            .read(|t| t.get_str("source").map(str::to_string))?;
-        diagnostics::spawn(
-            &mut node,
-            handle.stats.clone(),
-            counters.clone(),
-            move || {
-                let holding_now = counters.mode.load(Ordering::Relaxed) == 1;
-                let text = status_text.lock().map(|s| s.clone()).unwrap_or_default();
-                Extra {
-                    level: if holding_now {
-                        diag_level::WARN
-                    } else {
-                        diag_level::OK
-                    },
-                    message: if holding_now {
-                        format!("holding the last feasible setpoint: {text}")
-                    } else {
-                        "ok".into()
-                    },
-                    mode: source.clone(),
-                    values: vec![
-                        (
-                            "holding_count".into(),
-                            holding.load(Ordering::Relaxed).to_string(),
-                        ),
-                        (
-                            "goals_accepted".into(),
-                            goal_stats[0].load(Ordering::Relaxed).to_string(),
-                        ),
-                        (
-                            "goals_rejected".into(),
-                            goal_stats[1].load(Ordering::Relaxed).to_string(),
-                        ),
-                        ("last_infeasible_reason".into(), text),
-                    ],
+        // advance by the deadlines that passed (the runner skips missed ones after an overrun)
+        let periods = c.tick.index.saturating_sub(self.last_index).max(1) as f64;
+        self.last_index = c.tick.index;
+        let dt = if c.tick.index == 0 {
+            0.0
+        } else {
+            periods * c.tick.dt
+        };
+        let sp = *self.gen.step(dt);
+        let k = self.gen.shape().len();
+        let feasible = self.gen.status().is_none();
+        self.msg
+            .leg_lengths
+            .resize(3 * (self.frames.len() - 1), 0.0);
+        let mut frames_ok = self
+            .gen
+            .shape()
+            .module_frames(&sp.a, &mut self.frames)
+            .is_ok();
+        if frames_ok {
+            for (h, f) in self.iso.iter_mut().zip(&self.frames) {
+                *h = f.isometry();
+            }
+            frames_ok =
+                truss_leg_lengths(&self.iso, self.msg.module_width, &mut self.msg.leg_lengths)
+                    .is_ok();
+        }
+        if self.gen.status() != self.last_err.as_ref() {
+            // the reason text changes rarely: formatted (and allocated) only then
+            self.last_err = self.gen.status().cloned();
+            let text = self
+                .last_err
+                .as_ref()
+                .map(|e| e.to_string())
+                .unwrap_or_default();
+            if self.last_err.is_some() {
+                *self.reason.lock().unwrap_or_else(|p| p.into_inner()) = text.clone();
+            }
+            self.msg.status_message = text;
+        }
+        let (acc, rej) = self.gen.goal_counts();
+        self.holding
+            .store(self.gen.holding_ticks(), Ordering::Relaxed);
+        self.goals[0].store(acc, Ordering::Relaxed);
+        self.goals[1].store(rej, Ordering::Relaxed);
+        let stamp = c.stamp();
+        if c.tick.index.is_multiple_of(self.marker_every) {
+            // the curve at s = j/(samples − 1) in one cumulative pass (module frames of samples − 1 pieces)
+            let ok = self
+                .gen
+                .shape()
+                .module_frames(&sp.a, &mut self.curve)
+                .is_ok();
+            self.marker.header.stamp = stamp;
+            self.marker.color = if feasible {
+                ColorRGBA {
+                    r: 0.1,
+                    g: 0.8,
+                    b: 0.3,
+                    a: 1.0,
                 }
-            },
-        )?;
+            } else {
+                ColorRGBA {
+                    r: 0.9,
+                    g: 0.5,
+                    b: 0.1,
+                    a: 1.0,
+                }
+            };
+            for (pt, f) in self.marker.points.iter_mut().zip(&self.curve) {
+                pt.x = if ok { f.position.x } else { 0.0 };
+                pt.y = if ok { f.position.y } else { 0.0 };
+            }
+            self.marker_pub.publish(&self.marker);
+        }
+        let tip = self.gen.tip();
+        let m = &mut self.msg;
+        m.header.stamp = stamp;
+        m.parametrization = self.gen.shape().code();
+        set_text(&mut m.parametrization_name, self.gen.shape().name());
+        m.coefficients.copy_from_slice(&sp.a[..k]);
+        m.rates.copy_from_slice(&sp.ad[..k]);
+        m.accelerations.copy_from_slice(&sp.add[..k]);
+        m.source = self.gen.source().code();
+        set_text(&mut m.source_name, self.gen.source().name());
+        m.trajectory_time = self.gen.time();
+        m.status = if feasible {
+            backbone_status::OK
+        } else {
+            backbone_status::HOLDING
+        };
+        m.holding_count = self.gen.holding_ticks();
+        m.goals_accepted = acc;
+        m.goals_rejected = rej;
+        m.tip = [tip.p.x, tip.p.y];
+        m.tip_velocity = [tip.v.x, tip.v.y];
+        m.tip_acceleration = [tip.a.x, tip.a.y];
+        let n = self.frames.len();
+        // frames and legs only when they evaluated (an empty list otherwise, as the message documents)
+        m.frame_x.resize(if frames_ok { n } else { 0 }, 0.0);
+        m.frame_y.resize(m.frame_x.len(), 0.0);
+        m.frame_theta.resize(m.frame_x.len(), 0.0);
+        for (i, f) in self.frames.iter().enumerate().take(m.frame_x.len()) {
+            m.frame_x[i] = f.position.x;
+            m.frame_y[i] = f.position.y;
+            m.frame_theta[i] = f.theta;
+        }
+        if !frames_ok {
+            m.leg_lengths.clear();
+        }
+        self.sp_pub.publish(&self.msg);
+        if feasible {
+            BackboneMode::Ok
+        } else {
+            BackboneMode::Holding
+        }
     }
-    node.wait_for_shutdown();
-    let _ = handle.join();
-    drop(node);
-    Ok(())
+}
+
+/// Runs the node until SIGINT/SIGTERM.
+pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
+    crate::bus::runner::run_main::<BackboneSetpointsNode>(argv)
 }

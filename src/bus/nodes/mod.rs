@@ -1,5 +1,6 @@
-//! The nodes: wiring of a controller or plant to its topics, parameters and the loop runner.
-//! Each `src/bin/*.rs` main calls one `run(argv)` here.
+//! The nodes: what each controller and plant owns — its parameters, topics, the compute ↔ wire conversion —
+//! on the node runner ([`crate::bus::runner`]). Each `src/bin/*.rs` main calls one `run(argv)` here;
+//! [`starter`] gives the container its nodes by executable name.
 
 pub mod backbone_setpoints;
 pub mod boundary_damper;
@@ -8,17 +9,63 @@ pub mod fake_hardware;
 pub mod rod_hardware;
 pub mod shoulder_common;
 pub mod shoulder_controller;
+pub mod shoulder_hardware;
 pub mod snake_hardware;
 
-/// `use_sim_time` (the standard ROS parameter) of our controllers: start-up only.
-pub fn use_sim_time_param() -> crate::bus::params::ParamSpec {
-    crate::bus::params::ParamSpec::bool(
-        "use_sim_time",
-        false,
-        "follow the lock-step fake hardware's sim time: one cycle per received step, stamps and timeouts in sim \
-         time (start-up only)",
-    )
-    .read_only()
+use crate::bus::msgs::{ColorRGBA, JointState, Marker, Point, Vector3};
+use crate::bus::runner::{self, Starter};
+use crate::bus::topic::Pub;
+
+/// The executables a container can host, by name (as in launch files).
+pub const EXECUTABLES: [&str; 5] = [
+    "fake_hardware",
+    "shoulder_controller",
+    "boundary_damper",
+    "backbone_setpoints",
+    "continuum_torques",
+];
+
+/// How a container starts the node of executable `exe`.
+pub fn starter(exe: &str) -> Option<Starter> {
+    Some(match exe {
+        "fake_hardware" => fake_hardware::start,
+        "shoulder_controller" => runner::start::<shoulder_controller::ShoulderControllerNode>,
+        "boundary_damper" => runner::start::<boundary_damper::BoundaryDamperNode>,
+        "backbone_setpoints" => runner::start::<backbone_setpoints::BackboneSetpointsNode>,
+        "continuum_torques" => runner::start::<continuum_torques::ContinuumTorquesNode>,
+        _ => return None,
+    })
+}
+
+/// Publishes a plant's state message only if every value is finite: a plant never publishes a non-finite state
+/// (the runner marks the period a failed step). Returns whether it was published.
+pub fn publish_state(p: &Pub<JointState>, m: &JointState) -> bool {
+    let ok = [&m.position, &m.velocity, &m.effort]
+        .iter()
+        .all(|v| v.iter().all(|x| x.is_finite()));
+    if ok {
+        p.publish(m);
+    }
+    ok
+}
+
+/// A LINE_STRIP marker for RViz with `points` preallocated points (filled in place each time it is sent).
+pub fn line_strip(frame: &str, ns: &str, width: f64, color: ColorRGBA, points: usize) -> Marker {
+    let mut m = Marker {
+        ns: ns.into(),
+        kind: crate::bus::msgs::marker::LINE_STRIP,
+        action: crate::bus::msgs::marker::ADD,
+        scale: Vector3 {
+            x: width,
+            y: 0.0,
+            z: 0.0,
+        },
+        color,
+        points: vec![Point::default(); points],
+        ..Marker::default()
+    };
+    m.header.frame_id = frame.into();
+    m
 }
 
 /// Actuator names of the hydraulic shoulder (`sensor_msgs/JointState.name`).
@@ -81,200 +128,36 @@ pub mod shoulder_topics {
     pub const CONTROLLER_STATE: &str = "shoulder/controller_state";
 }
 
-use crate::bus::diagnostics::NodeCounters;
-use crate::bus::msgs::JointState;
-use crate::bus::node::{RosNode, Throttle};
-use crate::bus::rt::Latest;
-use crate::bus::sim_time::{Cycles, SimClock, CLOCK_TOPIC, WATCH_INPUT};
-use crate::bus::validate::{self, Fields, JointArrays, NameIndex};
-use std::sync::Arc;
-use std::sync::Mutex;
-use std::time::Instant;
-
-/// Subscribe to a `JointState` input of the loop: validate every message against the actuator `names` and the
-/// required `fields`, hand valid ones to the loop thread through `slot`, drop and count the others (with a
-/// warning at most every 2 s).
-pub fn spawn_joint_input<const N: usize>(
-    node: &mut RosNode,
-    topic: &str,
-    names: [&'static str; N],
-    fields: Fields,
-    slot: Arc<Latest<JointArrays<N>>>,
-    counters: Arc<NodeCounters>,
-) -> anyhow::Result<()> {
-    spawn_joint_input_timed(node, topic, names, fields, slot, counters, None)
-}
-
-/// [`spawn_joint_input`] that, under sim time (`sim` = the node's clock and this input's index), stores each
-/// message at the sim instant of its header stamp and reports it to the clock (a message whose stamp is no sim
-/// time is dropped and counted); `None` = wall clock (arrival time).
-pub fn spawn_joint_input_timed<const N: usize>(
-    node: &mut RosNode,
-    topic: &str,
-    names: [&'static str; N],
-    fields: Fields,
-    slot: Arc<Latest<JointArrays<N>>>,
-    counters: Arc<NodeCounters>,
-    sim: Option<(Arc<SimClock>, usize)>,
-) -> anyhow::Result<()> {
-    let warn = Throttle::new(std::time::Duration::from_secs(2));
-    let what = topic.to_string();
-    node.spawn_subscription::<JointState, _>(topic, move |m, _| {
-        match validate::joint_state(&m, &names, fields) {
-            Ok(j) => match &sim {
-                None => slot.store(j),
-                Some((clock, k)) => {
-                    // stored before the clock hears of it: a runner woken by `arrive` finds the value
-                    let Some(at) = m.header.stamp.as_nanos().map(|ns| clock.instant(ns)) else {
-                        counters.drop_input();
-                        warn.warn(|| format!("dropped a message on {what}: stamp is no sim time"));
-                        return;
-                    };
-                    slot.store_at(j, at);
-                    clock.arrive(*k, &m.header.stamp);
-                }
-            },
-            Err(e) => {
-                counters.drop_input();
-                warn.warn(|| format!("dropped a message on {what}: {e}"));
-            }
+/// Splits a container's command line `--node EXE ARGS... --node EXE ARGS...` into (executable, its argv).
+pub fn container_nodes(argv: Vec<String>) -> anyhow::Result<Vec<(String, Vec<String>)>> {
+    let mut nodes: Vec<(String, Vec<String>)> = Vec::new();
+    let mut it = argv.into_iter();
+    while let Some(a) = it.next() {
+        if a == "--node" {
+            let exe = it
+                .next()
+                .ok_or_else(|| anyhow::anyhow!("`--node` needs an executable name"))?;
+            nodes.push((exe, Vec::new()));
+        } else if let Some((_, args)) = nodes.last_mut() {
+            args.push(a);
+        } else {
+            anyhow::bail!("expected `--node EXE [ARGS...]`, got `{a}`");
         }
-    })
-}
-
-/// The latest valid JointState of a run-time number of actuators (ordered by the expected names), written by the
-/// subscription and `try_lock`ed by the loop (which copies it out when `seq` changed).
-#[derive(Debug, Clone, Default)]
-pub struct DynJoints {
-    /// Positions.
-    pub position: Vec<f64>,
-    /// Velocities.
-    pub velocity: Vec<f64>,
-    /// Efforts.
-    pub effort: Vec<f64>,
-    /// Arrival of the latest valid message.
-    pub stamp: Option<Instant>,
-    /// Valid messages so far.
-    pub seq: u64,
-}
-
-/// [`spawn_joint_input`] for inputs whose size is known only at run time (the truss snake's 3n legs): validated
-/// by [`validate::joint_state_dyn`] against `names`, valid ones copied into the returned box, the others dropped
-/// and counted (warning at most every 2 s). No allocation per message after the first.
-pub fn spawn_joint_input_dyn(
-    node: &mut RosNode,
-    topic: &str,
-    names: NameIndex,
-    fields: Fields,
-    counters: Arc<NodeCounters>,
-) -> anyhow::Result<Arc<Mutex<DynJoints>>> {
-    spawn_joint_input_dyn_timed(node, topic, names, fields, counters, None)
-}
-
-/// [`spawn_joint_input_dyn`] with sim time as in [`spawn_joint_input_timed`]: `stamp` is the sim instant of the
-/// header stamp, and the clock hears of the message after the box holds it.
-pub fn spawn_joint_input_dyn_timed(
-    node: &mut RosNode,
-    topic: &str,
-    names: NameIndex,
-    fields: Fields,
-    counters: Arc<NodeCounters>,
-    sim: Option<(Arc<SimClock>, usize)>,
-) -> anyhow::Result<Arc<Mutex<DynJoints>>> {
-    let n = names.len();
-    let slot = Arc::new(Mutex::new(DynJoints {
-        position: vec![0.0; n],
-        velocity: vec![0.0; n],
-        effort: vec![0.0; n],
-        ..DynJoints::default()
-    }));
-    let out = slot.clone();
-    let warn = Throttle::new(std::time::Duration::from_secs(2));
-    let what = topic.to_string();
-    let (mut p, mut v, mut e) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-    let mut order = Vec::with_capacity(n);
-    node.spawn_subscription::<JointState, _>(topic, move |m, _| {
-        match validate::joint_state_dyn(&m, &names, fields, &mut p, &mut v, &mut e, &mut order) {
-            Ok(()) => {
-                let at = match &sim {
-                    None => Instant::now(),
-                    Some((clock, _)) => match m.header.stamp.as_nanos() {
-                        Some(ns) => clock.instant(ns),
-                        None => {
-                            counters.drop_input();
-                            warn.warn(|| {
-                                format!("dropped a message on {what}: stamp is no sim time")
-                            });
-                            return;
-                        }
-                    },
-                };
-                if let Ok(mut b) = slot.lock() {
-                    b.position.copy_from_slice(&p);
-                    b.velocity.copy_from_slice(&v);
-                    b.effort.copy_from_slice(&e);
-                    b.stamp = Some(at);
-                    b.seq += 1;
-                }
-                if let Some((clock, k)) = &sim {
-                    clock.arrive(*k, &m.header.stamp);
-                }
-            }
-            Err(err) => {
-                counters.drop_input();
-                warn.warn(|| format!("dropped a message on {what}: {err}"));
-            }
-        }
-    })?;
-    Ok(out)
-}
-
-/// The cycles of a controller: real time, or under `use_sim_time` one cycle per step of `inputs` of `clock` —
-/// and then also `/clock` on [`WATCH_INPUT`], so that a plant that stops sending states (sim time still running)
-/// puts the controller in its safe state as under the wall clock ([`Cycles::watch_clock`]).
-pub fn controller_cycles(
-    node: &mut RosNode,
-    use_sim_time: bool,
-    clock: &Arc<SimClock>,
-    inputs: &[usize],
-    counters: &Arc<NodeCounters>,
-) -> anyhow::Result<Cycles> {
-    let cycles = Cycles::new(use_sim_time, clock, inputs, &node.shutdown);
-    if !use_sim_time {
-        return Ok(cycles);
     }
-    let (c, counters) = (clock.clone(), counters.clone());
-    node.spawn_subscription::<crate::bus::msgs::Clock, _>(CLOCK_TOPIC, move |m, _| {
-        if c.arrive(WATCH_INPUT, &m.clock).is_none() {
-            counters.drop_input();
-        }
-    })?;
-    Ok(cycles.watch_clock(WATCH_INPUT))
+    if nodes.is_empty() {
+        anyhow::bail!("no node given: continuum_container --node EXE [ARGS...] [--node ...]");
+    }
+    Ok(nodes)
 }
 
-/// The run-time parameters every fake hardware reads each cycle: (`command_timeout`, `simulate_disconnect`).
-pub fn hardware_live(
-    t: &crate::bus::params::ParamTable,
-) -> Result<(std::time::Duration, bool), crate::bus::params::ParamError> {
-    Ok((
-        std::time::Duration::from_secs_f64(t.get_f64("command_timeout")?),
-        t.get_bool("simulate_disconnect")?,
-    ))
-}
-
-/// Lock-step re-send of a hardware loop: on a `repeat` tick (the command of this step was lost) publish the
-/// cached state of the step again — not a new measurement — and return `Some(published?)`; `None` otherwise.
-pub fn resend_on_repeat<M: crate::bus::msgs::RosMessage + Clone + 'static>(
-    tick: &crate::bus::rt::Tick,
-    last: &Option<M>,
-    publisher: &crate::bus::node::CountedPublisher<M>,
-    counters: &NodeCounters,
-) -> Option<bool> {
-    if !tick.repeat {
-        return None;
+/// Runs the nodes of a container command line (see [`container_nodes`]) in one process until SIGINT/SIGTERM.
+pub fn run_container(argv: Vec<String>) -> anyhow::Result<()> {
+    let mut nodes = Vec::new();
+    for (exe, args) in container_nodes(argv)? {
+        let start = starter(&exe).ok_or_else(|| {
+            anyhow::anyhow!("`{exe}` is not one of the container's executables {EXECUTABLES:?}")
+        })?;
+        nodes.push((start, args));
     }
-    if let Some(m) = last {
-        counters.record_publish(publisher.publish(m.clone()).is_ok());
-    }
-    Some(last.is_some())
+    runner::container(nodes)
 }

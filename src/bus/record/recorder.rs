@@ -19,7 +19,8 @@
 //! numbers of each writer (see [`WriterSeen`]).
 //! Stop the publishers first, then the recorder, to record everything they sent.
 
-use crate::bus::node::{qos, NodeSpec, RosNode};
+use crate::bus::node::{qos, NodeCore};
+use crate::bus::process::Process;
 use crate::bus::record::bag::{BagSummary, BagWriter, TopicSpec, OUR_QOS_YAML};
 use crate::bus::record::defs;
 use anyhow::{anyhow, bail, Context as _};
@@ -292,14 +293,8 @@ fn disk_thread(mut bag: BagWriter, rx: Receiver<Item>) -> anyhow::Result<BagSumm
 
 /// Run the recorder node (`argv` without argv[0]) until SIGINT/SIGTERM; see the module doc.
 pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
-    let node = RosNode::start(
-        NodeSpec {
-            default_name: "recorder",
-            params: vec![],
-            check: None,
-        },
-        argv,
-    )?;
+    let process = Process::start()?;
+    let mut node = NodeCore::start(&process, "recorder", vec![], None, argv)?;
     let args = parse_args(&node.args.user_args)?;
     let requested = requested_topics(args.topics.as_deref())?;
     let mut specs = Vec::new();
@@ -401,7 +396,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         args.queue,
         args.drain.as_secs_f64()
     );
-    node.wait_for_shutdown();
+    process.wait_for_shutdown();
     // Drain: keep reading while samples still come in (a reader that fell behind under load holds a backlog in
     // its history, and reliable writers repair losses while they linger), until 0.5 s pass without a new sample
     // or `--drain` is over.
@@ -501,5 +496,6 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         })
     );
     drop(node);
+    drop(process);
     Ok(())
 }

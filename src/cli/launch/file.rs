@@ -162,6 +162,47 @@ pub struct NodeSpec {
     pub stop_after_others: bool,
 }
 
+/// A container of a launch file, as written: several of its nodes run in one process (`continuum_container`),
+/// one DDS participant, each still its own ROS node with its own loop thread. The container is supervised as
+/// one process (restart policy, back-off, grace: its own keys below); a crash restarts all of its nodes.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContainerSpec {
+    /// Process name: `[A-Za-z0-9_]+`, unique among nodes and containers (output prefix, log file).
+    pub name: String,
+    /// Names of nodes of `nodes:` it hosts (their executables must be ours: see `bus::nodes::EXECUTABLES`);
+    /// their `args` and `env` are used, their supervision keys are not.
+    pub nodes: Vec<String>,
+    /// Program to run (default `continuum_container`, found as node executables are).
+    #[serde(default = "default_container_exe")]
+    pub executable: String,
+    /// Extra environment for the container process.
+    #[serde(default)]
+    pub env: BTreeMap<String, serde_yaml::Value>,
+    /// Restart policy.
+    #[serde(default)]
+    pub restart: Restart,
+    /// Restarts allowed since the last stable run.
+    #[serde(default = "default_max_restarts")]
+    pub max_restarts: u32,
+    /// Restart back-off.
+    #[serde(default)]
+    pub backoff: BackoffSpec,
+    /// A first run that fails within this many seconds is a start-up failure.
+    #[serde(default = "default_startup_grace")]
+    pub startup_grace: f64,
+    /// If true, when the container stops for good the whole launch shuts down.
+    #[serde(default)]
+    pub required: bool,
+    /// Seconds to wait after the launch starts before its first start.
+    #[serde(default)]
+    pub start_delay: f64,
+}
+
+fn default_container_exe() -> String {
+    "continuum_container".into()
+}
+
 /// A launch file, as written.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -174,6 +215,9 @@ pub struct LaunchFile {
     pub sigkill_timeout: f64,
     /// The nodes, started in this order.
     pub nodes: Vec<NodeSpec>,
+    /// Containers grouping some of the nodes into one process each (started where their first node was).
+    #[serde(default)]
+    pub containers: Vec<ContainerSpec>,
 }
 
 /// A node ready to run: everything substituted and resolved.
@@ -205,6 +249,8 @@ pub struct NodePlan {
     pub start_delay: f64,
     /// Stopped in a second wave, after every other node has exited.
     pub stop_after_others: bool,
+    /// A container: the launch-file names of the nodes it hosts (empty for a plain node).
+    pub hosts: Vec<String>,
 }
 
 impl NodePlan {
@@ -225,11 +271,25 @@ pub struct Plan {
     pub sigterm_timeout: f64,
     /// Seconds between SIGTERM and SIGKILL at shutdown.
     pub sigkill_timeout: f64,
-    /// The nodes, in start order.
+    /// The processes (nodes and containers), in start order.
     pub nodes: Vec<NodePlan>,
 }
 
 impl Plan {
+    /// The launch-file names of every ROS node of the plan: plain nodes and the nodes hosted by containers.
+    pub fn node_names(&self) -> Vec<&str> {
+        self.nodes
+            .iter()
+            .flat_map(|n| {
+                if n.hosts.is_empty() {
+                    vec![n.name.as_str()]
+                } else {
+                    n.hosts.iter().map(String::as_str).collect()
+                }
+            })
+            .collect()
+    }
+
     /// The first node whose executable was not found, as an error.
     pub fn check_executables(&self, exe_dir: Option<&Path>) -> Result<(), LaunchError> {
         match self.nodes.iter().find(|n| n.program.is_none()) {
@@ -440,6 +500,67 @@ fn validate(file: &LaunchFile, path: &Path) -> Result<(), LaunchError> {
         non_negative(f("startup_grace"), n.startup_grace)?;
         non_negative(f("start_delay"), n.start_delay)?;
     }
+    for (i, c) in file.containers.iter().enumerate() {
+        let f = |name: &str| format!("containers[{i}].{name}");
+        if c.name.is_empty()
+            || !c
+                .name
+                .chars()
+                .all(|ch| ch.is_ascii_alphanumeric() || ch == '_')
+        {
+            return Err(invalid(
+                f("name"),
+                format!("{:?}", c.name),
+                "must be non-empty [A-Za-z0-9_]",
+            ));
+        }
+        if file.nodes.iter().any(|n| n.name == c.name)
+            || file.containers[..i].iter().any(|d| d.name == c.name)
+        {
+            return Err(invalid(
+                f("name"),
+                c.name.clone(),
+                "must be unique among nodes and containers",
+            ));
+        }
+        if c.nodes.is_empty() {
+            return Err(invalid(
+                f("nodes"),
+                "[]".into(),
+                "must list at least one node",
+            ));
+        }
+        for (j, m) in c.nodes.iter().enumerate() {
+            let Some(n) = file.nodes.iter().find(|n| &n.name == m) else {
+                return Err(invalid(
+                    format!("containers[{i}].nodes[{j}]"),
+                    m.clone(),
+                    "must name a node of `nodes:`",
+                ));
+            };
+            if !crate::bus::nodes::EXECUTABLES.contains(&n.executable.as_str()) {
+                return Err(invalid(
+                    format!("containers[{i}].nodes[{j}]"),
+                    format!("{m} (executable {})", n.executable),
+                    "must run one of our node executables (fake_hardware, shoulder_controller, \
+                     boundary_damper, backbone_setpoints, continuum_torques)",
+                ));
+            }
+            if file.containers[..i].iter().any(|d| d.nodes.contains(m)) || c.nodes[..j].contains(m)
+            {
+                return Err(invalid(
+                    format!("containers[{i}].nodes[{j}]"),
+                    m.clone(),
+                    "must be in one container only",
+                ));
+            }
+        }
+        positive(f("backoff.initial"), c.backoff.initial)?;
+        positive(f("backoff.max"), c.backoff.max)?;
+        non_negative(f("backoff.reset_after"), c.backoff.reset_after)?;
+        non_negative(f("startup_grace"), c.startup_grace)?;
+        non_negative(f("start_delay"), c.start_delay)?;
+    }
     Ok(())
 }
 
@@ -552,9 +673,58 @@ pub fn plan(located: &Located, file: &LaunchFile, exe_dir: Option<&Path>) -> Pla
                 required: n.required,
                 start_delay: n.start_delay,
                 stop_after_others: n.stop_after_others,
+                hosts: vec![],
             }
         })
-        .collect();
+        .collect::<Vec<NodePlan>>();
+    // a container takes the place of its first node; its nodes' executables and args become its arguments
+    let mut nodes = nodes;
+    for c in &file.containers {
+        let vars = [
+            ("config", config.as_str()),
+            ("name", c.name.as_str()),
+            ("exe_dir", exe_dir_s.as_str()),
+        ];
+        let executable = substitute(&c.executable, &vars);
+        let mut args = Vec::new();
+        let mut env = BTreeMap::new();
+        for m in &c.nodes {
+            if let Some(n) = nodes.iter().find(|n| &n.name == m) {
+                args.push("--node".to_string());
+                args.push(n.executable.clone());
+                args.extend(n.args.iter().cloned());
+                env.extend(n.env.clone());
+            }
+        }
+        env.extend(c.env.iter().map(|(k, v)| {
+            (
+                k.clone(),
+                substitute(&scalar_string(v).unwrap_or_default(), &vars),
+            )
+        }));
+        let at = nodes
+            .iter()
+            .position(|n| c.nodes.contains(&n.name))
+            .unwrap_or(nodes.len());
+        let plan = NodePlan {
+            name: c.name.clone(),
+            program: resolve_executable(&executable, &located.config_dir, exe_dir),
+            executable,
+            args,
+            env,
+            cwd: None,
+            restart: c.restart,
+            max_restarts: c.max_restarts,
+            backoff: c.backoff,
+            startup_grace: c.startup_grace,
+            required: c.required,
+            start_delay: c.start_delay,
+            stop_after_others: false,
+            hosts: c.nodes.clone(),
+        };
+        nodes.insert(at, plan);
+        nodes.retain(|n| !c.nodes.contains(&n.name));
+    }
     Plan {
         launch_file: located.file.clone(),
         config_dir: located.config_dir.clone(),

@@ -1,15 +1,15 @@
 //! The live status of `continuum launch`: one line per system (loop rate, tracking error, mode).
 //!
 //! The launcher joins the DDS domain itself (a [`crate::bus::observer::Observer`]: `ROS_DOMAIN_ID`, the same
-//! discovery range as our nodes) with one node, `/continuum_launch` (no rosout), and reads:
-//! - `/diagnostics` (every node, 1 Hz): `rate_hz` and `mode` of each node of the plan;
-//! - the controller state topic of each system: `/shoulder/controller_state` (`tracking_error`, its norm, rad),
-//!   `/snake/module_wrenches` (`length_error_rms`, leg-length tracking RMS, m), `/rod/controller_state`
-//!   (`error`, tip-angle error, rad).
+//! discovery range as our nodes) with one node, `/continuum_launch` (no rosout), and reads **only
+//! `/diagnostics`** (every node, 1 Hz): `rate_hz` and `mode` of each node of the plan, and from each controller
+//! its tracking error (`tracking_error_max`: the largest over the last second — shoulder: |θd − θ̂| rad, snake:
+//! the leg-length RMS m, rod: |θ(L) − θd| rad) and `safe_cycles` (cycles spent in the safe state since start).
+//! It never subscribes a 1 kHz topic: a status line costs the control graph nothing (no node writes a sample to
+//! DDS because of it).
 //!
-//! Its readers are **best effort, keep-last** (1 sample for the 1 kHz state topics, 64 for `/diagnostics`) and
-//! polled ten times a second: a reliable writer never waits for this reader's acknowledgements, so a slow
-//! terminal can never slow a controller down, and only the newest state sample is deserialized.
+//! Its reader is **best effort, keep-last 64**, polled ten times a second: a reliable writer never waits for
+//! this reader's acknowledgements, so a slow terminal can never slow a node down.
 //!
 //! A system is shown when its controller node is in the plan (by launch-file node name: `shoulder_controller`,
 //! `continuum_torques`, `boundary_damper`); its *rate* is the controller's `rate_hz`, and `min` is the lowest
@@ -31,10 +31,8 @@ use std::time::{Duration, Instant};
 
 use super::file::Plan;
 use super::output::OutputTx;
-use crate::bus::msgs::{
-    DiagnosticArray, ModuleWrenches, RodControllerState, ShoulderControllerState,
-};
-use crate::bus::observer::{newest, Observer};
+use crate::bus::msgs::DiagnosticArray;
+use crate::bus::observer::Observer;
 
 /// A value older than this is shown as unknown.
 pub const STALE: Duration = Duration::from_secs(3);
@@ -51,8 +49,6 @@ pub struct SystemSpec {
     pub controller: &'static str,
     /// Launch-file names of all its nodes.
     pub nodes: &'static [&'static str],
-    /// The controller state topic read for the tracking error.
-    pub state_topic: &'static str,
     /// Unit of the error.
     pub error_unit: &'static str,
 }
@@ -63,28 +59,25 @@ pub const SYSTEMS: [SystemSpec; 3] = [
         name: "shoulder",
         controller: "shoulder_controller",
         nodes: &["shoulder_hardware", "shoulder_controller"],
-        state_topic: "/shoulder/controller_state",
         error_unit: "rad",
     },
     SystemSpec {
         name: "snake",
         controller: "continuum_torques",
         nodes: &["backbone_setpoints", "snake_hardware", "continuum_torques"],
-        state_topic: "/snake/module_wrenches",
         error_unit: "m",
     },
     SystemSpec {
         name: "rod",
         controller: "boundary_damper",
         nodes: &["rod_hardware", "boundary_damper"],
-        state_topic: "/rod/controller_state",
         error_unit: "rad",
     },
 ];
 
 /// The systems of `plan` that get a status line, with the names of their nodes present in the plan.
 pub fn systems_in(plan: &Plan) -> Vec<(SystemSpec, Vec<String>)> {
-    let names: Vec<&str> = plan.nodes.iter().map(|n| n.name.as_str()).collect();
+    let names: Vec<&str> = plan.node_names();
     SYSTEMS
         .iter()
         .filter(|s| names.contains(&s.controller))
@@ -107,28 +100,19 @@ pub struct NodeReport {
     pub rate_hz: Option<f64>,
     /// `mode`.
     pub mode: Option<String>,
+    /// `tracking_error_max` (controllers): the largest tracking error since the previous report.
+    pub error: Option<f64>,
+    /// `safe_cycles`: cycles in the safe state since start.
+    pub safe_cycles: Option<u64>,
     /// When it arrived.
     pub at: Instant,
 }
 
-/// The latest controller state of a system.
-#[derive(Debug, Clone)]
-pub struct StateReport {
-    /// Tracking error (see the module docs for which one).
-    pub error: f64,
-    /// `mode_name` of the state message.
-    pub mode: String,
-    /// When it arrived.
-    pub at: Instant,
-}
-
-/// Everything the monitor has received, by launch-file node name and by system name.
+/// Everything the monitor has received, by launch-file node name.
 #[derive(Debug, Default, Clone)]
 pub struct Board {
     /// Node name (last segment of the diagnostic status name) → report.
     pub nodes: HashMap<String, NodeReport>,
-    /// System name → state.
-    pub states: HashMap<&'static str, StateReport>,
 }
 
 impl Board {
@@ -147,6 +131,8 @@ impl Board {
                 NodeReport {
                     rate_hz: get("rate_hz").and_then(|v| v.parse().ok()),
                     mode: get("mode"),
+                    error: get("tracking_error_max").and_then(|v| v.parse().ok()),
+                    safe_cycles: get("safe_cycles").and_then(|v| v.parse().ok()),
                     at,
                 },
             );
@@ -165,12 +151,14 @@ pub struct Line {
     pub min_rate_hz: Option<f64>,
     /// Nodes of the system with a fresh report / nodes in the plan.
     pub nodes_up: (usize, usize),
-    /// Tracking error.
+    /// Tracking error: the controller's largest over its last report.
     pub error: Option<f64>,
     /// Unit of `error`.
     pub error_unit: &'static str,
-    /// Mode: the controller's `/diagnostics` `mode`, else its state message's.
+    /// Mode: the controller's `/diagnostics` `mode`.
     pub mode: Option<String>,
+    /// The controller's cycles in the safe state since start.
+    pub safe_cycles: Option<u64>,
 }
 
 /// The figures of `system` (with `nodes` in the plan) on `board` at `now`.
@@ -182,7 +170,6 @@ pub fn line(system: &SystemSpec, nodes: &[String], board: &Board, now: Instant) 
         .filter(|r| fresh(r.at))
         .collect();
     let controller = board.nodes.get(system.controller).filter(|r| fresh(r.at));
-    let state = board.states.get(system.name).filter(|s| fresh(s.at));
     Line {
         system: system.name,
         rate_hz: controller.and_then(|c| c.rate_hz),
@@ -191,11 +178,10 @@ pub fn line(system: &SystemSpec, nodes: &[String], board: &Board, now: Instant) 
             .filter_map(|r| r.rate_hz)
             .min_by(|a, b| a.total_cmp(b)),
         nodes_up: (reports.len(), nodes.len()),
-        error: state.map(|s| s.error),
+        error: controller.and_then(|c| c.error),
         error_unit: system.error_unit,
-        mode: controller
-            .and_then(|c| c.mode.clone())
-            .or_else(|| state.map(|s| s.mode.clone())),
+        mode: controller.and_then(|c| c.mode.clone()),
+        safe_cycles: controller.and_then(|c| c.safe_cycles),
     }
 }
 
@@ -207,7 +193,7 @@ impl Line {
     /// The plain form (without the `[status] ` prefix): `key=value` fields, `-` when unknown.
     pub fn plain(&self) -> String {
         format!(
-            "{} rate_hz={} min_rate_hz={} nodes={}/{} error={} error_unit={} mode={}",
+            "{} rate_hz={} min_rate_hz={} nodes={}/{} error={} error_unit={} mode={} safe_cycles={}",
             self.system,
             opt(self.rate_hz, |r| format!("{r:.1}")),
             opt(self.min_rate_hz, |r| format!("{r:.1}")),
@@ -216,13 +202,16 @@ impl Line {
             opt(self.error, |e| format!("{e:.3e}")),
             self.error_unit,
             self.mode.as_deref().unwrap_or("-"),
+            self.safe_cycles
+                .map(|c| c.to_string())
+                .unwrap_or_else(|| "-".into()),
         )
     }
 
     /// The terminal form: aligned columns.
     pub fn pretty(&self) -> String {
         format!(
-            "{:<9} {:>8} Hz  min {:>8} Hz ({}/{} nodes)  error {:>10} {:<3}  mode {}",
+            "{:<9} {:>8} Hz  min {:>8} Hz ({}/{} nodes)  error {:>10} {:<3}  mode {} ({} safe cycles)",
             self.system,
             opt(self.rate_hz, |r| format!("{r:.1}")),
             opt(self.min_rate_hz, |r| format!("{r:.1}")),
@@ -231,6 +220,9 @@ impl Line {
             opt(self.error, |e| format!("{e:.3e}")),
             self.error_unit,
             self.mode.as_deref().unwrap_or("-"),
+            self.safe_cycles
+                .map(|c| c.to_string())
+                .unwrap_or_else(|| "-".into()),
         )
     }
 }
@@ -294,24 +286,7 @@ fn run(
     stop: &AtomicBool,
 ) -> anyhow::Result<()> {
     let mut obs = Observer::join("continuum_launch")?;
-    let has = |name: &str| systems.iter().any(|(s, _)| s.name == name);
     let diag = obs.reader::<DiagnosticArray>("/diagnostics", 64)?;
-    let shoulder = if has("shoulder") {
-        Some(obs.reader::<ShoulderControllerState>("/shoulder/controller_state", 1)?)
-    } else {
-        None
-    };
-    let snake = if has("snake") {
-        Some(obs.reader::<ModuleWrenches>("/snake/module_wrenches", 1)?)
-    } else {
-        None
-    };
-    let rod = if has("rod") {
-        Some(obs.reader::<RodControllerState>("/rod/controller_state", 1)?)
-    } else {
-        None
-    };
-
     let mut board = Board::default();
     let mut next = Instant::now() + interval;
     obs.block_on(async {
@@ -322,37 +297,6 @@ fn run(
             let now = Instant::now();
             while let Ok(Some((m, _))) = diag.take() {
                 board.diagnostics(&m, now);
-            }
-            if let Some(m) = shoulder.as_ref().and_then(newest) {
-                let e = m.tracking_error.iter().map(|x| x * x).sum::<f64>().sqrt();
-                board.states.insert(
-                    "shoulder",
-                    StateReport {
-                        error: e,
-                        mode: m.mode_name,
-                        at: now,
-                    },
-                );
-            }
-            if let Some(m) = snake.as_ref().and_then(newest) {
-                board.states.insert(
-                    "snake",
-                    StateReport {
-                        error: m.length_error_rms,
-                        mode: m.mode_name,
-                        at: now,
-                    },
-                );
-            }
-            if let Some(m) = rod.as_ref().and_then(newest) {
-                board.states.insert(
-                    "rod",
-                    StateReport {
-                        error: m.error.abs(),
-                        mode: m.mode_name,
-                        at: now,
-                    },
-                );
             }
             if now >= next {
                 next = now + interval;
@@ -365,8 +309,8 @@ fn run(
         }
     });
 
-    // Leave the domain: the readers first, then the node and the participant.
-    drop((diag, shoulder, snake, rod));
+    // Leave the domain: the reader first, then the node and the participant.
+    drop(diag);
     obs.leave();
     Ok(())
 }
@@ -377,6 +321,10 @@ mod tests {
     use crate::bus::msgs::{DiagnosticStatus, Header, KeyValue};
 
     fn diag(name: &str, rate: &str, mode: &str) -> DiagnosticArray {
+        diag_with(name, rate, mode, &[])
+    }
+
+    fn diag_with(name: &str, rate: &str, mode: &str, more: &[(&str, &str)]) -> DiagnosticArray {
         DiagnosticArray {
             header: Header::default(),
             status: vec![DiagnosticStatus {
@@ -393,7 +341,13 @@ mod tests {
                         key: "mode".into(),
                         value: mode.into(),
                     },
-                ],
+                ]
+                .into_iter()
+                .chain(more.iter().map(|(k, v)| KeyValue {
+                    key: k.to_string(),
+                    value: v.to_string(),
+                }))
+                .collect(),
             }],
         }
     }
@@ -405,18 +359,15 @@ mod tests {
         let sys = SYSTEMS[0];
         let nodes: Vec<String> = sys.nodes.iter().map(|s| s.to_string()).collect();
         b.diagnostics(
-            &diag("/shoulder_controller", "1000.2", "computed_torque"),
+            &diag_with(
+                "/shoulder_controller",
+                "1000.2",
+                "computed_torque",
+                &[("tracking_error_max", "2.5e-4"), ("safe_cycles", "3")],
+            ),
             t0,
         );
         b.diagnostics(&diag("/arm/shoulder_hardware", "998.5", "running"), t0);
-        b.states.insert(
-            "shoulder",
-            StateReport {
-                error: 2.5e-4,
-                mode: "safe".into(),
-                at: t0,
-            },
-        );
         let l = line(&sys, &nodes, &b, t0 + Duration::from_secs(1));
         assert_eq!(l.rate_hz, Some(1000.2));
         assert_eq!(l.min_rate_hz, Some(998.5));
@@ -425,32 +376,13 @@ mod tests {
         assert_eq!(
             l.plain(),
             "shoulder rate_hz=1000.2 min_rate_hz=998.5 nodes=2/2 error=2.500e-4 error_unit=rad \
-             mode=computed_torque"
+             mode=computed_torque safe_cycles=3"
         );
         // Four seconds later nothing is fresh.
         let l = line(&sys, &nodes, &b, t0 + Duration::from_secs(4));
         assert_eq!(
             l.plain(),
-            "shoulder rate_hz=- min_rate_hz=- nodes=0/2 error=- error_unit=rad mode=-"
+            "shoulder rate_hz=- min_rate_hz=- nodes=0/2 error=- error_unit=rad mode=- safe_cycles=-"
         );
-    }
-
-    #[test]
-    fn mode_falls_back_to_the_state_message() {
-        let t0 = Instant::now();
-        let mut b = Board::default();
-        b.states.insert(
-            "rod",
-            StateReport {
-                error: 0.1,
-                mode: "active".into(),
-                at: t0,
-            },
-        );
-        let sys = SYSTEMS[2];
-        let l = line(&sys, &["rod_hardware".into()], &b, t0);
-        assert_eq!(l.mode.as_deref(), Some("active"));
-        assert_eq!(l.rate_hz, None);
-        assert!(l.pretty().starts_with("rod "), "{}", l.pretty());
     }
 }
