@@ -183,12 +183,9 @@ fn launch_all_reports_every_system_at_1khz_and_stops_cleanly_on_ctrl_c() {
         assert!(g.as_deref().unwrap().contains(want), "{g:?}");
     }
 
+    // all.yaml groups the seven nodes into one container: one child process hosting them all
     let kids = children_of(pid);
-    assert_eq!(
-        kids.len(),
-        ALL_NODES.len(),
-        "one child process per node: {kids:?}"
-    );
+    assert_eq!(kids.len(), 1, "one container process: {kids:?}");
 
     // Ctrl-C (SIGINT to continuum's process group; the nodes have their own groups).
     let t_int = Instant::now();
@@ -206,10 +203,16 @@ fn launch_all_reports_every_system_at_1khz_and_stops_cleanly_on_ctrl_c() {
     let _ = err_reader.join();
     let err = err.lock().unwrap().clone();
     assert_eq!(status.code(), Some(0), "{err}");
+    assert!(
+        err.contains("node 'container' exited with status 0 (stopped)"),
+        "the container did not exit cleanly:\n{err}"
+    );
+    // every node of the container left in order: its exit report (sent counts) is printed after its last cycle
+    let out = lines.lock().unwrap().join("\n");
     for n in ALL_NODES {
         assert!(
-            err.contains(&format!("node '{n}' exited with status 0 (stopped)")),
-            "{n} did not exit cleanly:\n{err}"
+            out.contains(&format!("sent_counts {{\"node\":\"/{n}\"")),
+            "{n} did not report its sent counts at exit:\n{out}"
         );
     }
     assert!(
@@ -244,13 +247,23 @@ struct NodeEntry {
 #[derive(serde::Deserialize)]
 struct File {
     nodes: Vec<NodeEntry>,
+    #[serde(default)]
+    containers: Vec<ContainerEntry>,
+}
+
+#[derive(serde::Deserialize)]
+struct ContainerEntry {
+    nodes: Vec<String>,
+}
+
+fn read_file(system: &str) -> File {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("config/launch/{system}.yaml"));
+    let text = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    serde_yaml::from_str(&text).unwrap()
 }
 
 fn read_launch(system: &str) -> Vec<NodeEntry> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("config/launch/{system}.yaml"));
-    let text = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-    let f: File = serde_yaml::from_str(&text).unwrap();
-    f.nodes
+    read_file(system).nodes
 }
 
 #[test]
@@ -270,6 +283,12 @@ fn all_yaml_is_the_union_of_the_three_systems_with_distinct_node_names() {
         .filter(|n| n.executable == "fake_hardware")
         .collect();
     assert_eq!(hw.len(), 3);
+    // the container hosts exactly these nodes, each once
+    let c = read_file("all").containers;
+    assert_eq!(c.len(), 1);
+    let mut hosted = c[0].nodes.clone();
+    hosted.sort();
+    assert_eq!(hosted, names, "the container hosts every node of all.yaml");
     for n in &all {
         // Every node is remapped to its launch-file name, so the three fake_hardware get distinct ROS names.
         assert!(

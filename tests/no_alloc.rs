@@ -24,11 +24,25 @@ thread_local! {
     static COUNT: Cell<u64> = const { Cell::new(0) };
 }
 
+thread_local! {
+    static IN_TRACE: Cell<bool> = const { Cell::new(false) };
+}
+
 fn note() {
     // `try_with`: the thread-locals may already be gone while a thread exits.
     let _ = TRACKING.try_with(|t| {
         if t.get() {
             let _ = COUNT.try_with(|c| c.set(c.get() + 1));
+            // NO_ALLOC_TRACE=1: print where the first allocations come from (debugging a failure)
+            if !IN_TRACE.with(|x| x.replace(true)) {
+                if COUNT.with(|c| c.get()) <= 3 && std::env::var_os("NO_ALLOC_TRACE").is_some() {
+                    eprintln!(
+                        "allocation:\n{}",
+                        std::backtrace::Backtrace::force_capture()
+                    );
+                }
+                IN_TRACE.with(|x| x.set(false));
+            }
         }
     });
 }
@@ -338,4 +352,369 @@ fn dynamics_workspace_compute_does_not_allocate() {
     assert_no_alloc(|| s.compute(&sp, &v(1.0), &v(0.5), &v(2.0)).map(|_| ()))
         .unwrap()
         .unwrap();
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Every node's whole cycle — read (validated inputs), update (the guard, the law or the safe command), write (the
+// wire messages filled in place, in-process delivery, and the copy queued for DDS while an outside subscriber
+// listens) — allocates nothing on the loop thread. The nodes are built by the runner itself
+// (`runner::build`), their cycles run on this thread; inputs are delivered as an in-process publisher would.
+
+mod nodes {
+    use super::assert_no_alloc;
+    use continuum_control::bus::msgs::{BackboneSetpoint, Header, JointState, RosMessage, Time};
+    use continuum_control::bus::process::Process;
+    use continuum_control::bus::rt::Tick;
+    use continuum_control::bus::runner::{self, Built, NodeLogic};
+    use std::sync::{Arc, OnceLock};
+    use std::time::{Duration, Instant};
+
+    /// One process (one DDS participant on a domain of its own) for every node of this file, and one outside
+    /// participant subscribing to every topic the nodes write, so each write also takes the DDS path.
+    fn process() -> &'static Arc<Process> {
+        static P: OnceLock<Arc<Process>> = OnceLock::new();
+        P.get_or_init(|| {
+            std::env::set_var("ROS_DOMAIN_ID", (1 + std::process::id() % 100).to_string());
+            Process::start().expect("process")
+        })
+    }
+
+    fn cfg(file: &str) -> String {
+        format!("{}/config/{file}", env!("CARGO_MANIFEST_DIR"))
+    }
+
+    fn args(node: &str, file: &str, extra: &[&str]) -> Vec<String> {
+        let mut a: Vec<String> = [
+            "--ros-args",
+            "-r",
+            &format!("__node:={node}"),
+            "--params-file",
+            &cfg(file),
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        for p in extra {
+            a.push("-p".into());
+            a.push(p.to_string());
+        }
+        a
+    }
+
+    /// An outside subscriber (its own participant) of `topics`, kept alive for the test.
+    struct Outside {
+        _node: ros2_client::Node,
+        _subs: Vec<Box<dyn std::any::Any>>,
+    }
+
+    fn outside<M: RosMessage>(topics: &[&str]) -> Outside {
+        let _ = process(); // sets ROS_DOMAIN_ID first
+        let ctx = continuum_control::bus::node::dds_context(
+            continuum_control::bus::process::domain_from_env().unwrap(),
+        )
+        .unwrap();
+        let mut node = ctx
+            .new_node(
+                ros2_client::NodeName::new("/", &format!("outside_{}", std::process::id()))
+                    .unwrap(),
+                ros2_client::NodeOptions::new().enable_rosout(false),
+            )
+            .unwrap();
+        let mut subs: Vec<Box<dyn std::any::Any>> = Vec::new();
+        for t in topics {
+            let topic = node
+                .create_topic(
+                    &ros2_client::Name::parse(t).unwrap(),
+                    ros2_client::MessageTypeName::new(M::PACKAGE, M::NAME),
+                    &continuum_control::bus::node::qos(),
+                )
+                .unwrap();
+            subs.push(Box::new(
+                node.create_subscription::<M>(
+                    &topic,
+                    Some(continuum_control::bus::node::control_qos()),
+                )
+                .unwrap(),
+            ));
+        }
+        Outside {
+            _node: node,
+            _subs: subs,
+        }
+    }
+
+    fn tick(k: u64) -> Tick {
+        Tick {
+            index: k,
+            t: k as f64 * 1e-3,
+            dt: 1e-3,
+            now: Instant::now(),
+            measured_period: Duration::from_millis(1),
+            sim_ns: None,
+            repeat: false,
+        }
+    }
+
+    fn deliver<M: RosMessage>(topic: &str, m: &M) {
+        process()
+            .local()
+            .topic::<M>(topic)
+            .unwrap()
+            .deliver(m, ros2_client::Gid::ZERO);
+    }
+
+    /// Moves a prebuilt input message on to step `k` in place (no allocation: the feed runs inside the count).
+    fn advance(m: &mut JointState, k: u64) {
+        m.header.stamp = Time::now();
+        for (i, v) in m.effort.iter_mut().enumerate() {
+            *v = 10.0 + 1e-4 * (i as f64 + k as f64);
+        }
+    }
+
+    fn joint(names: &[String], n: usize, k: u64, with_pv: bool) -> JointState {
+        let v = |c: f64| {
+            (0..n)
+                .map(|i| c + 1e-4 * (i as f64 + k as f64))
+                .collect::<Vec<f64>>()
+        };
+        JointState {
+            header: Header {
+                stamp: Time::now(),
+                frame_id: String::new(),
+            },
+            name: names.to_vec(),
+            position: if with_pv { v(0.0) } else { vec![] },
+            velocity: if with_pv { v(0.0) } else { vec![] },
+            effort: v(10.0),
+        }
+    }
+
+    /// Warms `b` up, waits until its writes also go to DDS (an outside subscriber matched: `sent` grows), then
+    /// counts the allocations of 200 cycles, inputs delivered before each one by `feed`.
+    fn check<L: NodeLogic>(what: &str, mut b: Built<L>, mut feed: impl FnMut(u64), topic: &str) {
+        let sent = |b: &Built<L>| {
+            b.core()
+                .sent
+                .snapshot()
+                .into_iter()
+                .find(|(t, _)| t == topic)
+                .map(|(_, c)| c)
+                .unwrap_or(0)
+        };
+        let t0 = Instant::now();
+        let mut k = 0;
+        // warm-up, and until the DDS path carries our samples (the writer thread sends them)
+        while k < 50 || sent(&b) == 0 {
+            feed(k);
+            b.cycle(tick(k));
+            k += 1;
+            std::thread::sleep(Duration::from_millis(1));
+            if t0.elapsed() > Duration::from_secs(30) {
+                use rustdds::RTPSEntity as _;
+                let dp = process().context().domain_participant();
+                let seen: Vec<String> = dp
+                    .discovered_readers()
+                    .iter()
+                    .map(|r| {
+                        format!(
+                            "{} own={}",
+                            r.subscription_topic_data.topic_name(),
+                            r.reader_proxy.remote_reader_guid.prefix == dp.guid().prefix
+                        )
+                    })
+                    .collect();
+                panic!(
+                    "{what}: no outside subscriber matched {topic}; discovered readers: {seen:?}"
+                );
+            }
+        }
+        let before = sent(&b);
+        // every slot of the DDS ring filled at least once
+        for _ in 0..(4 * continuum_control::bus::topic::RING) {
+            feed(k);
+            b.cycle(tick(k));
+            k += 1;
+            std::thread::sleep(Duration::from_micros(500));
+        }
+        // (paced like a loop, so the writer thread keeps up: a full ring drops samples, counted as failures)
+        let r = assert_no_alloc(|| {
+            for j in 0..200 {
+                feed(k + j);
+                b.cycle(tick(k + j));
+                std::thread::sleep(Duration::from_micros(500));
+            }
+        });
+        r.unwrap_or_else(|e| panic!("{what}: {e}"));
+        // the measured cycles did write through DDS (the writer thread may still be sending the last ones)
+        let t1 = Instant::now();
+        while sent(&b) < before + 100 && t1.elapsed() < Duration::from_secs(10) {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert!(
+            sent(&b) >= before + 100,
+            "{what}: the cycles did not reach DDS ({} → {})",
+            before,
+            sent(&b)
+        );
+    }
+
+    fn leg_names(prefix: &str, n: usize) -> Vec<String> {
+        (1..=n).map(|k| format!("{prefix}{k}")).collect()
+    }
+
+    #[test]
+    fn shoulder_nodes_cycles_do_not_allocate() {
+        use continuum_control::bus::nodes::shoulder_controller::ShoulderControllerNode;
+        use continuum_control::bus::nodes::shoulder_hardware::ShoulderHardwareNode;
+        let _o = outside::<JointState>(&[
+            "/nalloc/shoulder/actuator_commands",
+            "/nalloc/shoulder/actuator_states",
+        ]);
+        let ns = ["-r", "__ns:=/nalloc"];
+        let mut a = args("shoulder_controller", "shoulder.yaml", &[]);
+        a.extend(ns.iter().map(|s| s.to_string()));
+        let ctl = runner::build::<ShoulderControllerNode>(process(), a).unwrap();
+        let legs = leg_names("leg", 4);
+        // a consistent measurement: the leg lengths of the home pose
+        let l0 = continuum_control::model::shoulder::leg_lengths(
+            &continuum_control::model::shoulder::ShoulderModel::default(),
+            &continuum_control::math::Vec3::zeros(),
+        );
+        let mut state = joint(&legs, 4, 0, true);
+        state.position = l0.iter().copied().collect();
+        check(
+            "shoulder_controller",
+            ctl,
+            |k| {
+                advance(&mut state, k);
+                deliver("/nalloc/shoulder/actuator_states", &state)
+            },
+            "/nalloc/shoulder/actuator_commands",
+        );
+        let mut a = args("shoulder_hardware", "shoulder.yaml", &[]);
+        a.extend(ns.iter().map(|s| s.to_string()));
+        let hw = runner::build::<ShoulderHardwareNode>(process(), a).unwrap();
+        let mut cmd = joint(&legs, 4, 0, false);
+        check(
+            "shoulder_hardware",
+            hw,
+            |k| {
+                advance(&mut cmd, k);
+                deliver("/nalloc/shoulder/actuator_commands", &cmd)
+            },
+            "/nalloc/shoulder/actuator_states",
+        );
+    }
+
+    #[test]
+    fn rod_nodes_cycles_do_not_allocate() {
+        use continuum_control::bus::nodes::boundary_damper::BoundaryDamperNode;
+        use continuum_control::bus::nodes::rod_hardware::RodHardwareNode;
+        let _o = outside::<JointState>(&[
+            "/nalloc_rod/rod/actuator_commands",
+            "/nalloc_rod/rod/actuator_states",
+        ]);
+        let ns = ["-r", "__ns:=/nalloc_rod"];
+        let mut a = args("boundary_damper", "rod.yaml", &[]);
+        a.extend(ns.iter().map(|s| s.to_string()));
+        let ctl = runner::build::<BoundaryDamperNode>(process(), a).unwrap();
+        let names: Vec<String> = ["motor".to_string(), "cable_tension".to_string()].into();
+        let mut state = joint(&names, 2, 0, true);
+        check(
+            "boundary_damper",
+            ctl,
+            |k| {
+                advance(&mut state, k);
+                deliver("/nalloc_rod/rod/actuator_states", &state)
+            },
+            "/nalloc_rod/rod/actuator_commands",
+        );
+        let mut a = args("rod_hardware", "rod.yaml", &[]);
+        a.extend(ns.iter().map(|s| s.to_string()));
+        let hw = runner::build::<RodHardwareNode>(process(), a).unwrap();
+        let motor: Vec<String> = vec!["motor".into()];
+        let mut cmd = joint(&motor, 1, 0, false);
+        check(
+            "rod_hardware",
+            hw,
+            |k| {
+                advance(&mut cmd, k);
+                cmd.effort[0] = 0.01;
+                deliver("/nalloc_rod/rod/actuator_commands", &cmd)
+            },
+            "/nalloc_rod/rod/actuator_states",
+        );
+    }
+
+    #[test]
+    fn snake_nodes_cycles_do_not_allocate() {
+        use continuum_control::bus::nodes::backbone_setpoints::BackboneSetpointsNode;
+        use continuum_control::bus::nodes::continuum_torques::ContinuumTorquesNode;
+        use continuum_control::bus::nodes::snake_hardware::SnakeHardwareNode;
+        let _o = outside::<JointState>(&[
+            "/nalloc_snake/snake/actuator_commands",
+            "/nalloc_snake/snake/actuator_states",
+        ]);
+        let _o2 = outside::<BackboneSetpoint>(&["/nalloc_snake/snake/backbone_setpoint"]);
+        let ns = ["-r", "__ns:=/nalloc_snake"];
+        let with_ns = |mut a: Vec<String>| {
+            a.extend(ns.iter().map(|s| s.to_string()));
+            a
+        };
+        let sp = runner::build::<BackboneSetpointsNode>(
+            process(),
+            with_ns(args("backbone_setpoints", "snake.yaml", &[])),
+        )
+        .unwrap();
+        check(
+            "backbone_setpoints",
+            sp,
+            |_| {},
+            "/nalloc_snake/snake/backbone_setpoint",
+        );
+        // the torques read the setpoints the source publishes in process: a second source feeds them here
+        let mut src = runner::build::<BackboneSetpointsNode>(
+            process(),
+            with_ns(args("backbone_setpoints", "snake.yaml", &[])),
+        )
+        .unwrap();
+        let tq = runner::build::<ContinuumTorquesNode>(
+            process(),
+            with_ns(args("continuum_torques", "snake.yaml", &[])),
+        )
+        .unwrap();
+        let legs = leg_names("leg_", 30);
+        let mut k0 = 0;
+        let mut state = joint(&legs, 30, 0, true);
+        for (i, l) in state.position.iter_mut().enumerate() {
+            // the legs of the snake's initial arc, roughly: 0.1 m modules
+            *l = if i % 3 == 2 { 0.14 } else { 0.1 };
+        }
+        check(
+            "continuum_torques",
+            tq,
+            |k| {
+                src.cycle(tick(k0));
+                k0 += 1;
+                advance(&mut state, k);
+                deliver("/nalloc_snake/snake/actuator_states", &state)
+            },
+            "/nalloc_snake/snake/actuator_commands",
+        );
+        let hw = runner::build::<SnakeHardwareNode>(
+            process(),
+            with_ns(args("snake_hardware", "snake.yaml", &[])),
+        )
+        .unwrap();
+        let mut cmd = joint(&legs, 30, 0, false);
+        check(
+            "snake_hardware",
+            hw,
+            |k| {
+                advance(&mut cmd, k);
+                deliver("/nalloc_snake/snake/actuator_commands", &cmd)
+            },
+            "/nalloc_snake/snake/actuator_states",
+        );
+    }
 }

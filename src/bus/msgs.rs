@@ -607,3 +607,83 @@ impl HasStamp for Clock {
         Some(&self.clock)
     }
 }
+
+/// Copies a message into an existing one **in place**: strings and vectors reuse their buffers, so a warm copy
+/// allocates nothing (`#[derive(Clone)]`'s `clone_from` would clone and drop). What the DDS ring and the lock-step
+/// repeat cache use on the loop thread.
+pub trait Refill {
+    /// `self` becomes equal to `src`.
+    fn refill(&mut self, src: &Self);
+}
+
+macro_rules! refill_copy {
+    ($($t:ty),*) => { $(impl Refill for $t { fn refill(&mut self, src: &Self) { *self = *src; } })* };
+}
+refill_copy!(f64, f32, u8, u16, u32, u64, i8, i16, i32, i64, bool);
+
+impl<T: Copy, const N: usize> Refill for [T; N] {
+    fn refill(&mut self, src: &Self) {
+        *self = *src;
+    }
+}
+
+impl Refill for String {
+    fn refill(&mut self, src: &Self) {
+        if self != src {
+            self.clear();
+            self.push_str(src);
+        }
+    }
+}
+
+impl<T: Refill + Default> Refill for Vec<T> {
+    fn refill(&mut self, src: &Self) {
+        self.truncate(src.len());
+        for (d, s) in self.iter_mut().zip(src) {
+            d.refill(s);
+        }
+        for s in &src[self.len()..] {
+            let mut d = T::default();
+            d.refill(s);
+            self.push(d);
+        }
+    }
+}
+
+macro_rules! refill_fields {
+    ($($t:ident { $($f:ident),* });* $(;)?) => {
+        $(impl Refill for $t {
+            fn refill(&mut self, src: &Self) {
+                $( Refill::refill(&mut self.$f, &src.$f); )*
+            }
+        })*
+    };
+}
+refill_copy!(
+    Time,
+    Clock,
+    Float64,
+    Point,
+    Quaternion,
+    Pose,
+    Vector3,
+    ColorRGBA,
+    Duration,
+    UVCoordinate
+);
+refill_fields!(
+    Header { stamp, frame_id };
+    JointState { header, name, position, velocity, effort };
+    KeyValue { key, value };
+    DiagnosticStatus { level, name, message, hardware_id, values };
+    DiagnosticArray { header, status };
+    ShoulderSetpoint { header, angles, rates, accelerations };
+    ShoulderControllerState { header, desired_angles, desired_rates, estimated_angles, estimated_rates, tracking_error, fk_residual, lvdt_fault, commanded_forces, measured_forces, mode, mode_name, setpoint_source };
+    RodControllerState { header, tip_angle, tip_rate, setpoint, error, tension, motor_torque, kp, kd, kc, kp_eff, kd_eff, jeff, lyapunov_lumped, predicted_tip_angle, mode, mode_name, setpoint_source };
+    BackboneSetpoint { header, parametrization, parametrization_name, coefficients, rates, accelerations, source, source_name, trajectory_time, status, status_message, holding_count, goals_accepted, goals_rejected, tip, tip_velocity, tip_acceleration, module_count, module_width, frame_x, frame_y, frame_theta, leg_lengths, tunnel_h, tunnel_segment_lengths, tunnel_segment_curvatures };
+    ModuleWrenches { header, mode, mode_name, module_count, force_x, force_y, moment, leg_forces, desired_lengths, desired_rates, cut_status, singular_cuts, saturated_cuts, model, feedforward, length_error_rms, length_error_max, compute_time_us };
+    PointStamped { header, point };
+    CompressedImage { header, format, data };
+    MeshFile { filename, data };
+    Marker { header, ns, id, kind, action, pose, scale, color, lifetime, frame_locked, points, colors, texture_resource, texture, uv_coordinates, text, mesh_resource, mesh_file, mesh_use_embedded_materials };
+);

@@ -13,7 +13,7 @@
 //!   the only path; samples that do arrive over DDS from a writer of this process are ignored.
 //! - **DDS for everyone else** ([`RtWriter`]): a sample goes to DDS only while a subscriber outside the process is
 //!   matched (a user's rclpy node, a recorder, a node in another process or on another host). The loop thread
-//!   copies it into a preallocated ring slot (`clone_from`: no allocation once warm) and the process's writer
+//!   copies it into a preallocated ring slot ([`crate::bus::msgs::Refill`]: no allocation once warm) and the process's writer
 //!   thread serializes and sends it, as ros2_control's `realtime_tools::RealtimePublisher` does: the loop thread
 //!   never enters RustDDS (its locks, allocations and syscalls).
 
@@ -307,10 +307,14 @@ impl LocalBus {
         name: &str,
     ) -> anyhow::Result<Arc<LocalTopic<M>>> {
         let mut t = self.topics.lock().unwrap_or_else(|e| e.into_inner());
-        let entry = t
-            .entry(name.to_string())
-            .or_insert_with(|| Arc::new(LocalTopic::<M>::default()));
-        entry.clone().downcast::<LocalTopic<M>>().map_err(|_| {
+        let entry = match t.get(name) {
+            Some(e) => e.clone(),
+            None => t
+                .entry(name.to_string())
+                .or_insert_with(|| Arc::new(LocalTopic::<M>::default()))
+                .clone(),
+        };
+        entry.downcast::<LocalTopic<M>>().map_err(|_| {
             anyhow!(
                 "topic {name} is used with two Rust message types in this process ({})",
                 std::any::type_name::<M>()

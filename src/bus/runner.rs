@@ -895,6 +895,59 @@ const POLL: Duration = Duration::from_millis(20);
 
 /// Starts node `L` in `process` with `argv` (its `--ros-args`): parameters, topics, diagnostics, loop thread.
 pub fn start<L: NodeLogic>(process: &Arc<Process>, argv: Vec<String>) -> anyhow::Result<Running> {
+    let b = build::<L>(process, argv)?;
+    let name = b.core.name().to_string();
+    let stop_node = b.core.stop_flag().clone();
+    let (looper, clocking, period) = (b.looper, b.clocking, b.period);
+    let thread = std::thread::Builder::new()
+        .name(L::THREAD.into())
+        .spawn(move || thread_main(looper, clocking, period, stop_node))
+        .map_err(|e| anyhow!("node {name}: loop thread: {e}"))?;
+    Ok(Running {
+        thread: Some(thread),
+        core: Some(b.core),
+    })
+}
+
+/// A node built but not running: its cycles are run by the caller ([`Built::cycle`]), on the caller's thread.
+/// For tests (allocation counting of a whole cycle, write path included) and tools.
+pub struct Built<L: NodeLogic> {
+    looper: Looper<L>,
+    clocking: Clocking,
+    period: Duration,
+    core: NodeCore,
+}
+
+impl<L: NodeLogic> Built<L> {
+    /// Runs one cycle at `tick` as the loop thread would (parameters, guard, the node's cycle, its outputs).
+    pub fn cycle(&mut self, tick: Tick) -> L::Mode {
+        self.looper.run(tick);
+        L::Mode::from_code(self.looper.counters.mode.load(Ordering::Relaxed))
+            .unwrap_or(L::Mode::ALL[0])
+    }
+    /// The node.
+    pub fn logic(&self) -> &L {
+        &self.looper.logic
+    }
+    /// The node's core (name, parameters, counters).
+    pub fn core(&self) -> &NodeCore {
+        &self.core
+    }
+    /// Whether its clock is sim time.
+    pub fn sim_time(&self) -> bool {
+        matches!(
+            self.clocking,
+            Clocking::Follow { .. } | Clocking::Lockstep { .. }
+        )
+    }
+    /// The loop period.
+    pub fn period(&self) -> Duration {
+        self.period
+    }
+}
+
+/// Builds node `L` in `process` with `argv` without starting its loop thread (see [`Built`]).
+pub fn build<L: NodeLogic>(process: &Arc<Process>, argv: Vec<String>) -> anyhow::Result<Built<L>> {
     let mut core = NodeCore::start(
         process,
         L::NAME,
@@ -1023,14 +1076,11 @@ pub fn start<L: NodeLogic>(process: &Arc<Process>, argv: Vec<String>) -> anyhow:
         },
     )?;
     core.go();
-    let stop_node = core.stop_flag().clone();
-    let thread = std::thread::Builder::new()
-        .name(L::THREAD.into())
-        .spawn(move || thread_main(looper, clocking, period, stop_node))
-        .map_err(|e| anyhow!("node {name}: loop thread: {e}"))?;
-    Ok(Running {
-        thread: Some(thread),
-        core: Some(core),
+    Ok(Built {
+        looper,
+        clocking,
+        period,
+        core,
     })
 }
 

@@ -12,15 +12,15 @@
 //! about at most once per 2 s, never per sample.
 
 use crate::bus::diagnostics::NodeCounters;
-use crate::bus::msgs::RosMessage;
+use crate::bus::msgs::{Refill, RosMessage};
 use crate::bus::process::{Drain, LocalTopic, RtWriter};
 use ros2_client::Gid;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
-/// A message type our nodes publish: a ROS message with a cheap in-place copy (`clone_from`) and a default.
-pub trait Wire: RosMessage + Clone + Default {}
-impl<M: RosMessage + Clone + Default> Wire for M {}
+/// A message type our nodes publish: a ROS message with an in-place copy ([`Refill`]) and a default.
+pub trait Wire: RosMessage + Clone + Default + Refill {}
+impl<M: RosMessage + Clone + Default + Refill> Wire for M {}
 
 /// Samples a publisher can have waiting for the DDS writer thread (8 control periods).
 pub const RING: usize = 8;
@@ -73,7 +73,7 @@ impl<M: Wire> DdsOut<M> {
         self.ring[(h % RING as u64) as usize]
             .lock()
             .unwrap_or_else(|e| e.into_inner())
-            .clone_from(m);
+            .refill(m);
         self.head.store(h + 1, Ordering::Release);
         true
     }
@@ -201,7 +201,7 @@ impl<M: Wire> Pub<M> {
         p.last_cycle
             .store(p.cycle.load(Ordering::Relaxed), Ordering::Relaxed);
         if let Some(r) = &p.repeat {
-            r.lock().unwrap_or_else(|e| e.into_inner()).clone_from(m);
+            r.lock().unwrap_or_else(|e| e.into_inner()).refill(m);
         }
     }
 
