@@ -751,10 +751,17 @@ fn dry_run_of_launch_all_with_record() {
         serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}\n{out}\n{err}"));
     let nodes = plan["nodes"].as_array().unwrap();
     let names: Vec<&str> = nodes.iter().map(|n| n["name"].as_str().unwrap()).collect();
+    // all.yaml runs its seven nodes in one container process
+    assert_eq!(names, ["recorder", "container"]);
+    let hosted: Vec<&str> = nodes[1]["hosts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n.as_str().unwrap())
+        .collect();
     assert_eq!(
-        names,
+        hosted,
         [
-            "recorder",
             "shoulder_hardware",
             "shoulder_controller",
             "backbone_setpoints",
@@ -764,6 +771,20 @@ fn dry_run_of_launch_all_with_record() {
             "boundary_damper"
         ]
     );
+    // the container's command line: `--node EXE ARGS...` per hosted node, each with its own node name
+    let args: Vec<&str> = nodes[1]["args"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a.as_str().unwrap())
+        .collect();
+    assert_eq!(args.iter().filter(|a| **a == "--node").count(), 7);
+    for n in &hosted {
+        assert!(
+            args.contains(&format!("__node:={n}").as_str()),
+            "{n}: {args:?}"
+        );
+    }
     let rec = &nodes[0];
     assert_eq!(rec["stop_after_others"], true);
     assert_eq!(rec["start_delay"], 0.0);
@@ -790,7 +811,7 @@ fn dry_run_of_launch_all_with_record() {
     let (_, out, _) =
         Launch::start(&["--json", "launch", "all", "--dry-run"], Some(repo), &[]).wait();
     let plan: serde_json::Value = serde_json::from_str(&out).unwrap();
-    assert_eq!(plan["nodes"].as_array().unwrap().len(), 7);
+    assert_eq!(plan["nodes"].as_array().unwrap().len(), 1);
     assert!(plan["nodes"]
         .as_array()
         .unwrap()

@@ -446,10 +446,12 @@ impl Drop for NodeCore {
         if let Some(n) = self.ros.as_ref().or(self.shared.as_deref()) {
             n.stop_spinner();
         }
-        self.sent.report(&self.name);
         if self.sent.total() > 0 {
             std::thread::sleep(shutdown_linger());
         }
+        // after the linger: anything queued before the stop has been sent and counted
+        self.process.writer().flush();
+        self.sent.report(&self.name);
         // ros2-client/RustDDS log "cannot remove entity" errors for entities removed after their event loop has
         // stopped; at teardown that is expected, so their messages are muted from here on.
         crate::bus::logging::mute_dependencies();

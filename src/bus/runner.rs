@@ -15,8 +15,8 @@
 //! - **publish counting** (every publish counted, every failure counted, [`crate::bus::topic`]);
 //! - **diagnostics** once a second (loop statistics, counters, the node's mode, its own values);
 //! - **lifecycle and shutdown**: the ROS 2 managed-node states — unconfigured (parameters read, topics being
-//!   made) → inactive (the loop runs; a controller writes its safe command, a plant applies no command) → active
-//!   (→ finalized). A node starts active after its first cycle (autostart); on SIGINT/SIGTERM it runs one last
+//!   made) → inactive (configured; in the loop a controller writes its safe command, a plant applies no command)
+//!   → active (→ finalized). Nodes autostart: the loop starts active; on SIGINT/SIGTERM a node runs one last
 //!   inactive cycle, so the last command it writes is the safe one, then leaves the domain.
 //!
 //! A process runs one node ([`run_main`]) or several ([`container`]), each on its own loop thread.
@@ -365,6 +365,64 @@ pub struct Io<'a> {
     diag: Vec<(String, DiagValue)>,
     role: Role,
     latency: Arc<LoopStats>,
+    published: Arc<Published>,
+}
+
+/// The stamps of a plant's last states (a lock-free ring): a command whose stamp is one of them answers that
+/// state, and its arrival minus that stamp is the sensor → actuator latency.
+pub struct Published {
+    ring: [AtomicU64; 64],
+    next: AtomicU64,
+}
+
+impl Default for Published {
+    fn default() -> Self {
+        Published {
+            ring: std::array::from_fn(|_| AtomicU64::new(0)),
+            next: AtomicU64::new(0),
+        }
+    }
+}
+
+impl Published {
+    fn note(&self, t: Time) {
+        if let Some(ns) = t.as_nanos() {
+            let i = self.next.fetch_add(1, Ordering::Relaxed);
+            self.ring[(i % 64) as usize].store(ns, Ordering::Relaxed);
+        }
+    }
+    fn contains(&self, t: &Time) -> bool {
+        t.as_nanos()
+            .is_some_and(|ns| self.ring.iter().any(|s| s.load(Ordering::Relaxed) == ns))
+    }
+}
+
+/// The stamp of a controller's command: the stamp of the state it answers (the first command computed from a new
+/// state), else the cycle's; always strictly increasing (a stamp that would not be is moved 1 ns past the last).
+/// Under sim time: the step's stamp. The hardware pairs a command with the state it answers by this stamp.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct AnswerStamp {
+    seq: u64,
+    last: u64,
+}
+
+impl AnswerStamp {
+    /// The stamp for this cycle's command; `state` = (its store sequence number, its header stamp).
+    pub fn of(&mut self, c: &Cycle, state: Option<(u64, Time)>) -> Time {
+        if c.tick.sim_ns.is_some() {
+            return c.stamp();
+        }
+        let candidate = match state {
+            Some((seq, st)) if seq != self.seq => {
+                self.seq = seq;
+                st
+            }
+            _ => c.stamp(),
+        };
+        let ns = candidate.as_nanos().unwrap_or(0).max(self.last + 1);
+        self.last = ns;
+        Time::from_nanos(ns)
+    }
 }
 
 impl<'a> Io<'a> {
@@ -525,7 +583,7 @@ impl<'a> Io<'a> {
         // a plant's commands carry the stamp of the state they answer: sensor → actuator latency, wall clock
         let latency =
             (need == Need::Primary && matches!(self.role, Role::Plant(_)) && sim.is_none())
-                .then(|| self.latency.clone());
+                .then(|| (self.latency.clone(), self.published.clone()));
         let sink: Sink<M> = Arc::new(move |m: &M, origin: Origin| {
             if let Some(own) = &ignore {
                 if own
@@ -554,10 +612,13 @@ impl<'a> Io<'a> {
             };
             match store(m, at) {
                 Ok(()) => {
-                    if let (Some(l), Some(st)) = (&latency, m.stamp()) {
-                        let age = Time::now().as_secs_f64() - st.as_secs_f64();
-                        if (0.0..1.0).contains(&age) {
-                            l.record(None, Duration::from_secs_f64(age));
+                    if let (Some((l, published)), Some(st)) = (&latency, m.stamp()) {
+                        // only a command that answers one of our states (its stamp is that state's)
+                        if published.contains(st) {
+                            let age = Time::now().as_secs_f64() - st.as_secs_f64();
+                            if (0.0..1.0).contains(&age) {
+                                l.record(None, Duration::from_secs_f64(age));
+                            }
                         }
                     }
                     if let (Some(c), Some(k), Some(ns)) = (&sim, step, ns) {
@@ -678,6 +739,7 @@ pub struct Cycle<'a> {
     pub disconnect: bool,
     /// Plant: integrate this period (false on lock-step step 0, which publishes the initial state).
     pub integrate: bool,
+    stamp: Time,
 }
 
 impl Cycle<'_> {
@@ -737,9 +799,9 @@ impl Cycle<'_> {
             && at
                 .is_some_and(|a| self.tick.now.saturating_duration_since(a) <= self.command_timeout)
     }
-    /// The stamp of what this cycle publishes (sim time, or the system clock).
+    /// The stamp of what this cycle publishes: its sim time, or the system clock read once at its start.
     pub fn stamp(&self) -> Time {
-        self.tick.stamp()
+        self.stamp
     }
 }
 
@@ -762,6 +824,7 @@ struct Looper<L: NodeLogic> {
     lifecycle: Lifecycle,
     last_cycle: u64,
     prev_wake: Option<Instant>,
+    published: Arc<Published>,
 }
 
 impl<L: NodeLogic> Looper<L> {
@@ -814,6 +877,7 @@ impl<L: NodeLogic> Looper<L> {
         };
         let mut c = Cycle {
             integrate: tick.sim_ns != Some(0),
+            stamp: tick.stamp(),
             tick,
             lifecycle: self.lifecycle,
             guard: &mut self.guard,
@@ -822,15 +886,16 @@ impl<L: NodeLogic> Looper<L> {
             disconnect,
         };
         let mode = self.logic.cycle(&mut c);
+        if !c.disconnect {
+            // a plant's state went out with this stamp: the commands that answer it carry it back
+            self.published.note(c.stamp);
+        }
         self.counters.mode.store(mode.code(), Ordering::Relaxed);
         self.counters
             .watchdog_trips
             .store(self.guard.trips(), Ordering::Relaxed);
         if mode.is_fault() {
             self.safe_cycles.fetch_add(1, Ordering::Relaxed);
-        }
-        if self.lifecycle == Lifecycle::Inactive && !stopping {
-            self.lifecycle = Lifecycle::Active; // autostart after the first (inactive) cycle
         }
         stopping
     }
@@ -976,9 +1041,11 @@ pub fn build<L: NodeLogic>(process: &Arc<Process>, argv: Vec<String>) -> anyhow:
         diag: Vec::new(),
         role: L::ROLE,
         latency: Arc::new(LoopStats::new("latency", period)),
+        published: Arc::new(Published::default()),
     };
     let logic = L::build(&p, &mut io).map_err(|e| anyhow!("node {name}: {e:#}"))?;
     let latency = io.latency.clone();
+    let published = io.published.clone();
     let (step_inputs, diag) = (io.step_inputs, io.diag);
     // the runner's own topics: /clock (sim time), the lock-step clock writer
     let mut lockstep_counts = None;
@@ -1060,7 +1127,9 @@ pub fn build<L: NodeLogic>(process: &Arc<Process>, argv: Vec<String>) -> anyhow:
         stats: stats.clone(),
         shutdown: process.shutdown_flag().clone(),
         safe_cycles: safe_cycles.clone(),
-        lifecycle: Lifecycle::Inactive,
+        // configured and inactive until here; autostart: the loop starts active
+        lifecycle: Lifecycle::Active,
+        published: published.clone(),
         last_cycle: 0,
         prev_wake: None,
     };
@@ -1284,8 +1353,13 @@ fn spawn_diagnostics<L: NodeLogic>(core: &mut NodeCore, f: Figures) -> anyhow::R
             key: k.to_string(),
             value: v,
         };
-        while !stop.load(Ordering::Relaxed) {
+        loop {
             tick.tick().await;
+            // (checked after the wait: a node that stopped meanwhile publishes nothing more, so its exit report
+            // of sent counts is final)
+            if stop.load(Ordering::Acquire) {
+                break;
+            }
             let mode = L::Mode::from_code(counters.mode.load(Ordering::Relaxed));
             let mut st = diagnostics::status(
                 &name,

@@ -18,7 +18,9 @@
 use crate::bus::declared::NamedEnum;
 use crate::bus::msgs::{Float64, JointState, RodControllerState, Time};
 use crate::bus::nodes::{rod_topics as topics, ROD_COMMAND_JOINTS, ROD_STATE_JOINTS};
-use crate::bus::runner::{set_text, Cycle, ErrorGauge, Io, Latest, Need, NodeLogic, Role};
+use crate::bus::runner::{
+    set_text, AnswerStamp, Cycle, ErrorGauge, Io, Latest, Need, NodeLogic, Role,
+};
 use crate::bus::topic::Pub;
 use crate::bus::validate::{self, Fields, JointArrays};
 use crate::control::damper::{
@@ -88,6 +90,7 @@ pub struct BoundaryDamperNode {
     input: DamperLoopInput,
     out: DamperLoopOutput,
     error: Arc<ErrorGauge>,
+    answer: AnswerStamp,
 }
 
 impl NodeLogic for BoundaryDamperNode {
@@ -129,6 +132,7 @@ impl NodeLogic for BoundaryDamperNode {
             cs,
             input: DamperLoopInput::default(),
             out: DamperLoopOutput::default(),
+            answer: AnswerStamp::default(),
             error: io.error_gauge("rad"),
         })
     }
@@ -154,10 +158,7 @@ impl NodeLogic for BoundaryDamperNode {
         );
         let o = &self.out;
         self.error.record(o.control.error);
-        self.cmd.header.stamp = match (&state, c.tick.sim_ns) {
-            (Some(s), None) => s.value.1,
-            _ => c.stamp(),
-        };
+        self.cmd.header.stamp = self.answer.of(c, state.map(|s| (s.seq, s.value.1)));
         self.cmd.effort[0] = o.control.motor_torque;
         self.cmd_pub.publish(&self.cmd);
         let eff = self.ctl.controller().effective_gains();

@@ -20,7 +20,8 @@ use crate::bus::msgs::{BackboneSetpoint, JointState, ModuleWrenches};
 use crate::bus::node::Throttle;
 use crate::bus::nodes::{snake_leg_names, snake_topics as topics};
 use crate::bus::runner::{
-    set_text, Cycle, DynInput, DynJoints, ErrorGauge, Io, Latest, Need, NodeLogic, Role,
+    set_text, AnswerStamp, Cycle, DynInput, DynJoints, ErrorGauge, Io, Latest, Need, NodeLogic,
+    Role,
 };
 use crate::bus::topic::Pub;
 use crate::bus::validate::{Fields, NameIndex};
@@ -203,6 +204,7 @@ pub struct ContinuumTorquesNode {
     out: SnakeLoopOutput,
     sim: bool,
     error: Arc<ErrorGauge>,
+    answer: AnswerStamp,
     singular: Arc<AtomicU64>,
     refusals: Arc<AtomicU64>,
     warn: Throttle,
@@ -321,6 +323,7 @@ impl NodeLogic for ContinuumTorquesNode {
             },
             out: SnakeLoopOutput::new(n),
             sim: io.sim_time(),
+            answer: AnswerStamp::default(),
             error: io.error_gauge("m"),
             singular: io.diag_counter("singular_cuts"),
             refusals: io.diag_counter("setpoints_refused_by_model"),
@@ -364,11 +367,8 @@ impl NodeLogic for ContinuumTorquesNode {
             .store(u64::from(info.singular_cuts), Ordering::Relaxed);
         if mode != SnakeLoopMode::Waiting {
             // the command carries the stamp of the leg state it answers (sensor → actuator latency)
-            self.cmd.header.stamp = if self.sim || self.st.stamp.is_none() {
-                c.stamp()
-            } else {
-                self.st.header_stamp
-            };
+            let st = self.st.stamp.map(|_| (self.st.seq, self.st.header_stamp));
+            self.cmd.header.stamp = self.answer.of(c, st);
             self.cmd.effort.copy_from_slice(&self.out.forces);
             self.cmd_pub.publish(&self.cmd);
         }

@@ -16,7 +16,9 @@ use crate::bus::msgs::{JointState, ShoulderControllerState, ShoulderSetpoint, Ti
 use crate::bus::nodes::shoulder_common::{ShoulderInertiaParams, ShoulderModelParams};
 use crate::bus::nodes::{shoulder_topics as topics, SHOULDER_LEGS};
 use crate::bus::params::ParamError;
-use crate::bus::runner::{set_text, Cycle, ErrorGauge, Io, Latest, Need, NodeLogic, Role};
+use crate::bus::runner::{
+    set_text, AnswerStamp, Cycle, ErrorGauge, Io, Latest, Need, NodeLogic, Role,
+};
 use crate::bus::topic::Pub;
 use crate::bus::validate::{self, Fields, JointArrays};
 use crate::control::shoulder::{
@@ -133,6 +135,7 @@ pub struct ShoulderControllerNode {
     out: ShoulderLoopOutput,
     external_seen: bool,
     error: Arc<ErrorGauge>,
+    answer: AnswerStamp,
 }
 
 fn setpoint_in(m: &ShoulderSetpoint) -> Result<Sp, validate::InputError> {
@@ -185,6 +188,7 @@ impl NodeLogic for ShoulderControllerNode {
             input: ShoulderLoopInput::default(),
             out: ShoulderLoopOutput::default(),
             external_seen: false,
+            answer: AnswerStamp::default(),
             error: io.error_gauge("rad"),
         })
     }
@@ -230,12 +234,7 @@ impl NodeLogic for ShoulderControllerNode {
         self.error.record(self.out.control.error.norm());
         // write: the command carries the stamp of the state it answers
         let o = &self.out;
-        let stamp = state.map(|s| s.value.1).unwrap_or_else(|| c.stamp());
-        self.cmd.header.stamp = if c.tick.sim_ns.is_some() {
-            c.stamp()
-        } else {
-            stamp
-        };
+        self.cmd.header.stamp = self.answer.of(c, state.map(|s| (s.seq, s.value.1)));
         self.cmd.effort.copy_from_slice(o.control.forces.as_slice());
         self.cmd_pub.publish(&self.cmd);
         let cs = &mut self.cs;

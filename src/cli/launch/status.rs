@@ -104,6 +104,8 @@ pub struct NodeReport {
     pub error: Option<f64>,
     /// `safe_cycles`: cycles in the safe state since start.
     pub safe_cycles: Option<u64>,
+    /// `latency_p99_us` (plants): sensor → actuator latency, p99 over the last second, µs.
+    pub latency_p99_us: Option<f64>,
     /// When it arrived.
     pub at: Instant,
 }
@@ -133,6 +135,7 @@ impl Board {
                     mode: get("mode"),
                     error: get("tracking_error_max").and_then(|v| v.parse().ok()),
                     safe_cycles: get("safe_cycles").and_then(|v| v.parse().ok()),
+                    latency_p99_us: get("latency_p99_us").and_then(|v| v.parse().ok()),
                     at,
                 },
             );
@@ -159,6 +162,9 @@ pub struct Line {
     pub mode: Option<String>,
     /// The controller's cycles in the safe state since start.
     pub safe_cycles: Option<u64>,
+    /// Sensor → actuator latency p99 at the system's hardware (from a state's stamp to the command computed from
+    /// it arriving there), µs.
+    pub latency_p99_us: Option<f64>,
 }
 
 /// The figures of `system` (with `nodes` in the plan) on `board` at `now`.
@@ -182,6 +188,7 @@ pub fn line(system: &SystemSpec, nodes: &[String], board: &Board, now: Instant) 
         error_unit: system.error_unit,
         mode: controller.and_then(|c| c.mode.clone()),
         safe_cycles: controller.and_then(|c| c.safe_cycles),
+        latency_p99_us: reports.iter().find_map(|r| r.latency_p99_us),
     }
 }
 
@@ -193,7 +200,8 @@ impl Line {
     /// The plain form (without the `[status] ` prefix): `key=value` fields, `-` when unknown.
     pub fn plain(&self) -> String {
         format!(
-            "{} rate_hz={} min_rate_hz={} nodes={}/{} error={} error_unit={} mode={} safe_cycles={}",
+            "{} rate_hz={} min_rate_hz={} nodes={}/{} error={} error_unit={} mode={} safe_cycles={} \
+             latency_p99_us={}",
             self.system,
             opt(self.rate_hz, |r| format!("{r:.1}")),
             opt(self.min_rate_hz, |r| format!("{r:.1}")),
@@ -205,13 +213,15 @@ impl Line {
             self.safe_cycles
                 .map(|c| c.to_string())
                 .unwrap_or_else(|| "-".into()),
+            opt(self.latency_p99_us, |l| format!("{l:.0}")),
         )
     }
 
     /// The terminal form: aligned columns.
     pub fn pretty(&self) -> String {
         format!(
-            "{:<9} {:>8} Hz  min {:>8} Hz ({}/{} nodes)  error {:>10} {:<3}  mode {} ({} safe cycles)",
+            "{:<9} {:>8} Hz  min {:>8} Hz ({}/{} nodes)  error {:>10} {:<3}  latency p99 {:>5} µs  mode {} ({} \
+             safe cycles)",
             self.system,
             opt(self.rate_hz, |r| format!("{r:.1}")),
             opt(self.min_rate_hz, |r| format!("{r:.1}")),
@@ -219,6 +229,7 @@ impl Line {
             self.nodes_up.1,
             opt(self.error, |e| format!("{e:.3e}")),
             self.error_unit,
+            opt(self.latency_p99_us, |l| format!("{l:.0}")),
             self.mode.as_deref().unwrap_or("-"),
             self.safe_cycles
                 .map(|c| c.to_string())
@@ -376,13 +387,14 @@ mod tests {
         assert_eq!(
             l.plain(),
             "shoulder rate_hz=1000.2 min_rate_hz=998.5 nodes=2/2 error=2.500e-4 error_unit=rad \
-             mode=computed_torque safe_cycles=3"
+             mode=computed_torque safe_cycles=3 latency_p99_us=-"
         );
         // Four seconds later nothing is fresh.
         let l = line(&sys, &nodes, &b, t0 + Duration::from_secs(4));
         assert_eq!(
             l.plain(),
-            "shoulder rate_hz=- min_rate_hz=- nodes=0/2 error=- error_unit=rad mode=- safe_cycles=-"
+            "shoulder rate_hz=- min_rate_hz=- nodes=0/2 error=- error_unit=rad mode=- safe_cycles=- \
+             latency_p99_us=-"
         );
     }
 }
