@@ -467,3 +467,100 @@ fn lockstep_controller_goes_safe_when_states_stop_while_sim_time_runs() {
     );
     assert!(last_active < safe, "an active cycle after SAFE");
 }
+
+/// A lock-step hardware killed mid-run and started again begins sim time at 0 anew. Defined behaviour: a
+/// controller that sees sim time go back starts over (`NodeLogic::reset`: trajectory clock, blend, estimate — the
+/// state right after start-up), so the new run is the same function of the parameters as a fresh start: its
+/// command stream equals the first run's, bit for bit (and nothing is stuck waiting for the old sim time).
+#[test]
+fn lockstep_hardware_restart_starts_a_new_run_identical_to_the_first() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    const STEPS: u64 = 600;
+    let cfg = config("shoulder.yaml");
+    let domain = private_domain();
+    let mut procs = Procs::new(domain);
+    let (ctx, mut node) = test_node_ctx(domain, "lockstep_restart");
+    let sub = subscribe::<JointState>(&mut node, "/shoulder/actuator_commands");
+    procs.spawn(
+        "shoulder_controller",
+        CTL,
+        &["--ros-args", "--params-file", &cfg, "-p", "use_sim_time:=true"],
+    );
+    // the controller's command writer is known before the hardware starts stepping (so step 0 is recorded)
+    assert!(
+        wait_for_writer(&ctx, "/shoulder/actuator_commands", Duration::from_secs(30)),
+        "the controller's command writer was never discovered"
+    );
+    let hw_args = [
+        "--ros-args",
+        "-r",
+        "__node:=shoulder_hardware",
+        "--params-file",
+        &cfg,
+        "-p",
+        "lockstep:=true",
+    ];
+    let mut runs: Vec<Vec<(u64, Vec<u64>)>> = vec![vec![], vec![]];
+    for (run, cmds) in runs.iter_mut().enumerate() {
+        procs.spawn(&format!("hardware_{run}"), HW, &hw_args);
+        let t0 = Instant::now();
+        let mut started = run == 0;
+        while t0.elapsed() < Duration::from_secs(120) {
+            match sub.take() {
+                Ok(Some((m, _))) => {
+                    let ns = m.header.stamp.as_nanos().expect("sim-time stamp");
+                    // the second run begins where sim time goes back
+                    if !started {
+                        started = ns < (STEPS - 1) * NS_PER_STEP;
+                        if !started {
+                            continue;
+                        }
+                    }
+                    let bits: Vec<u64> = m.effort.iter().map(|f| f.to_bits()).collect();
+                    if cmds.last().is_some_and(|(s, _)| *s == ns) {
+                        continue; // a repeated command of a re-sent step
+                    }
+                    cmds.push((ns, bits));
+                    if ns >= (STEPS - 1) * NS_PER_STEP {
+                        break;
+                    }
+                }
+                _ => std::thread::sleep(Duration::from_micros(200)),
+            }
+        }
+        assert!(
+            cmds.last().is_some_and(|c| c.0 >= (STEPS - 1) * NS_PER_STEP),
+            "run {run} stopped after {} commands",
+            cmds.len()
+        );
+        if run == 0 {
+            // SIGKILL: no orderly exit, the controller only sees the states stop, then a new sim time
+            let i = procs.children.iter().position(|(n, _)| n == "hardware_0").unwrap();
+            let (_, mut c) = procs.children.remove(i);
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+    procs.assert_alive();
+    let (a, b) = (&runs[0], &runs[1]);
+    let first = |r: &Vec<(u64, Vec<u64>)>| r[0].0;
+    assert!(first(b) <= 100 * NS_PER_STEP, "the new run was first recorded at {} ns", first(b));
+    let from = first(a).max(first(b));
+    let pick = |r: &Vec<(u64, Vec<u64>)>| -> Vec<(u64, Vec<u64>)> {
+        r.iter().filter(|c| c.0 >= from).cloned().collect()
+    };
+    let (ca, cb) = (pick(a), pick(b));
+    for w in cb.windows(2) {
+        assert_eq!(w[1].0 - w[0].0, NS_PER_STEP, "gap in the second run");
+    }
+    assert_eq!(ca.len(), cb.len());
+    let differ = ca.iter().zip(&cb).filter(|(x, y)| x != y).count();
+    println!(
+        "lock-step restart: {} steps of the new run compared with the first (from {} ms): {differ} differ",
+        ca.len(),
+        from / NS_PER_STEP
+    );
+    assert_eq!(differ, 0, "the new run differs from the first");
+    assert!(ca.len() as u64 >= STEPS - 100);
+    assert!(ca.iter().any(|c| c.1 != ca[0].1), "constant command stream");
+}

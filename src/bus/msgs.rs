@@ -129,6 +129,88 @@ pub struct JointState {
 }
 ros_message!(JointState, "sensor_msgs", "JointState");
 
+/// Deserializes a [`JointState`] whose name and value lists hold at most `max` entries: a longer list fails as soon
+/// as its `max + 1`-th entry is read, so an oversized message (say 100 000 names) is refused after reading a few
+/// dozen strings, before it costs anything more (the receiving node expects exactly `max` joints anyway).
+#[derive(Debug, Clone, Copy)]
+pub struct JointStateSeed {
+    /// Longest list accepted.
+    pub max: usize,
+}
+
+struct Bounded<T>(usize, std::marker::PhantomData<T>);
+
+impl<'de, T: Deserialize<'de>> serde::de::DeserializeSeed<'de> for Bounded<T> {
+    type Value = Vec<T>;
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<Vec<T>, D::Error> {
+        struct V<T>(usize, std::marker::PhantomData<T>);
+        impl<'de, T: Deserialize<'de>> serde::de::Visitor<'de> for V<T> {
+            type Value = Vec<T>;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                write!(f, "a sequence of at most {} elements", self.0)
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<Vec<T>, A::Error> {
+                let mut v = Vec::with_capacity(self.0.min(64));
+                while let Some(x) = seq.next_element()? {
+                    if v.len() == self.0 {
+                        return Err(serde::de::Error::custom(format!(
+                            "a list longer than the {} entries expected",
+                            self.0
+                        )));
+                    }
+                    v.push(x);
+                }
+                Ok(v)
+            }
+        }
+        d.deserialize_seq(V(self.0, std::marker::PhantomData))
+    }
+}
+
+impl<'de> serde::de::DeserializeSeed<'de> for JointStateSeed {
+    type Value = JointState;
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<JointState, D::Error> {
+        struct V(usize);
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = JointState;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("sensor_msgs/JointState")
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<JointState, A::Error> {
+                use serde::de::Error;
+                let missing = |f| A::Error::custom(format!("JointState ends before `{f}`"));
+                let b = |_| Bounded::<f64>(self.0, std::marker::PhantomData);
+                Ok(JointState {
+                    header: seq.next_element()?.ok_or_else(|| missing("header"))?,
+                    name: seq
+                        .next_element_seed(Bounded::<String>(self.0, std::marker::PhantomData))?
+                        .ok_or_else(|| missing("name"))?,
+                    position: seq
+                        .next_element_seed(b(()))?
+                        .ok_or_else(|| missing("position"))?,
+                    velocity: seq
+                        .next_element_seed(b(()))?
+                        .ok_or_else(|| missing("velocity"))?,
+                    effort: seq
+                        .next_element_seed(b(()))?
+                        .ok_or_else(|| missing("effort"))?,
+                })
+            }
+        }
+        d.deserialize_struct(
+            "JointState",
+            &["header", "name", "position", "velocity", "effort"],
+            V(self.max),
+        )
+    }
+}
+
 /// `diagnostic_msgs/msg/KeyValue`.
 #[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
 pub struct KeyValue {
@@ -687,3 +769,46 @@ refill_fields!(
     MeshFile { filename, data };
     Marker { header, ns, id, kind, action, pose, scale, color, lifetime, frame_locked, points, colors, texture_resource, texture, uv_coordinates, text, mesh_resource, mesh_file, mesh_use_embedded_materials };
 );
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use byteorder::LittleEndian;
+    use serde::de::DeserializeSeed;
+
+    fn js(n: usize) -> JointState {
+        JointState {
+            header: Header {
+                stamp: Time { sec: 3, nanosec: 4 },
+                frame_id: "f".into(),
+            },
+            name: (0..n).map(|k| format!("leg_{k}")).collect(),
+            position: vec![0.5; n],
+            velocity: vec![],
+            effort: vec![-1.0; n],
+        }
+    }
+
+    /// Within the bound the seed reads exactly what serde's derive reads (CDR, as on the wire); one entry more
+    /// in any list is refused.
+    #[test]
+    fn joint_state_seed_reads_the_message_and_refuses_a_longer_one() {
+        for n in [0, 1, 4, 30] {
+            let bytes = cdr_encoding::to_vec::<_, LittleEndian>(&js(n)).unwrap();
+            let mut de = cdr_encoding::CdrDeserializer::<LittleEndian>::new(&bytes);
+            assert_eq!(
+                JointStateSeed { max: 30 }.deserialize(&mut de).unwrap(),
+                js(n)
+            );
+        }
+        let bytes = cdr_encoding::to_vec::<_, LittleEndian>(&js(31)).unwrap();
+        let mut de = cdr_encoding::CdrDeserializer::<LittleEndian>::new(&bytes);
+        let e = JointStateSeed { max: 30 }.deserialize(&mut de).unwrap_err();
+        assert!(e.to_string().contains("longer than the 30"), "{e}");
+        let mut long = js(2);
+        long.effort = vec![0.0; 3];
+        let bytes = cdr_encoding::to_vec::<_, LittleEndian>(&long).unwrap();
+        let mut de = cdr_encoding::CdrDeserializer::<LittleEndian>::new(&bytes);
+        assert!(JointStateSeed { max: 2 }.deserialize(&mut de).is_err());
+    }
+}

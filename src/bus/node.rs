@@ -373,6 +373,22 @@ impl NodeCore {
         qos: QosProfile,
         handler: Sink<M>,
     ) -> anyhow::Result<()> {
+        self.subscribe_seeded(topic, qos, std::marker::PhantomData::<M>, handler)
+    }
+
+    /// [`subscribe`](Self::subscribe) decoding DDS samples with `seed` (e.g. [`crate::bus::msgs::JointStateSeed`],
+    /// which refuses an oversized message while it is being read).
+    pub fn subscribe_seeded<M, S>(
+        &mut self,
+        topic: &str,
+        qos: QosProfile,
+        seed: S,
+        handler: Sink<M>,
+    ) -> anyhow::Result<()>
+    where
+        M: RosMessage,
+        S: for<'de> serde::de::DeserializeSeed<'de, Value = M> + Clone + Send + 'static,
+    {
         use futures::StreamExt;
         let full = self.topic_name(topic)?;
         let local = self.process.local().topic::<M>(&full)?;
@@ -386,7 +402,7 @@ impl NodeCore {
         let counters = self.counters.clone();
         let warn = Throttle::new(Duration::from_secs(2));
         self.rt().spawn(async move {
-            let stream = sub.async_stream();
+            let stream = sub.async_stream_seed(seed);
             futures::pin_mut!(stream);
             while let Some(item) = stream.next().await {
                 if stop.load(Ordering::Relaxed) {

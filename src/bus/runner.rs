@@ -23,7 +23,7 @@
 
 use crate::bus::declared::{DeclaredParams, NamedEnum};
 use crate::bus::diagnostics::{self, NodeCounters};
-use crate::bus::msgs::{Clock, HasStamp, JointState, RosMessage, Time};
+use crate::bus::msgs::{Clock, HasStamp, JointState, JointStateSeed, RosMessage, Time};
 use crate::bus::node::{control_qos, qos, NodeCore};
 use crate::bus::params::{ParamError, ParamSpec, ParamTable};
 use crate::bus::process::{Origin, Process, Sink};
@@ -254,6 +254,10 @@ pub trait NodeLogic: Sized + Send + 'static {
     fn build(p: &Self::Params, io: &mut Io) -> anyhow::Result<Self>;
     /// Run-time parameters changed (validated): apply them. Called on the loop thread between cycles.
     fn reconfigure(&mut self, _p: &Self::Params) {}
+    /// Sim time started over (a lock-step hardware was restarted: its `/clock` went back): return to the state
+    /// right after [`build`](Self::build) — trajectory clocks, blends, filters, estimates — so the new run is the
+    /// same function of its parameters as a fresh start. Nothing to do for a node without such state.
+    fn reset(&mut self) {}
     /// One cycle: read the latest inputs, update, write the outputs; returns the mode of this cycle.
     fn cycle(&mut self, c: &mut Cycle) -> Self::Mode;
 }
@@ -481,11 +485,17 @@ impl<'a> Io<'a> {
     {
         let slot = Arc::new(Latest::<T>::new());
         let s = slot.clone();
-        self.subscribe_with(topic, need, None, move |m: &M, at| {
-            convert(m)
-                .map(|v| s.store_at(v, at))
-                .map_err(|e| e.to_string())
-        })?;
+        self.subscribe_with(
+            topic,
+            need,
+            None,
+            std::marker::PhantomData,
+            move |m: &M, at| {
+                convert(m)
+                    .map(|v| s.store_at(v, at))
+                    .map_err(|e| e.to_string())
+            },
+        )?;
         Ok(slot)
     }
 
@@ -505,11 +515,17 @@ impl<'a> Io<'a> {
         let slot = Arc::new(Latest::<T>::new());
         let s = slot.clone();
         let own = self.core.own_writers();
-        self.subscribe_with(topic, need, Some(own), move |m: &M, at| {
-            convert(m)
-                .map(|v| s.store_at(v, at))
-                .map_err(|e| e.to_string())
-        })?;
+        self.subscribe_with(
+            topic,
+            need,
+            Some(own),
+            std::marker::PhantomData,
+            move |m: &M, at| {
+                convert(m)
+                    .map(|v| s.store_at(v, at))
+                    .map_err(|e| e.to_string())
+            },
+        )?;
         Ok(slot)
     }
 
@@ -521,9 +537,20 @@ impl<'a> Io<'a> {
         names: [&'static str; N],
         fields: Fields,
     ) -> anyhow::Result<Arc<Latest<validate::JointArrays<N>>>> {
-        self.input(topic, need, move |m: &JointState| {
-            validate::joint_state(m, &names, fields)
-        })
+        let slot = Arc::new(Latest::new());
+        let s = slot.clone();
+        self.subscribe_with(
+            topic,
+            need,
+            None,
+            JointStateSeed { max: N },
+            move |m, at| {
+                validate::joint_state(m, &names, fields)
+                    .map(|v| s.store_at(v, at))
+                    .map_err(|e| e.to_string())
+            },
+        )?;
+        Ok(slot)
     }
 
     /// A `sensor_msgs/JointState` input of a run-time number of joints (the truss snake's 3n legs).
@@ -540,40 +567,51 @@ impl<'a> Io<'a> {
             scratch: Mutex::new((DynJoints::zeros(n), Vec::with_capacity(n))),
         });
         let i = input.clone();
-        self.subscribe_with(topic, need, None, move |m: &JointState, at| {
-            let mut sc = i.scratch.lock().unwrap_or_else(|e| e.into_inner());
-            let (j, order) = &mut *sc;
-            validate::joint_state_dyn(
-                m,
-                &names,
-                fields,
-                &mut j.position,
-                &mut j.velocity,
-                &mut j.effort,
-                order,
-            )
-            .map_err(|e| e.to_string())?;
-            let mut b = i.latest.lock().unwrap_or_else(|e| e.into_inner());
-            b.position.copy_from_slice(&j.position);
-            b.velocity.copy_from_slice(&j.velocity);
-            b.effort.copy_from_slice(&j.effort);
-            b.stamp = Some(at);
-            b.header_stamp = m.header.stamp;
-            b.seq += 1;
-            Ok(())
-        })?;
+        self.subscribe_with(
+            topic,
+            need,
+            None,
+            JointStateSeed { max: n },
+            move |m: &JointState, at| {
+                let mut sc = i.scratch.lock().unwrap_or_else(|e| e.into_inner());
+                let (j, order) = &mut *sc;
+                validate::joint_state_dyn(
+                    m,
+                    &names,
+                    fields,
+                    &mut j.position,
+                    &mut j.velocity,
+                    &mut j.effort,
+                    order,
+                )
+                .map_err(|e| e.to_string())?;
+                let mut b = i.latest.lock().unwrap_or_else(|e| e.into_inner());
+                b.position.copy_from_slice(&j.position);
+                b.velocity.copy_from_slice(&j.velocity);
+                b.effort.copy_from_slice(&j.effort);
+                b.stamp = Some(at);
+                b.header_stamp = m.header.stamp;
+                b.seq += 1;
+                Ok(())
+            },
+        )?;
         Ok(input)
     }
 
     /// The common subscription: ignore own samples if asked, validate and store (`store(m, at)`), report the
     /// step to the sim clock, wake an `on_state` loop; count and throttle-warn what is dropped.
-    fn subscribe_with<M: RosMessage + HasStamp>(
+    fn subscribe_with<M, S>(
         &mut self,
         topic: &str,
         need: Need,
         ignore: Option<Arc<std::sync::RwLock<Vec<ros2_client::Gid>>>>,
+        seed: S,
         store: impl Fn(&M, Instant) -> Result<(), String> + Send + Sync + 'static,
-    ) -> anyhow::Result<()> {
+    ) -> anyhow::Result<()>
+    where
+        M: RosMessage + HasStamp,
+        S: for<'de> serde::de::DeserializeSeed<'de, Value = M> + Clone + Send + 'static,
+    {
         let step = self.step_index(need)?;
         let sim = self.sim.clone();
         let wake = (need == Need::Primary).then(|| self.wake.clone());
@@ -639,7 +677,7 @@ impl<'a> Io<'a> {
         } else {
             control_qos()
         };
-        self.core.subscribe(topic, q, sink)
+        self.core.subscribe_seeded(topic, q, seed, sink)
     }
 
     /// A counter of this node's own shown in `/diagnostics` under `key`.
@@ -898,6 +936,18 @@ impl<L: NodeLogic> Looper<L> {
             self.safe_cycles.fetch_add(1, Ordering::Relaxed);
         }
         stopping
+    }
+
+    /// Sim time went back from `from` to `to` ns: a new lock-step run; the node starts over ([`NodeLogic::reset`]).
+    fn restart(&mut self, from: u64, to: u64) {
+        log::info!(
+            "sim time went back from {:.3} s to {:.3} s: a new lock-step run, the node starts over",
+            from as f64 * 1e-9,
+            to as f64 * 1e-9
+        );
+        self.logic.reset();
+        self.guard.reset();
+        self.prev_wake = None;
     }
 
     fn measured(&mut self, now: Instant) -> Option<Duration> {
@@ -1211,6 +1261,11 @@ fn thread_main<L: NodeLogic>(
                 let stopping = lp.shutdown.load(Ordering::Acquire);
                 let (ns, repeat) = match clock.wait_step(&inputs, last, &mut seen, POLL) {
                     Some(Ok(ns)) => {
+                        if let Some(l) = last.filter(|&l| ns < l) {
+                            // the lock-step hardware started over (sim time went back): a new run
+                            lp.restart(l, ns);
+                            watched = None;
+                        }
                         last = Some(ns);
                         (ns, false)
                     }

@@ -38,6 +38,10 @@ impl Guard {
             rejected_commands: 0,
         }
     }
+    /// Back to the start-up state (no input seen yet); the counters are kept.
+    pub fn reset(&mut self) {
+        self.was_stale = true;
+    }
     /// Change the timeout (parameter set at run time).
     pub fn set_timeout(&mut self, timeout: Duration) {
         self.timeout = timeout;

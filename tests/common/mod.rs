@@ -170,3 +170,53 @@ pub fn take_until<M: RosMessage>(
 pub fn config(file: &str) -> String {
     format!("{}/config/{file}", env!("CARGO_MANIFEST_DIR"))
 }
+
+/// A ros2-client node of the test process on `domain`, with its context (to look at discovery).
+pub fn test_node_ctx(domain: u16, name: &str) -> (ros2_client::Context, Node) {
+    let ctx = continuum_control::bus::node::dds_context(domain).expect("DDS participant");
+    let node = ctx
+        .new_node(
+            NodeName::new("/", name).unwrap(),
+            NodeOptions::new().enable_rosout(false),
+        )
+        .expect("node");
+    (ctx, node)
+}
+
+/// Waits until discovery knows a writer of ROS topic `topic` (absolute) from another participant; returns whether
+/// one appeared within `timeout` (a condition, not a fixed sleep).
+pub fn wait_for_writer(ctx: &ros2_client::Context, topic: &str, timeout: Duration) -> bool {
+    use rustdds::RTPSEntity as _;
+    let dds = format!("rt{topic}");
+    let dp = ctx.domain_participant();
+    let own = dp.guid().prefix;
+    let t0 = Instant::now();
+    while t0.elapsed() < timeout {
+        if dp.discovered_writers().iter().any(|w| {
+            w.publication_topic_data.topic_name == dds && w.writer_proxy.remote_writer_guid.prefix != own
+        }) {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    false
+}
+
+/// Waits until discovery knows a reader of ROS topic `topic` (absolute) from another participant.
+pub fn wait_for_reader(ctx: &ros2_client::Context, topic: &str, timeout: Duration) -> bool {
+    use rustdds::RTPSEntity as _;
+    let dds = format!("rt{topic}");
+    let dp = ctx.domain_participant();
+    let own = dp.guid().prefix;
+    let t0 = Instant::now();
+    while t0.elapsed() < timeout {
+        if dp.discovered_readers().iter().any(|r| {
+            *r.subscription_topic_data.topic_name() == dds
+                && r.reader_proxy.remote_reader_guid.prefix != own
+        }) {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    false
+}

@@ -221,6 +221,7 @@ node_modes!(BackboneMode {
 /// The node (see the module docs).
 pub struct BackboneSetpointsNode {
     gen: Generator,
+    p: BackboneSetpointsParams,
     goal: Shared<Latest<Vec2>>,
     last_goal: Option<Instant>,
     sp_pub: Pub<BackboneSetpoint>,
@@ -289,6 +290,7 @@ impl NodeLogic for BackboneSetpointsNode {
             a: 1.0,
         };
         Ok(BackboneSetpointsNode {
+            p: p.clone(),
             goal,
             last_goal: None,
             sp_pub: io.publisher(topics::BACKBONE_SETPOINT)?,
@@ -317,6 +319,16 @@ impl NodeLogic for BackboneSetpointsNode {
             speed: p.goal_speed,
             min_time: p.goal_min_time,
         });
+        self.p = p.clone();
+    }
+
+    fn reset(&mut self) {
+        if let Ok(g) = generator(&self.p) {
+            self.gen = g;
+        }
+        self.last_index = 0;
+        self.last_err = None;
+        self.last_goal = self.goal.load().map(|g| g.stamp);
     }
 
     fn cycle(&mut self, c: &mut Cycle) -> BackboneMode {

@@ -80,6 +80,7 @@ node_modes!(DamperLoopMode {
 /// The node (see the module docs).
 pub struct BoundaryDamperNode {
     ctl: DamperLoop,
+    cfg: DamperLoopConfig,
     period: f64,
     state: Arc<Latest<(JointArrays<2>, Time)>>,
     setpoint: Arc<Latest<f64>>,
@@ -102,7 +103,8 @@ impl NodeLogic for BoundaryDamperNode {
 
     fn build(p: &Self::Params, io: &mut Io) -> anyhow::Result<Self> {
         let period = io.period();
-        let ctl = DamperLoop::new(p.config(period)).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let cfg = p.config(period);
+        let ctl = DamperLoop::new(cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
         let state = io.input(topics::ACTUATOR_STATES, Need::Primary, |m: &JointState| {
             validate::joint_state(m, &ROD_STATE_JOINTS, Fields::STATE).map(|j| (j, m.header.stamp))
         })?;
@@ -123,6 +125,7 @@ impl NodeLogic for BoundaryDamperNode {
         cs.header.frame_id = "rod_base".into();
         Ok(BoundaryDamperNode {
             ctl,
+            cfg,
             period,
             state,
             setpoint,
@@ -138,7 +141,18 @@ impl NodeLogic for BoundaryDamperNode {
     }
 
     fn reconfigure(&mut self, p: &Self::Params) {
-        let _ = self.ctl.reconfigure(p.config(self.period));
+        if self.ctl.reconfigure(p.config(self.period)).is_ok() {
+            self.cfg = p.config(self.period);
+        }
+    }
+
+    fn reset(&mut self) {
+        if let Ok(ctl) = DamperLoop::new(self.cfg) {
+            self.ctl = ctl;
+        }
+        self.input = DamperLoopInput::default();
+        self.out = DamperLoopOutput::default();
+        self.answer = AnswerStamp::default();
     }
 
     fn cycle(&mut self, c: &mut Cycle) -> DamperLoopMode {

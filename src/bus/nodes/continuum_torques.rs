@@ -191,6 +191,7 @@ fn check_setpoint(
 /// The node (see the module docs).
 pub struct ContinuumTorquesNode {
     ctl: SnakeLoop,
+    cfg: SnakeControllerConfig,
     p: ContinuumTorquesParams,
     states: Arc<DynInput>,
     st: DynJoints,
@@ -302,6 +303,7 @@ impl NodeLogic for ContinuumTorquesNode {
         mw.header.frame_id = "snake_base".into();
         Ok(ContinuumTorquesNode {
             ctl,
+            cfg,
             p: p.clone(),
             states,
             st: DynJoints {
@@ -335,7 +337,20 @@ impl NodeLogic for ContinuumTorquesNode {
         self.ctl
             .controller_mut()
             .set_gains(p.kp, p.kd, p.feedforward, p.model.into());
+        self.cfg.kp = p.kp;
+        self.cfg.kd = p.kd;
+        self.cfg.feedforward = p.feedforward;
+        self.cfg.model = p.model.into();
         self.p = p.clone();
+    }
+
+    fn reset(&mut self) {
+        if let Ok(ctl) = SnakeLoop::new(self.cfg) {
+            self.ctl = ctl;
+        }
+        self.input.setpoint = None;
+        self.input.have_state = false;
+        self.answer = AnswerStamp::default();
     }
 
     fn cycle(&mut self, c: &mut Cycle) -> SnakeLoopMode {

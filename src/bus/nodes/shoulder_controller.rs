@@ -201,6 +201,16 @@ impl NodeLogic for ShoulderControllerNode {
         }
     }
 
+    fn reset(&mut self) {
+        if let Ok(Ok(ctl)) = self.p.config().map(ShoulderLoop::new) {
+            self.ctl = ctl;
+        }
+        self.input = ShoulderLoopInput::default();
+        self.out = ShoulderLoopOutput::default();
+        self.external_seen = false;
+        self.answer = AnswerStamp::default();
+    }
+
     fn cycle(&mut self, c: &mut Cycle) -> ShoulderLoopMode {
         // read
         let state = self.state.load();
