@@ -484,7 +484,13 @@ fn lockstep_hardware_restart_starts_a_new_run_identical_to_the_first() {
     procs.spawn(
         "shoulder_controller",
         CTL,
-        &["--ros-args", "--params-file", &cfg, "-p", "use_sim_time:=true"],
+        &[
+            "--ros-args",
+            "--params-file",
+            &cfg,
+            "-p",
+            "use_sim_time:=true",
+        ],
     );
     // the controller's command writer is known before the hardware starts stepping (so step 0 is recorded)
     assert!(
@@ -529,13 +535,18 @@ fn lockstep_hardware_restart_starts_a_new_run_identical_to_the_first() {
             }
         }
         assert!(
-            cmds.last().is_some_and(|c| c.0 >= (STEPS - 1) * NS_PER_STEP),
+            cmds.last()
+                .is_some_and(|c| c.0 >= (STEPS - 1) * NS_PER_STEP),
             "run {run} stopped after {} commands",
             cmds.len()
         );
         if run == 0 {
             // SIGKILL: no orderly exit, the controller only sees the states stop, then a new sim time
-            let i = procs.children.iter().position(|(n, _)| n == "hardware_0").unwrap();
+            let i = procs
+                .children
+                .iter()
+                .position(|(n, _)| n == "hardware_0")
+                .unwrap();
             let (_, mut c) = procs.children.remove(i);
             let _ = c.kill();
             let _ = c.wait();
@@ -544,7 +555,11 @@ fn lockstep_hardware_restart_starts_a_new_run_identical_to_the_first() {
     procs.assert_alive();
     let (a, b) = (&runs[0], &runs[1]);
     let first = |r: &Vec<(u64, Vec<u64>)>| r[0].0;
-    assert!(first(b) <= 100 * NS_PER_STEP, "the new run was first recorded at {} ns", first(b));
+    assert!(
+        first(b) <= 100 * NS_PER_STEP,
+        "the new run was first recorded at {} ns",
+        first(b)
+    );
     let from = first(a).max(first(b));
     let pick = |r: &Vec<(u64, Vec<u64>)>| -> Vec<(u64, Vec<u64>)> {
         r.iter().filter(|c| c.0 >= from).cloned().collect()

@@ -193,7 +193,8 @@ pub fn wait_for_writer(ctx: &ros2_client::Context, topic: &str, timeout: Duratio
     let t0 = Instant::now();
     while t0.elapsed() < timeout {
         if dp.discovered_writers().iter().any(|w| {
-            w.publication_topic_data.topic_name == dds && w.writer_proxy.remote_writer_guid.prefix != own
+            w.publication_topic_data.topic_name == dds
+                && w.writer_proxy.remote_writer_guid.prefix != own
         }) {
             return true;
         }
