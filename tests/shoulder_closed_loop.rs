@@ -68,6 +68,7 @@ fn run(
     let (mut sum, mut max, mut n) = (0.0, 0.0f64, 0usize);
     let mut inactive = 0usize;
     let mut last_inactive = f64::NEG_INFINITY;
+    let mut seen_inactive: Vec<String> = Vec::new();
     take_until(&sub, Duration::from_secs_f64(60.0 + warmup + secs), |m| {
         let t = m.header.stamp.as_secs_f64();
         let start = *t0.get_or_insert(t);
@@ -83,6 +84,9 @@ fn run(
         // them (recovery_time 0.5 s) say nothing about tracking: they are counted, not judged.
         if m.mode != want_mode {
             last_inactive = t;
+            if lockstep && seen_inactive.len() < 5 {
+                seen_inactive.push(format!("t {t:.3} mode {}", m.mode));
+            }
         }
         if t - last_inactive < 0.6 {
             inactive += 1;
@@ -106,7 +110,10 @@ fn run(
     );
     if lockstep {
         // no watchdog trip can happen in lock-step: each cycle answers a fresh state, and sim time waits for it
-        assert_eq!(inactive, 0, "lock-step run left mode {want_mode}");
+        assert_eq!(
+            inactive, 0,
+            "lock-step run left mode {want_mode}: {seen_inactive:?}"
+        );
         assert!(
             n as f64 >= 0.99 * secs * 1000.0,
             "{n} samples in {secs} s of sim time"

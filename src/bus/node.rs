@@ -373,17 +373,20 @@ impl NodeCore {
         qos: QosProfile,
         handler: Sink<M>,
     ) -> anyhow::Result<()> {
-        self.subscribe_seeded(topic, qos, std::marker::PhantomData::<M>, handler)
+        let warn = Arc::new(Throttle::new(Duration::from_secs(2)));
+        self.subscribe_seeded(topic, qos, std::marker::PhantomData::<M>, handler, warn)
     }
 
     /// [`subscribe`](Self::subscribe) decoding DDS samples with `seed` (e.g. [`crate::bus::msgs::JointStateSeed`],
-    /// which refuses an oversized message while it is being read).
+    /// which refuses an oversized message while it is being read); undecodable samples are warned about through
+    /// `warn` (shared with the handler's own warnings: one line per 2 s per subscription in all).
     pub fn subscribe_seeded<M, S>(
         &mut self,
         topic: &str,
         qos: QosProfile,
         seed: S,
         handler: Sink<M>,
+        warn: Arc<Throttle>,
     ) -> anyhow::Result<()>
     where
         M: RosMessage,
@@ -400,7 +403,6 @@ impl NodeCore {
             .map_err(|e| anyhow!("subscription {full}: {e:?}"))?;
         let stop = self.stop.clone();
         let counters = self.counters.clone();
-        let warn = Throttle::new(Duration::from_secs(2));
         self.rt().spawn(async move {
             let stream = sub.async_stream_seed(seed);
             futures::pin_mut!(stream);

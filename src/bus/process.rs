@@ -69,6 +69,7 @@ impl Process {
     /// runtime (one worker thread: subscriptions, parameter services and diagnostics of every node), the
     /// SIGINT/SIGTERM handlers and the DDS writer thread.
     pub fn start() -> anyhow::Result<Arc<Process>> {
+        bounded_heap();
         let domain = domain_from_env()?;
         distro_env();
         let context = dds_context(domain)?;
@@ -207,6 +208,24 @@ impl Process {
     /// The DDS writer thread.
     pub fn writer(&self) -> &Arc<RtWriter> {
         &self.writer
+    }
+}
+
+/// Memory that stays bounded under any input: allocations of 256 KiB and more are always mapped on their own and
+/// returned to the system when freed (glibc would otherwise raise its mmap threshold after the first such free and
+/// serve later big blocks — a 1.5 MB DDS sample reassembled from fragments — from a heap that only grows), and at
+/// most 4 malloc arenas for the process's threads. The loop threads allocate nothing; this is for the DDS and
+/// tokio threads. (Measured with `tests/rclpy/test_hostile_input.py`.)
+fn bounded_heap() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        static ONCE: std::sync::Once = std::sync::Once::new();
+        // SAFETY: mallopt only changes allocator tunables; called once, before the process's threads allocate much.
+        ONCE.call_once(|| unsafe {
+            libc::mallopt(libc::M_MMAP_THRESHOLD, 256 * 1024);
+            libc::mallopt(libc::M_TRIM_THRESHOLD, 1024 * 1024);
+            libc::mallopt(libc::M_ARENA_MAX, 4);
+        });
     }
 }
 

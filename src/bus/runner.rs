@@ -47,8 +47,8 @@ named_enum! {
     pub enum Trigger {
         /// On the wall-clock timer at `rate_hz`.
         Timer = "timer",
-        /// When a fresh actuator state arrives (the timer at `rate_hz` kept as a watchdog: a cycle runs anyway
-        /// when no state came for two periods, so a stale input is still caught).
+        /// When a fresh actuator state arrives: one cycle per state. The timer is kept as the watchdog: when the
+        /// latest state turns stale (`state_timeout`), cycles run at `rate_hz` (the safe command).
         OnState = "on_state",
     }
 }
@@ -275,15 +275,30 @@ pub fn specs_of<L: NodeLogic>() -> Vec<ParamSpec> {
 }
 
 /// Wakes an `on_state` loop thread from a subscription (a binary semaphore on the thread's park token).
-#[derive(Default)]
 pub struct Wake {
     thread: std::sync::OnceLock<std::thread::Thread>,
     pending: AtomicBool,
+    epoch: Instant,
+    /// Arrival of the latest input, ns after `epoch` (0: none yet).
+    arrived: AtomicU64,
+}
+
+impl Default for Wake {
+    fn default() -> Self {
+        Wake {
+            thread: std::sync::OnceLock::new(),
+            pending: AtomicBool::new(false),
+            epoch: Instant::now(),
+            arrived: AtomicU64::new(0),
+        }
+    }
 }
 
 impl Wake {
     /// A new input arrived.
     pub fn notify(&self) {
+        let ns = self.epoch.elapsed().as_nanos() as u64;
+        self.arrived.store(ns.max(1), Ordering::Relaxed);
         self.pending.store(true, Ordering::Release);
         if let Some(t) = self.thread.get() {
             t.unpark();
@@ -300,6 +315,13 @@ impl Wake {
                 return false;
             }
             std::thread::park_timeout(until - now);
+        }
+    }
+    /// When the latest input arrived (`None` before the first).
+    fn last_arrival(&self) -> Option<Instant> {
+        match self.arrived.load(Ordering::Relaxed) {
+            0 => None,
+            ns => Some(self.epoch + Duration::from_nanos(ns)),
         }
     }
 }
@@ -449,6 +471,17 @@ impl<'a> Io<'a> {
 
     /// A publisher of `topic` (relative names go under the namespace).
     pub fn publisher<M: Wire>(&mut self, topic: &str) -> anyhow::Result<Pub<M>> {
+        let keep = std::mem::replace(&mut self.core.keep_for_repeat, false);
+        let p = self.core.publisher(topic);
+        self.core.keep_for_repeat = keep;
+        p
+    }
+
+    /// The publisher of the node's **reply** in a lock-step step — a controller's command, a plant's state, a
+    /// source's setpoint: what the next node of the chain waits for. Under sim time it keeps its last message,
+    /// and a re-sent step publishes that again ([`crate::bus::topic::Republish`]); a node's other outputs (its
+    /// state messages, markers) are not repeated.
+    pub fn reply_publisher<M: Wire>(&mut self, topic: &str) -> anyhow::Result<Pub<M>> {
         self.core.publisher(topic)
     }
 
@@ -616,7 +649,8 @@ impl<'a> Io<'a> {
         let sim = self.sim.clone();
         let wake = (need == Need::Primary).then(|| self.wake.clone());
         let counters = self.core.counters.clone();
-        let warn = crate::bus::node::Throttle::new(Duration::from_secs(2));
+        let warn = Arc::new(crate::bus::node::Throttle::new(Duration::from_secs(2)));
+        let sink_warn = warn.clone();
         let what = self.core.topic_name(topic)?;
         // a plant's commands carry the stamp of the state they answer: sensor → actuator latency, wall clock
         let latency =
@@ -638,7 +672,8 @@ impl<'a> Io<'a> {
                     Some(ns) => Some(ns),
                     None => {
                         counters.drop_input();
-                        warn.warn(|| format!("dropped a message on {what}: stamp is no sim time"));
+                        sink_warn
+                            .warn(|| format!("dropped a message on {what}: stamp is no sim time"));
                         return;
                     }
                 },
@@ -668,7 +703,7 @@ impl<'a> Io<'a> {
                 }
                 Err(e) => {
                     counters.drop_input();
-                    warn.warn(|| format!("dropped a message on {what}: {e}"));
+                    sink_warn.warn(|| format!("dropped a message on {what}: {e}"));
                 }
             }
         });
@@ -677,7 +712,7 @@ impl<'a> Io<'a> {
         } else {
             control_qos()
         };
-        self.core.subscribe_seeded(topic, q, seed, sink)
+        self.core.subscribe_seeded(topic, q, seed, sink, warn)
     }
 
     /// A counter of this node's own shown in `/diagnostics` under `key`.
@@ -1236,17 +1271,34 @@ fn thread_main<L: NodeLogic>(
             let start = Instant::now();
             let mut deadline = start;
             loop {
-                // a fresh state runs the cycle at once; without one for two periods the watchdog cycle runs
-                wake.wait(deadline);
+                // A fresh state runs the cycle at once: one cycle per state. The timer is the watchdog: it wakes
+                // when the latest state turns stale (`state_timeout` after it arrived; the guard then gives the safe
+                // command from that cycle on), and runs cycles at the nominal rate while it stays stale (or before
+                // the first state) — never a second cycle on a state that is still fresh.
+                let fresh_input = wake.wait(deadline);
                 if stop_node.load(Ordering::Acquire) {
                     return;
                 }
                 let now = Instant::now();
+                // (just past the timeout, so that cycle's guard already sees the state as stale)
+                let stale_at = wake
+                    .last_arrival()
+                    .map(|a| a + lp.state_timeout() + Duration::from_micros(50));
+                if !fresh_input && !lp.shutdown.load(Ordering::Acquire) {
+                    if let Some(s) = stale_at.filter(|s| now < *s) {
+                        deadline = s;
+                        continue;
+                    }
+                }
                 let k = ((now - start).as_nanos() as u64) / period_ns.max(1);
                 if lp.step(wall_tick(k, dt, now)) {
                     return;
                 }
-                deadline = Instant::now() + 2 * period;
+                let next_tick = Instant::now() + period;
+                deadline = match stale_at {
+                    Some(s) if s > next_tick => s,
+                    _ => next_tick,
+                };
             }
         }
         Clocking::Follow {
@@ -1342,6 +1394,13 @@ fn thread_main<L: NodeLogic>(
 }
 
 impl<L: NodeLogic> Looper<L> {
+    fn state_timeout(&self) -> Duration {
+        match &self.std {
+            Std::Controller(c) => Duration::from_secs_f64(c.state_timeout),
+            _ => Duration::from_millis(20),
+        }
+    }
+
     fn std_disconnect(&self) -> bool {
         matches!(&self.std, Std::Plant(p) if p.simulate_disconnect)
     }

@@ -180,6 +180,14 @@ SYSTEMS = {
         ("/snake/backbone_setpoint", "/snake/actuator_states", "/snake/actuator_commands", "/snake/module_wrenches"),
         ("backbone_setpoints", "fake_hardware", "continuum_torques"),
     ),
+    # the whole graph in one container process (config/launch/all.yaml)
+    "all": (
+        ("shoulder_hardware", "shoulder_controller", "backbone_setpoints", "snake_hardware", "continuum_torques",
+         "rod_hardware", "boundary_damper"),
+        ("/shoulder/controller_state", "/rod/controller_state", "/snake/module_wrenches",
+         "/shoulder/actuator_states", "/rod/actuator_states", "/snake/actuator_states"),
+        ("continuum_container",),
+    ),
 }
 
 

@@ -92,6 +92,12 @@ def stamp_s(header) -> float:
     return header.stamp.sec + header.stamp.nanosec * 1e-9
 
 
+def stamp_ns(header) -> int:
+    """The exact stamp: strict order needs integers (a float of ~1.8e9 s resolves only ~0.2 us, and a command
+    answering a state may be stamped 1 ns after the previous one)."""
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
 def all_finite(xs: Iterable[float]) -> bool:
     return all(math.isfinite(float(x)) for x in xs)
 

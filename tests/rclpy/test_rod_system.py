@@ -28,6 +28,7 @@ from harness import (
     all_finite,
     diag_for,
     percentile,
+    stamp_ns,
     stamp_s,
     topic_types,
     wait_until,
@@ -86,7 +87,8 @@ def test_rod_topics_types_and_rates(node, rod, probe, metrics):
         assert len(got) > 20, f"only {len(got)} messages on {topic} in 3 s"
         stamps = [stamp_s(m.header) for m in got]
         med, steps = median_rate(stamps)
-        assert all(d > 0 for d in steps), f"{topic}: stamps not strictly increasing"
+        exact = [stamp_ns(m.header) for m in got]
+        assert all(b > a for a, b in zip(exact, exact[1:])), f"{topic}: stamps not strictly increasing"
         metrics[f"rod_rate{topic.replace('/', '_')}"] = {"median_hz": round(med, 1), "n": len(got)}
         expect = 30.0 if topic == T_MARKER else rate_hz
         # the median period, not the max: tolerant of a loaded 2-core machine

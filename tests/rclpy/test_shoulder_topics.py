@@ -22,6 +22,7 @@ from harness import (
     all_finite,
     diag_for,
     percentile,
+    stamp_ns,
     stamp_s,
     topic_types,
     wait_until,
@@ -137,7 +138,8 @@ def test_rate_is_1khz_with_monotonic_stamps(node, shoulder, probe, metrics, topi
     rx_rate = (len(s) - 1) / (s[-1].t - s[0].t)
     stamps = [stamp_s(x.msg.header) for x in s]
     steps = [b - a for a, b in zip(stamps, stamps[1:])]
-    non_increasing = [(i, d) for i, d in enumerate(steps) if d <= 0]
+    exact = [stamp_ns(x.msg.header) for x in s]
+    non_increasing = [(i, b - a) for i, (a, b) in enumerate(zip(exact, exact[1:])) if b <= a]
     stamp_rate = (len(s) - 1) / (stamps[-1] - stamps[0]) if stamps[-1] > stamps[0] else float("nan")
     key = topic.strip("/").replace("/", "_")
     metrics[f"rate_{key}"] = {

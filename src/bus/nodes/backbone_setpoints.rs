@@ -293,7 +293,7 @@ impl NodeLogic for BackboneSetpointsNode {
             p: p.clone(),
             goal,
             last_goal: None,
-            sp_pub: io.publisher(topics::BACKBONE_SETPOINT)?,
+            sp_pub: io.reply_publisher(topics::BACKBONE_SETPOINT)?,
             marker_pub: io.publisher(topics::BACKBONE_MARKER)?,
             msg,
             marker: line_strip("snake_base", "backbone", 0.005, green, p.marker_samples),

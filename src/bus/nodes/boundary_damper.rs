@@ -129,7 +129,7 @@ impl NodeLogic for BoundaryDamperNode {
             period,
             state,
             setpoint,
-            cmd_pub: io.publisher(topics::ACTUATOR_COMMANDS)?,
+            cmd_pub: io.reply_publisher(topics::ACTUATOR_COMMANDS)?,
             cs_pub: io.publisher(topics::CONTROLLER_STATE)?,
             cmd,
             cs,

@@ -314,7 +314,7 @@ impl NodeLogic for ContinuumTorquesNode {
             },
             setpoint,
             tunnel,
-            cmd_pub: io.publisher(topics::ACTUATOR_COMMANDS)?,
+            cmd_pub: io.reply_publisher(topics::ACTUATOR_COMMANDS)?,
             mw_pub: io.publisher(topics::MODULE_WRENCHES)?,
             cmd,
             mw,

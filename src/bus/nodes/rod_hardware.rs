@@ -106,7 +106,7 @@ impl NodeLogic for RodHardwareNode {
             marker_every: (1.0 / (30.0 * period)).round().max(1.0) as u64,
             sim,
             cmd,
-            state_pub: io.publisher(topics::ACTUATOR_STATES)?,
+            state_pub: io.reply_publisher(topics::ACTUATOR_STATES)?,
             marker_pub: io.publisher(topics::SHAPE_MARKER)?,
             msg,
             readout: RodReadout::default(),

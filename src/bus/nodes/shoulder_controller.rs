@@ -138,10 +138,27 @@ pub struct ShoulderControllerNode {
     answer: AnswerStamp,
 }
 
-fn setpoint_in(m: &ShoulderSetpoint) -> Result<Sp, validate::InputError> {
-    validate::finite("angles", &m.angles)?;
-    validate::finite("rates", &m.rates)?;
-    validate::finite("accelerations", &m.accelerations)?;
+/// Largest outside setpoint rate (rad/s) and acceleration (rad/s²) accepted: far beyond what the legs can follow,
+/// so only garbage is refused.
+const SETPOINT_RATE_MAX: f64 = 100.0;
+const SETPOINT_ACCEL_MAX: f64 = 1e4;
+
+/// An outside setpoint, validated: finite, angles inside the workspace ±π/6 (paper 004; the model's limit),
+/// rates and accelerations bounded. Anything else is dropped and counted, never followed.
+fn setpoint_in(m: &ShoulderSetpoint) -> Result<Sp, String> {
+    validate::finite("angles", &m.angles).map_err(|e| e.to_string())?;
+    validate::finite("rates", &m.rates).map_err(|e| e.to_string())?;
+    validate::finite("accelerations", &m.accelerations).map_err(|e| e.to_string())?;
+    let lim = crate::model::shoulder::ANGLE_LIMIT;
+    for (what, v, max) in [
+        ("angles", &m.angles, lim),
+        ("rates", &m.rates, SETPOINT_RATE_MAX),
+        ("accelerations", &m.accelerations, SETPOINT_ACCEL_MAX),
+    ] {
+        if let Some(x) = v.iter().find(|x| x.abs() > max) {
+            return Err(format!("`{what}` holds {x}, outside ±{max}"));
+        }
+    }
     Ok(Sp {
         angles: Vec3::from(m.angles),
         rates: Vec3::from(m.rates),
@@ -179,7 +196,7 @@ impl NodeLogic for ShoulderControllerNode {
             p: p.clone(),
             state,
             setpoint,
-            cmd_pub: io.publisher(topics::ACTUATOR_COMMANDS)?,
+            cmd_pub: io.reply_publisher(topics::ACTUATOR_COMMANDS)?,
             cs_pub: io.publisher(topics::CONTROLLER_STATE)?,
             sp_pub,
             cmd,

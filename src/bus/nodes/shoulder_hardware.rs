@@ -97,7 +97,7 @@ impl NodeLogic for ShoulderHardwareNode {
         Ok(ShoulderHardwareNode {
             plant,
             cmd,
-            state_pub: io.publisher(topics::ACTUATOR_STATES)?,
+            state_pub: io.reply_publisher(topics::ACTUATOR_STATES)?,
             msg,
             meas: ShoulderMeasurement::default(),
         })

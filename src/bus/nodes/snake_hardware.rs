@@ -155,7 +155,7 @@ impl NodeLogic for SnakeHardwareNode {
                 effort: vec![0.0; legs],
                 ..Default::default()
             },
-            state_pub: io.publisher(topics::ACTUATOR_STATES)?,
+            state_pub: io.reply_publisher(topics::ACTUATOR_STATES)?,
             marker_pub: io.publisher(topics::SHAPE_MARKER)?,
             msg,
             readout: SnakeReadout::new(legs),
