@@ -23,7 +23,7 @@ rod_hardware:
   ros__parameters:
     plant: rod
     rod.elements: 50
-    rod.step: 0.0001
+    rod.step: 0.00025      # implicit-midpoint step, s: 4 per 1 kHz period (must divide 1/rate_hz)
     rod.structural_damping: 0.0
     command_timeout: 0.05
     simulate_disconnect: false

@@ -280,6 +280,41 @@ fn snake_plant_step_and_measure_do_not_allocate() {
     .unwrap();
 }
 
+/// The rod plant's step (paper 003: implicit midpoint, modified Newton, banded factor) allocates nothing, also when
+/// a step fails Newton and is retried as sub-steps (a violent transient) or fails outright (an absurd torque).
+#[test]
+fn rod_plant_step_does_not_allocate() {
+    use continuum_control::sim::rod::{RodSim, RodSimConfig};
+    let mut sim = RodSim::new(RodSimConfig::default()).unwrap();
+    sim.set_motor_torque(0.1).unwrap();
+    sim.advance(4).unwrap(); // warm-up
+    let (ok, retried) = assert_no_alloc(|| {
+        let mut ok = 0;
+        // a smooth command, then the torque limit with the worst phase (pumps energy in until Newton needs
+        // sub-steps)
+        for k in 0..2000 {
+            let tau = if k < 400 {
+                0.05 * (k as f64 * 0.1).sin()
+            } else {
+                0.1 * sim.tip().rate.signum()
+            };
+            sim.set_motor_torque(tau).unwrap();
+            ok += usize::from(sim.advance(4).is_ok());
+        }
+        sim.set_motor_torque(1e20).unwrap();
+        let failed = sim.step().is_err();
+        (ok, failed)
+    })
+    .unwrap();
+    assert_eq!(ok, 2000);
+    assert!(retried, "the absurd torque must fail the step");
+    assert!(
+        sim.retried_steps() > 0,
+        "no sub-stepping retry was exercised"
+    );
+    assert!(sim.tip().angle.is_finite());
+}
+
 /// The continuum dynamics workspace (issue 4 §1): closed form, quadrature and Newton–Euler with the truss
 /// projection, serial and on the persistent pool, and the spatial form with the Stewart projection, allocate
 /// nothing per cycle after construction.

@@ -233,8 +233,9 @@ fn rod_in_real_time_settles_shows_its_shape_and_goes_safe_without_state() {
 #[test]
 fn rod_runs_at_2khz_by_stamps() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    // rate_hz 2000 with rod.step 5e-5 (10 sub-steps per period): the damper's state stamps advance at 2 kHz
-    // (median period: tolerant of a loaded machine) and the loop stays active and within the torque limit.
+    // rate_hz 2000 with the configured rod.step 2.5e-4 (2 sub-steps per period): the damper's state stamps advance
+    // at 2 kHz (median period: tolerant of a loaded machine) and the loop stays active and within the torque
+    // limit.
     let domain = private_domain();
     let mut procs = Procs::new(domain);
     let cfg = config("rod.yaml");
@@ -250,8 +251,6 @@ fn rod_runs_at_2khz_by_stamps() {
             &cfg,
             fast[0],
             fast[1],
-            "-p",
-            "rod.step:=0.00005",
         ],
     );
     procs.spawn(

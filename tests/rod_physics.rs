@@ -74,14 +74,15 @@ fn peak_frequency(x: &[f64], dt: f64, w_lo: f64, w_hi: f64) -> f64 {
 }
 
 /// Free motor (τm = 0), no friction, no structural damping, released at rest from a 90° arc; returns
-/// (E0, max |E − E0|/E0 over the run).
-fn energy_run(step: f64, duration: f64) -> (f64, f64) {
+/// (E0, max |E − E0|/E0 over the run). `refactor_ratio` 0 is full Newton.
+fn energy_run(step: f64, refactor_ratio: f64, duration: f64) -> (f64, f64) {
     let cfg = RodSimConfig {
         drive: DriveParams {
             friction: 0.0,
             ..Default::default()
         },
         step,
+        refactor_ratio,
         ..Default::default()
     };
     let mut sim = RodSim::new(cfg).unwrap();
@@ -107,18 +108,29 @@ fn energy_run(step: f64, duration: f64) -> (f64, f64) {
 #[test]
 fn energy_is_conserved_with_free_motor_and_no_damping() {
     // Total energy = rod KE + PE + motor KE. The integrator's discrete gradient makes ΔE = ∇̄U·Δq + ΔKE = 0
-    // per step exactly (Gonzalez), so over a long run at the default 100 µs step the energy must stay at its
-    // initial value to the Newton tolerance — no creep (plain implicit midpoint drifted to 5.1e-3 after 4 s).
-    let (e0, dev) = energy_run(1e-4, 4.0);
-    eprintln!("energy: E0 = {e0:.6e} J; max |E−E0|/E0 over 4 s at Δt = 100 µs: {dev:.3e}");
-    assert!(dev < 1e-9, "energy deviation {dev} over 4 s");
+    // per step exactly (Gonzalez), so over a long run the energy must stay at its initial value to the Newton
+    // tolerance — no creep (plain implicit midpoint drifted to 5.1e-3 after 4 s at 100 µs). Checked with the
+    // default configuration (the real-time node's: 250 µs, modified Newton) and the previous one (100 µs, full
+    // Newton).
+    let d = RodSimConfig::default();
+    for (step, ratio, duration) in [(d.step, d.refactor_ratio, 8.0), (1e-4, 0.0, 4.0)] {
+        let (e0, dev) = energy_run(step, ratio, duration);
+        eprintln!(
+            "energy: E0 = {e0:.6e} J; max |E−E0|/E0 over {duration} s at Δt = {:.0} µs (refactor ratio {ratio}): {dev:.3e}",
+            step * 1e6
+        );
+        assert!(
+            dev < 1e-9,
+            "energy deviation {dev} over {duration} s at {step} s"
+        );
+    }
     // Accuracy (as opposed to conservation) is checked by the frequency and equilibrium oracles below.
 }
 
 #[test]
 fn constant_tip_moment_settles_to_the_circular_arc() {
     // Constant motor torque → tip moment M = g τm; with structural damping the rod comes to rest on the
-    // arc θ = κ s, κ = M/EI (Eq 23-25). 90° at the tip.
+    // arc θ = κ s, κ = M/EI (Eq 23-25). 90° at the tip. Default step (the real-time node's).
     let cfg = RodSimConfig {
         structural_damping: 25.0,
         ..Default::default()
@@ -129,7 +141,7 @@ fn constant_tip_moment_settles_to_the_circular_arc() {
     let kappa = PI / 2.0 / l;
     let m = ei * kappa;
     sim.set_motor_torque(m / cfg.drive.ratio()).unwrap();
-    sim.advance(40_000).unwrap(); // 4 s
+    sim.advance((4.0 / cfg.step).round() as usize).unwrap(); // 4 s
     let q = sim.positions();
     let h = l / cfg.elements as f64;
     let (mut eth, mut ex) = (0.0f64, 0.0f64);
@@ -158,6 +170,8 @@ fn constant_tip_moment_settles_to_the_circular_arc() {
 fn axial_frequencies_match_the_clamped_free_bar() {
     // Free axial vibration from a uniform 1e-5 stretch (excites n = 0, 1, ... with amplitudes 8/(π²(2n+1)²)).
     // Theory: ω_n = (2n+1)π/(2L)·√(EA/ρm). The paper's Eq 41 prints (2n+1)π/L·√(EA/ρm), twice this (misprint).
+    // The kHz axial modes need a fine step (ω0·Δt = 0.025 here); the default 250 µs (ω0·Δt ≈ 3.2) carries them with phase error
+    // but no growth (implicit midpoint is A-stable), which is all control needs of them.
     let cfg = RodSimConfig {
         step: 2e-6,
         ..Default::default()
@@ -216,17 +230,18 @@ fn cantilever_with_tip_inertia(p: &RodParams, jt: f64) -> f64 {
     beta * beta * (p.ei() / p.mass_density).sqrt()
 }
 
+/// First bending frequency from a free vibration of 6 s at the default step (the real-time node's).
 fn bending_frequency(drive: DriveParams) -> f64 {
     let cfg = RodSimConfig {
         drive,
-        step: 5e-4,
         ..Default::default()
     };
     let mut sim = RodSim::new(cfg).unwrap();
     let q = arc_state(cfg.elements, cfg.rod.length, 0.01);
     sim.set_state(&q, &vec![0.0; q.len()]).unwrap();
-    let mut ys = Vec::with_capacity(12_000);
-    for _ in 0..12_000 {
+    let steps = (6.0 / cfg.step).round() as usize;
+    let mut ys = Vec::with_capacity(steps);
+    for _ in 0..steps {
         sim.step().unwrap();
         ys.push(sim.tip().position[1]);
     }
@@ -263,9 +278,9 @@ fn first_bending_frequency_matches_the_cantilever() {
     assert!((cantilever_with_tip_inertia(&p, 0.0) / w_th - 1.0).abs() < 1e-9);
 }
 
-fn steady_state_case(gains: DamperGains, theta_d: f64) -> (f64, f64) {
+fn steady_state_case(gains: DamperGains, theta_d: f64, elements: usize) -> (f64, f64) {
     let cfg = RodSimConfig {
-        elements: 30,
+        elements,
         structural_damping: 5.0, // only speeds the approach; the equilibrium does not depend on it
         ..Default::default()
     };
@@ -295,19 +310,23 @@ fn steady_state_error_matches_eq26() {
             kc: 3.0 * d.pulley_radius / d.gear_ratio,
         },
     ] {
-        let thd = PI / 2.0;
-        let (err, pred) = steady_state_case(gains, thd);
-        eprintln!(
-            "Eq 26: gains {gains:?}: θ̃(L) = {err:.6} rad, predicted {pred:.6} rad, relative error {:.3e}",
-            (err - pred).abs() / pred.abs()
-        );
-        assert!((err - pred).abs() < 0.01 * pred.abs());
+        // N = 30 and the real-time node's N = 50, both at the default step (sampled at 1 kHz)
+        for elements in [30, RodSimConfig::default().elements] {
+            let thd = PI / 2.0;
+            let (err, pred) = steady_state_case(gains, thd, elements);
+            eprintln!(
+                "Eq 26: N = {elements}, gains {gains:?}: θ̃(L) = {err:.6} rad, predicted {pred:.6} rad, relative error {:.3e}",
+                (err - pred).abs() / pred.abs()
+            );
+            assert!((err - pred).abs() < 0.01 * pred.abs());
+        }
     }
 }
 
 #[test]
 fn lyapunov_functional_decreases_at_the_rate_of_eq17() {
     // Continuous closed loop (Eq 15): V = KE + PE + ½Kp θ̃² + ½Jeff θ̇(L)² (Eq 16), V̇ = −Kd θ̇(L)² (Eq 17).
+    // Default configuration (the real-time node's step).
     let cfg = RodSimConfig::default();
     let gains = DamperGains {
         kp: 0.15,
@@ -323,7 +342,7 @@ fn lyapunov_functional_decreases_at_the_rate_of_eq17() {
     let v0 = sim.energy().total();
     let mut v_prev = v0;
     let (mut max_rise, mut max_rate_err, mut dissipated) = (0.0f64, 0.0f64, 0.0);
-    let steps = 20_000;
+    let steps = (2.0 / cfg.step).round() as usize;
     for _ in 0..steps {
         sim.step().unwrap();
         let v = sim.energy().total();

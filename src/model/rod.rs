@@ -45,7 +45,8 @@ pub enum RodError {
     /// A parameter is non-finite or out of range (field, value and allowed range named).
     #[error("invalid rod parameter: {0}")]
     Config(#[from] ShoulderModelError),
-    /// An input (command, initial state) is NaN or infinite.
+    /// An input (command, initial state) is NaN or infinite, or a step's result would be (the step is then
+    /// refused and the state left as it was).
     #[error("{field} is not finite")]
     NonFinite {
         /// The input's name, e.g. `motor_torque`.
@@ -258,35 +259,230 @@ pub fn element_energy(
     grad[2] = 0.5 * h * gphi - ei * kappa;
     grad[5] = 0.5 * h * gphi + ei * kappa;
     if let Some(hm) = hess {
-        // u(d, φ): H_dd = EA t tᵀ + GA n nᵀ; H_dφ = (EA−GA) γ2 t + (EA γ1 − GA(1+γ1)) n;
-        // H_φφ = (EA−GA)(γ2² − γ1(1+γ1)) + GA(1+γ1).
-        let hxx = ea * c * c + ga * s * s;
-        let hxy = (ea - ga) * c * s;
-        let hyy = ea * s * s + ga * c * c;
-        let a1 = (ea - ga) * g2;
-        let a2 = ea * g1 - ga * (1.0 + g1);
-        let hxp = a1 * c - a2 * s;
-        let hyp = a1 * s + a2 * c;
-        let hpp = (ea - ga) * (g2 * g2 - g1 * (1.0 + g1)) + ga * (1.0 + g1);
-        // d = (x_b − x_a)/h, φ = (θa + θb)/2, U = h u(d, φ) + bending.
-        let dd = [[hxx, hxy], [hxy, hyy]];
-        let dp = [hxp, hyp];
-        let sx = [-1.0, 1.0]; // sign of node a/b in d
-        for (na, &sa) in sx.iter().enumerate() {
-            for (nb, &sb) in sx.iter().enumerate() {
-                for i in 0..2 {
-                    for j in 0..2 {
-                        hm[3 * na + i][3 * nb + j] = sa * sb * dd[i][j] / h;
-                    }
-                    // ∂²U/∂x_{na,i}∂θ_nb = h · (sa/h) · H_dφ · ½
-                    hm[3 * na + i][3 * nb + 2] = 0.5 * sa * dp[i];
-                    hm[3 * nb + 2][3 * na + i] = 0.5 * sa * dp[i];
-                }
-                hm[3 * na + 2][3 * nb + 2] = 0.25 * h * hpp + sa * sb * ei / h;
-            }
-        }
+        midpoint_hessian(g1, g2, c, s, h, stiff, hm);
     }
     energy
+}
+
+/// Hessian of the element energy (see [`element_energy`]) from the strains `γ1, γ2` and `cos φ, sin φ` at the
+/// point of evaluation, into `hm` (symmetric, element DOF order).
+#[inline]
+fn midpoint_hessian(
+    g1: f64,
+    g2: f64,
+    c: f64,
+    s: f64,
+    h: f64,
+    stiff: (f64, f64, f64),
+    hm: &mut [[f64; 6]; 6],
+) {
+    let (ea, ga, ei) = stiff;
+    // u(d, φ): H_dd = EA t tᵀ + GA n nᵀ; H_dφ = (EA−GA) γ2 t + (EA γ1 − GA(1+γ1)) n;
+    // H_φφ = (EA−GA)(γ2² − γ1(1+γ1)) + GA(1+γ1).
+    let hxx = ea * c * c + ga * s * s;
+    let hxy = (ea - ga) * c * s;
+    let hyy = ea * s * s + ga * c * c;
+    let a1 = (ea - ga) * g2;
+    let a2 = ea * g1 - ga * (1.0 + g1);
+    let hxp = a1 * c - a2 * s;
+    let hyp = a1 * s + a2 * c;
+    let hpp = (ea - ga) * (g2 * g2 - g1 * (1.0 + g1)) + ga * (1.0 + g1);
+    // d = (x_b − x_a)/h, φ = (θa + θb)/2, U = h u(d, φ) + bending: the x-x blocks are ±H_dd/h, the x-θ
+    // entries ±½H_dφ (∂²U/∂x_{na,i}∂θ_nb = h · (±1/h) · H_dφ · ½), the θ-θ entries ¼h H_φφ ± EI/h
+    let ih = 1.0 / h;
+    let (xx, xy, yy) = (hxx * ih, hxy * ih, hyy * ih);
+    let (xp, yp) = (0.5 * hxp, 0.5 * hyp);
+    let (pp, bend) = (0.25 * h * hpp, ei * ih);
+    *hm = [
+        [xx, xy, -xp, -xx, -xy, -xp],
+        [xy, yy, -yp, -xy, -yy, -yp],
+        [-xp, -yp, pp + bend, xp, yp, pp - bend],
+        [-xx, -xy, xp, xx, xy, xp],
+        [-xy, -yy, yp, xy, yy, yp],
+        [-xp, -yp, pp - bend, xp, yp, pp + bend],
+    ];
+}
+
+/// `(sin x, cos x)`; for |x| ≤ 1/8 by their Taylor polynomials through x¹¹ and x¹² ([`sin_cos_poly`]:
+/// truncation below 1e-21, i.e. within rounding of `f64::sin_cos`, at a fraction of its cost), else by
+/// `f64::sin_cos`. The angle increments of one step are small.
+#[inline(always)]
+pub fn sin_cos_small(x: f64) -> (f64, f64) {
+    if x.abs() > 0.125 {
+        x.sin_cos()
+    } else {
+        sin_cos_poly(x)
+    }
+}
+
+/// The polynomial branch of [`sin_cos_small`] alone (valid for |x| ≤ 1/8; branch-free, so a loop over elements
+/// vectorises).
+#[inline(always)]
+pub fn sin_cos_poly(x: f64) -> (f64, f64) {
+    // (−1)^k/(2k+1)! and (−1)^k/(2k)!
+    const S: [f64; 5] = [
+        -1.0 / 6.0,
+        1.0 / 120.0,
+        -1.0 / 5040.0,
+        1.0 / 362_880.0,
+        -1.0 / 39_916_800.0,
+    ];
+    const C: [f64; 6] = [
+        -0.5,
+        1.0 / 24.0,
+        -1.0 / 720.0,
+        1.0 / 40_320.0,
+        -1.0 / 3_628_800.0,
+        1.0 / 479_001_600.0,
+    ];
+    let x2 = x * x;
+    let ps = S[0] + x2 * (S[1] + x2 * (S[2] + x2 * (S[3] + x2 * S[4])));
+    let pc = C[0] + x2 * (C[1] + x2 * (C[2] + x2 * (C[3] + x2 * (C[4] + x2 * C[5]))));
+    (x + x * x2 * ps, 1.0 + x2 * pc)
+}
+
+/// Below this squared element increment [m², rad²] the discrete gradient is the midpoint gradient (the
+/// correction's quotient would be rounding noise).
+pub const DG_MIN_NORM2: f64 = 1e-30;
+
+/// The strains of one element at the start of a step, `q` (the fixed half of [`element_discrete_gradient`],
+/// computed once per step): `d = x′`, `(cos φ, sin φ)`, `γ = (γ1, γ2)` and `κ = θ′` (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ElementStart {
+    /// `d = (x_b − x_a)/h` [-].
+    pub d: [f64; 2],
+    /// `(cos φ, sin φ)`, `φ = (θ_a + θ_b)/2`.
+    pub cs: [f64; 2],
+    /// `(γ1, γ2)` (axial, shear) [-].
+    pub gamma: [f64; 2],
+    /// `κ = (θ_b − θ_a)/h` [1/m].
+    pub kappa: f64,
+}
+
+impl ElementStart {
+    /// The strains at the element DOFs `q = (x_a, y_a, θ_a, x_b, y_b, θ_b)`, element length `h`.
+    #[inline]
+    pub fn new(q: &[f64; 6], h: f64) -> Self {
+        let dx = (q[3] - q[0]) / h;
+        let dy = (q[4] - q[1]) / h;
+        let (s, c) = (0.5 * (q[2] + q[5])).sin_cos();
+        Self {
+            d: [dx, dy],
+            cs: [c, s],
+            gamma: [dx * c + dy * s - 1.0, -dx * s + dy * c],
+            kappa: (q[5] - q[2]) / h,
+        }
+    }
+}
+
+/// Gonzalez's discrete gradient of one element over the step `q → q + Δq` (the energy-exact elastic force of
+/// [`crate::sim::rod`]): `∇̄U = ∇U(q̄) + [(U(q + Δq) − U(q) − ∇U(q̄)·Δq)/|Δq|²] Δq` with `q̄ = q + Δq/2`, so
+/// that `∇̄U·Δq = U(q + Δq) − U(q)` exactly (midpoint gradient alone when `|Δq|² ≤` [`DG_MIN_NORM2`]).
+///
+/// One fused evaluation of what [`element_energy`] at `q̄` and [`element_energy_difference`] compute
+/// separately (tested against them): the start strains come from `start` ([`ElementStart::new`] at `q`), and
+/// the only transcendental is `sin_cos(Δφ/2)`, since `φ̄ = φ + Δφ/2`. Writes `∇̄U` into `grad` and, if given,
+/// the Hessian at `q̄` (not of `∇̄U`) into `hess`; returns `U(q + Δq) − U(q)` [J]. Same DOF order and stiffness
+/// tuple as [`element_energy`].
+#[inline(always)]
+pub fn element_discrete_gradient(
+    start: &ElementStart,
+    dq: &[f64; 6],
+    h: f64,
+    stiff: (f64, f64, f64),
+    grad: &mut [f64; 6],
+    hess: Option<&mut [[f64; 6]; 6]>,
+) -> f64 {
+    let sc = sin_cos_small(0.25 * (dq[2] + dq[5]));
+    element_discrete_gradient_sc(start, dq, sc, h, stiff, grad, hess)
+}
+
+/// [`element_discrete_gradient`] with `sc = (sin, cos)` of half the change of φ, `(Δθ_a + Δθ_b)/4`, given (so
+/// that a caller can evaluate them for many elements at once, e.g. by [`sin_cos_poly`]).
+#[inline(always)]
+pub fn element_discrete_gradient_sc(
+    start: &ElementStart,
+    dq: &[f64; 6],
+    sc: (f64, f64),
+    h: f64,
+    stiff: (f64, f64, f64),
+    grad: &mut [f64; 6],
+    hess: Option<&mut [[f64; 6]; 6]>,
+) -> f64 {
+    let (ea, ga, ei) = stiff;
+    let [dx, dy] = start.d;
+    let [c0, s0] = start.cs;
+    let [g10, g20] = start.gamma;
+    let ih = 1.0 / h;
+    let ddx = (dq[3] - dq[0]) * ih;
+    let ddy = (dq[4] - dq[1]) * ih;
+    let dkappa = (dq[5] - dq[2]) * ih;
+    // half the change of φ; the midpoint angle is φ + half
+    let (sh, ch) = sc;
+    let cm = c0 * ch - s0 * sh;
+    let sm = s0 * ch + c0 * sh;
+    // midpoint strains and gradient (as element_energy at q̄)
+    let dxm = dx + 0.5 * ddx;
+    let dym = dy + 0.5 * ddy;
+    let g1 = dxm * cm + dym * sm - 1.0;
+    let g2 = -dxm * sm + dym * cm;
+    let kappa = start.kappa + 0.5 * dkappa;
+    let gdx = ea * g1 * cm - ga * g2 * sm;
+    let gdy = ea * g1 * sm + ga * g2 * cm;
+    let gphi = (ea - ga) * g1 * g2 - ga * g2;
+    grad[0] = -gdx;
+    grad[1] = -gdy;
+    grad[3] = gdx;
+    grad[4] = gdy;
+    grad[2] = 0.5 * h * gphi - ei * kappa;
+    grad[5] = 0.5 * h * gphi + ei * kappa;
+    // energy difference from the strain differences (as element_energy_difference)
+    let dc = -2.0 * sm * sh;
+    let ds = 2.0 * cm * sh;
+    let (c1, s1) = (c0 + dc, s0 + ds);
+    let dg1 = ddx * c1 + dx * dc + ddy * s1 + dy * ds;
+    let dg2 = -ddx * s1 - dx * ds + ddy * c1 + dy * dc;
+    let du = 0.5 * h * (ea * dg1 * (2.0 * g10 + dg1) + ga * dg2 * (2.0 * g20 + dg2))
+        + 0.5 * ei * h * dkappa * (2.0 * start.kappa + dkappa);
+    let norm2: f64 = dq.iter().map(|d| d * d).sum();
+    let lin: f64 = grad.iter().zip(dq).map(|(a, d)| a * d).sum();
+    // branch-free (a select), so that loops over elements vectorise
+    let k = if norm2 > DG_MIN_NORM2 {
+        (du - lin) / norm2
+    } else {
+        0.0
+    };
+    for (a, d) in grad.iter_mut().zip(dq) {
+        *a += k * d;
+    }
+    if let Some(hm) = hess {
+        midpoint_hessian(g1, g2, cm, sm, h, stiff, hm);
+    }
+    du
+}
+
+/// The Hessian of one element (see [`element_energy`]) at the midpoint `q̄ = q + Δq/2` of a step, from the start
+/// strains and `sc` as [`element_discrete_gradient_sc`] takes them (the iteration matrix of [`crate::sim::rod`]
+/// keeps ½ of it). Writes the symmetric 6×6 Hessian into `hess`.
+#[inline(always)]
+pub fn element_midpoint_hessian(
+    start: &ElementStart,
+    dq: &[f64; 6],
+    sc: (f64, f64),
+    h: f64,
+    stiff: (f64, f64, f64),
+    hess: &mut [[f64; 6]; 6],
+) {
+    let [dx, dy] = start.d;
+    let [c0, s0] = start.cs;
+    let (sh, ch) = sc;
+    let cm = c0 * ch - s0 * sh;
+    let sm = s0 * ch + c0 * sh;
+    let dxm = dx + 0.5 * (dq[3] - dq[0]) / h;
+    let dym = dy + 0.5 * (dq[4] - dq[1]) / h;
+    let g1 = dxm * cm + dym * sm - 1.0;
+    let g2 = -dxm * sm + dym * cm;
+    midpoint_hessian(g1, g2, cm, sm, h, stiff, hess);
 }
 
 /// `U(q + dq) − U(q)` of one element (see [`element_energy`]), computed from the strain *differences* so that
@@ -377,6 +573,100 @@ mod tests {
             (d_small - lin).abs() <= 1e-6 * lin.abs(),
             "{d_small} vs {lin}"
         );
+    }
+
+    #[test]
+    fn fused_discrete_gradient_matches_its_definition() {
+        // element_discrete_gradient (start strains + one sin_cos of Δφ/2) against Gonzalez's formula assembled from
+        // the two reference functions: ∇U(q̄) from element_energy at q̄ = q + Δq/2 and U(q + Δq) − U(q) from
+        // element_energy_difference; and its defining identity ∇̄U·Δq = U(q + Δq) − U(q). Small and large
+        // increments (|Δφ/2| above 1/8 takes f64::sin_cos), the clamped first element, and Δq = 0.
+        let stiff = (2.1e6, 8.1e5, 0.121);
+        let h = 0.0128;
+        let q = [0.1, 0.02, 0.3, 0.1 + 0.0125, 0.02 + 0.004, 0.45];
+        let q_clamped = [0.0, 0.0, 0.0, 0.0128, 1e-4, 0.02];
+        for (q, scale) in [
+            (q, 1.0),
+            (q, 1e-4),
+            (q, 1e-8),
+            (q, 12.0),
+            (q_clamped, 1e-3),
+            (q, 0.0),
+        ] {
+            let mut dq = [1e-3, -2e-3, 0.05, 3e-3, 1e-3, -0.02].map(|d| d * scale);
+            if q == q_clamped {
+                dq[0] = 0.0;
+                dq[1] = 0.0;
+                dq[2] = 0.0;
+            }
+            let start = ElementStart::new(&q, h);
+            let (mut g, mut hm) = ([0.0; 6], [[0.0; 6]; 6]);
+            let du = element_discrete_gradient(&start, &dq, h, stiff, &mut g, Some(&mut hm));
+            // reference
+            let mut qm = q;
+            for (a, d) in qm.iter_mut().zip(&dq) {
+                *a += 0.5 * d;
+            }
+            let (mut gm, mut hr) = ([0.0; 6], [[0.0; 6]; 6]);
+            element_energy(&qm, h, stiff, &mut gm, Some(&mut hr));
+            let du_ref = element_energy_difference(&q, &dq, h, stiff);
+            let n2: f64 = dq.iter().map(|d| d * d).sum();
+            if n2 > DG_MIN_NORM2 {
+                let lin: f64 = gm.iter().zip(&dq).map(|(a, d)| a * d).sum();
+                for (a, d) in gm.iter_mut().zip(&dq) {
+                    *a += (du_ref - lin) / n2 * d;
+                }
+            }
+            let gscale = gm.iter().fold(1.0f64, |m, a| m.max(a.abs()));
+            for k in 0..6 {
+                assert!(
+                    (g[k] - gm[k]).abs() <= 1e-11 * gscale,
+                    "scale {scale}, ∇̄U[{k}]: {} vs {}",
+                    g[k],
+                    gm[k]
+                );
+                for j in 0..6 {
+                    assert!(
+                        (hm[k][j] - hr[k][j]).abs() <= 1e-12 * (1.0 + hr[k][j].abs()),
+                        "scale {scale}, H[{k}][{j}]: {} vs {}",
+                        hm[k][j],
+                        hr[k][j]
+                    );
+                }
+            }
+            assert!(
+                (du - du_ref).abs() <= 1e-13 * du_ref.abs().max(1e-30),
+                "scale {scale}: ΔU {du} vs {du_ref}"
+            );
+            let work: f64 = g.iter().zip(&dq).map(|(a, d)| a * d).sum();
+            assert!(
+                (work - du).abs() <= 1e-12 * du.abs().max(1e-300) || n2 <= DG_MIN_NORM2,
+                "scale {scale}: ∇̄U·Δq = {work} vs ΔU = {du}"
+            );
+            // the midpoint Hessian alone
+            let mut hh = [[0.0; 6]; 6];
+            let sc = sin_cos_small(0.25 * (dq[2] + dq[5]));
+            element_midpoint_hessian(&start, &dq, sc, h, stiff, &mut hh);
+            for k in 0..6 {
+                for j in 0..6 {
+                    assert!((hh[k][j] - hr[k][j]).abs() <= 1e-12 * (1.0 + hr[k][j].abs()));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn small_angle_sin_cos_is_within_rounding_of_libm() {
+        for k in -2000..=2000 {
+            let x = k as f64 * (0.2 / 2000.0);
+            let (s, c) = sin_cos_small(x);
+            let (sr, cr) = x.sin_cos();
+            assert!(
+                (s - sr).abs() <= 2.0 * f64::EPSILON * sr.abs(),
+                "sin {x}: {s} vs {sr}"
+            );
+            assert!((c - cr).abs() <= 2.0 * f64::EPSILON, "cos {x}: {c} vs {cr}");
+        }
     }
 
     #[test]

@@ -9,14 +9,9 @@
 //! step below 0.2 µs). An explicit symplectic scheme would need ~10⁶–10⁷ steps per simulated second, far
 //! from real time. We therefore use the **implicit midpoint rule**, `q⁺ = q + Δt v̄`, `M (v⁺ − v)/Δt =
 //! −∇PE(q̄) + f_ext − C v̄` with `q̄ = (q + q⁺)/2`, `v̄ = (v + v⁺)/2`: symplectic and A-stable, so it runs at
-//! any step with a bounded energy error (no drift), conserving quadratic invariants exactly. The nonlinear
-//! system is solved by Newton's method on `Δq = q⁺ − q` with the exact element Hessians; the iteration
-//! matrix `2M/Δt² + C/Δt + ½K(q̄)` is banded (half-bandwidth 5 with the node-wise DOF order
-//! `x_i, y_i, θ_i`) and factored by an in-place banded LDLᵀ. All buffers are allocated once in
-//! [`RodSim::new`]; a step does not allocate (except on the rare sub-stepping retry of [`RodSim::step`],
-//! which saves the state). The step is accuracy-limited, not stability-limited: the
-//! default 0.1 ms resolves the bending modes that matter to control (ω1 ≈ 10.7 rad/s) while the kHz axial
-//! modes are carried with phase error but no growth.
+//! any step with a bounded energy error (no drift), conserving quadratic invariants exactly. All buffers are
+//! allocated once in [`RodSim::new`]; a step does not allocate, the sub-stepping retry of [`RodSim::step`]
+//! included (`tests/no_alloc.rs`).
 //!
 //! **Energy-exact elastic force (discrete gradient).** The plain midpoint gradient `∇U(q̄)` conserves only
 //! quadratic energies; with the rod's nonlinear strains and its ~10⁵–10⁷ rad/s stiff modes (hΔt ≫ 1 for
@@ -24,17 +19,64 @@
 //! 1 s, 3.0e-3 after 2 s, 5.1e-3 after 4 s at 100 µs, identical with Newton tolerance 1e-11 and 1e-14 — the
 //! scheme, not the solver. The elastic force is therefore Gonzalez's discrete gradient per element,
 //! `∇̄U = ∇U(q̄) + [(U(q⁺) − U(q) − ∇U(q̄)·Δq)/|Δq|²] Δq`, with the energy difference taken from strain
-//! differences ([`element_energy_difference`], no cancellation). Then `∇̄U·Δq = U(q⁺) − U(q)` exactly and each
-//! step obeys the discrete power balance `ΔE = −Δt v̄ᵀC v̄ + f·Δq` to the Newton tolerance: measured max
-//! |ΔE|/E over 4 s at 100 µs 5.6e-13 (was 5.1e-3), and the Eq 17 balance per step 6e-15·V0 (was ≤ 1e-6).
-//! Accuracy is unchanged (the frequency and arc oracles give the same figures). Cost: Newton needs ≈ 5.8 instead of 4.0
-//! iterations per step (the matrix keeps ½K(q̄)), and the correction leaves a rounding floor of a few 1e-12
-//! in the Newton correction, so an iteration that stalls within 10× the tolerance is accepted.
+//! differences (no cancellation; one fused kernel, [`element_discrete_gradient`], tested against
+//! `element_energy` and `element_energy_difference`). Then `∇̄U·Δq = U(q⁺) − U(q)` exactly and each step obeys
+//! the discrete power balance `ΔE = −Δt v̄ᵀC v̄ + f·Δq` to the Newton tolerance (measured below).
+//!
+//! **Newton.** The step equations are solved for `Δq = q⁺ − q` by a modified Newton iteration on the matrix
+//! `2M/Δt² + C/Δt + ½K(q̄)` (exact element Hessians; the discrete gradient correction's derivative is left out,
+//! so even full Newton converges linearly, at ≈ 0.05 per iteration at 1 ms and ≈ 1e-3 at 0.25 ms):
+//! - the predictor extrapolates the mean velocity `v̄ = Δq/Δt` of the last two steps linearly to the new
+//!   step's midpoint (first corrections ≈ 3e-5 in the closed loop at 0.25 ms, 1e-3 m or rad with `Δt·v`);
+//! - the matrix is factored once per step, at the predictor, and kept for that step's iterations unless a
+//!   correction shrinks by less than [`RodSimConfig::refactor_ratio`] (0 = full Newton). A factor carried over
+//!   from the previous step contracted at only ≈ 0.05 (the stiff axial and shear strains in ½K(q̄) change from
+//!   step to step), so it is not reused across steps;
+//! - a step is accepted when the correction's ∞-norm is ≤ `newton_tol`, or when the contraction estimate
+//!   `ρ/(1 − ρ)·|δ|` (ρ the ratio of the last two corrections, < 0.1) puts the new iterate within `tol/100`,
+//!   or (fresh factor only) when the iteration stalls within 10× the tolerance: the discrete gradient's quotient
+//!   leaves a rounding floor of a few 1e-12. The correction norm is NaN-aware: a diverged iterate is an error,
+//!   never a converged step;
+//! - the matrix is block tridiagonal in 3×3 node blocks (half-bandwidth 5 with the node-wise DOF order
+//!   `x_i, y_i, θ_i`); its LDLᵀ runs node by node with the solve's coupling blocks precomputed (`BlockLdl`).
+//!
+//! In the sampled closed loop at N = 50 this takes ≈ 3.0 iterations and 1 factorisation per 0.25 ms step
+//! (previously ≈ 3 full Newton iterations per 0.1 ms step in this loop, 5.8 in the free-rod run, each with a
+//! factorisation); the element loop
+//! runs as structure of arrays with a polynomial `sin_cos` of the half angle increment so that it vectorises.
+//! `cargo bench --bench rod_rtf`, same run on a loaded 2-core machine, N = 50: previous code 0.99–1.18× real
+//! time; previous configuration (0.1 ms, full Newton) on this code 4.7×; default 13.1× (76 µs of CPU per
+//! simulated ms there). On the idle machine the previous code ran 2.25–2.33× real time.
+//!
+//! **The step, measured.** The step is accuracy-limited, not stability-limited, but the accuracy that matters
+//! is that of the sampled closed loop, not only of the first bending mode (ω1 ≈ 10.7 rad/s): implicit midpoint
+//! damps a mode of frequency ω by a factor that tends to 1 for ωΔt ≫ 1, so the bending modes above ≈ 2/Δt lose
+//! the damping the motor friction gives them at a fine step; after a transient they ring, show in the load-cell
+//! tension the damper feeds back (kc) and make Newton fail under saturation. Eq 26 oracle (N = 30, α = 5, 1 kHz
+//! sampling, θd = 90°, 6 s), relative error of the final tip angle, peak-to-peak tension over the last second,
+//! steps that needed sub-stepping:
+//!
+//! | Δt | kp 0.15, kc = kd = 0 | kp 1, kd 0.002, kc·r/b = 3, unfiltered |
+//! |---|---|---|
+//! | 0.1 ms | 2.0e-7, 1.9e-4 N, 0 | 1.4e-7, 2.2e-3 N, 0 |
+//! | 0.25 ms (default) | 2.0e-7, 5.8e-4 N, 0 | 7.2e-7, 3.8e-3 N, 0 |
+//! | 1/3 ms | 2.0e-7, 1.0e-3 N, 0 | 6.9e-7, 8.4e-3 N, 0 |
+//! | 0.5 ms | 2.0e-7, 1.9e-3 N, 0 | 9.6e-4, 2.3 N, 2326 |
+//! | 1 ms | 6.3e-4, 1.9 N, 295 | 2.2e-3, 5.2 N, 4316 |
+//!
+//! (and the free rod released from 90°: 14 iterations per step and most steps retried at 1 ms). So the default
+//! is 0.25 ms, 4 steps per 1 kHz period and 2 per 0.5 ms: the coarsest tried that keeps every oracle's figure;
+//! the kHz axial modes are carried with phase error but no growth (their oracle runs at 2 µs). Measured at the
+//! default (`tests/rod_physics.rs`): max |ΔE|/E of the free rod over 8 s 4.5e-11 (8.8e-12 over 4 s at 0.1 ms
+//! with full Newton; 5.1e-3 before the discrete gradient), the Eq 17 balance per step 2e-12·V0 and over 2 s
+//! 6e-12·V0, first bending frequency −0.011 % (decoupled) and −0.013 % (with the motor), arc and Eq 26 as
+//! before.
 //!
 //! # Boundary at the tip
 //! - [`TipDrive::Motor`] (default): the motor of Eq 9-11 rigidly coupled through the cable, commanded by
 //!   [`RodSim::set_motor_torque`] (held constant over a step): tip inertia `ρj h/2 + J g²`, damping `B g²`,
-//!   moment `g τm`; the load cell reads `F = (r/b)(τm − g (J θ̈ + B θ̇))` averaged over the step.
+//!   moment `g τm`; the load cell reads `F = (r/b)(τm − g (J θ̈ + B θ̇))` averaged over the step (over its
+//!   sub-steps when it was retried).
 //! - [`TipDrive::IdealDamper`]: the continuous-time closed loop of Eq 13-15 (the controller with no
 //!   sampling delay): tip inertia `Jeff`, damper `Kd`, spring `Kp` about θd, `aF = −Jeff θ̈ − Kd θ̇ − Kp θ̃`.
 //!   Used by the Lyapunov oracle (Eq 16-17), which only holds in continuous time.
@@ -48,15 +90,16 @@ use crate::control::damper::{
     DamperConfig, DamperController, DamperGains, DamperInput, DamperOutput, EffectiveGains,
 };
 use crate::model::rod::{
-    element_energy, element_energy_difference, DriveParams, RodError, RodParams,
+    element_discrete_gradient, element_discrete_gradient_sc, element_energy,
+    element_midpoint_hessian, sin_cos_poly, sin_cos_small, DriveParams, ElementStart, RodError,
+    RodParams,
 };
 use crate::model::shoulder::check_range;
 
 /// Half-bandwidth of the iteration matrix (two nodes × 3 DOFs − 1).
 const BAND: usize = 5;
-/// Below this squared element increment [m², rad²] the discrete gradient is the midpoint gradient (the
-/// correction's quotient would be rounding noise).
-const DG_MIN_NORM2: f64 = 1e-30;
+/// Entries per row of the lower band (`A[i][i − k]`, k = 0..=BAND).
+const W: usize = BAND + 1;
 
 /// What acts on the tip angle θ(L).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -89,19 +132,30 @@ pub struct RodSimConfig {
     pub newton_tol: f64,
     /// Newton iteration limit.
     pub newton_max_iter: u32,
+    /// Modified Newton: the factor of the iteration matrix is kept across iterations and steps and refreshed at
+    /// the current iterate when a correction shrinks by less than this factor (`|δ_k| > ratio·|δ_{k−1}|`), or
+    /// when Δt or the tip boundary changed. 0 = refactor every iteration (full Newton).
+    #[serde(default = "default_refactor_ratio")]
+    pub refactor_ratio: f64,
+}
+
+fn default_refactor_ratio() -> f64 {
+    RodSimConfig::default().refactor_ratio
 }
 
 impl Default for RodSimConfig {
-    /// Paper testbed, default drive, N = 50, Δt = 0.1 ms, no structural damping, tol 1e-11, 30 iterations.
+    /// Paper testbed, default drive, N = 50, Δt = 0.25 ms (4 steps per 1 kHz control period), no structural
+    /// damping, tol 1e-11, 30 iterations, refactor ratio 0.1.
     fn default() -> Self {
         Self {
             rod: RodParams::default(),
             drive: DriveParams::default(),
             elements: 50,
-            step: 1e-4,
+            step: 2.5e-4,
             structural_damping: 0.0,
             newton_tol: 1e-11,
             newton_max_iter: 30,
+            refactor_ratio: 0.1,
         }
     }
 }
@@ -116,6 +170,7 @@ impl RodSimConfig {
         check_range("structural_damping", self.structural_damping, 0.0, 1e4)?;
         check_range("newton_tol", self.newton_tol, 1e-16, 1e-3)?;
         check_range("newton_max_iter", self.newton_max_iter as f64, 1.0, 1000.0)?;
+        check_range("refactor_ratio", self.refactor_ratio, 0.0, 1.0)?;
         Ok(())
     }
 }
@@ -134,17 +189,273 @@ pub struct RodSim {
     v: Vec<f64>,
     /// Rod lumped mass per DOF (without the tip drive inertia).
     mass: Vec<f64>,
+    /// Newton unknown Δq = q⁺ − q.
     dq: Vec<f64>,
-    qm: Vec<f64>,
+    /// Residual, then the Newton correction.
     res: Vec<f64>,
-    band: Vec<f64>,
+    /// Lower band of the iteration matrix (`band[i][k] = A[i][i − k]`).
+    band: Vec<[f64; W]>,
+    /// Its LDLᵀ factor.
+    factor: BlockLdl,
+    /// Element workspace (start strains, per-node Δq, element forces).
+    elements: Elements,
+    /// Mean velocities of the last accepted steps (the Newton predictor).
+    history: History,
+    /// State saved by the sub-stepping retry of [`RodSim::step`] (allocated once).
+    saved: Saved,
     time: f64,
+    readout: Readout,
+    newton_iters: u32,
+    retries: u64,
+    stats: NewtonStats,
+}
+
+/// The boundary readings of the last accepted step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Readout {
     tip_accel: f64,
     tip_rate_mid: f64,
     tension: f64,
     applied_torque: f64,
-    newton_iters: u32,
-    retries: u64,
+    dissipation: f64,
+}
+
+/// What the sub-stepping retry restores when it fails.
+#[derive(Debug, Clone, Default)]
+struct Saved {
+    q: Vec<f64>,
+    v: Vec<f64>,
+    history: History,
+    time: f64,
+    readout: Readout,
+}
+
+/// The element loop's workspace, as structure of arrays so that the loop over elements vectorises.
+#[derive(Debug, Clone)]
+struct Elements {
+    /// Start strains per element, the fields of [`ElementStart`]: d, (cos φ, sin φ), γ, κ.
+    d: [Vec<f64>; 2],
+    cs: [Vec<f64>; 2],
+    gamma: [Vec<f64>; 2],
+    kappa: Vec<f64>,
+    /// Δq per node, the clamped node 0 first (always 0): x, y, θ; N + 1 entries.
+    node_dq: [Vec<f64>; 3],
+    /// Discrete-gradient force of each element on its first (a) and second (b) node: x, y, θ (`fa` has one
+    /// more entry, always 0: node N is no element's first node).
+    fa: [Vec<f64>; 3],
+    fb: [Vec<f64>; 3],
+}
+
+impl Elements {
+    fn new(n: usize) -> Self {
+        let v = || vec![0.0; n];
+        Self {
+            d: [v(), v()],
+            cs: [v(), v()],
+            gamma: [v(), v()],
+            kappa: v(),
+            node_dq: [vec![0.0; n + 1], vec![0.0; n + 1], vec![0.0; n + 1]],
+            fa: [vec![0.0; n + 1], vec![0.0; n + 1], vec![0.0; n + 1]],
+            fb: [v(), v(), v()],
+        }
+    }
+
+    /// Start strains at the nodal vector `q`.
+    fn set_start(&mut self, q: &[f64], h: f64) {
+        for el in 0..self.kappa.len() {
+            let st = ElementStart::new(&element_dofs(q, el), h);
+            self.d[0][el] = st.d[0];
+            self.d[1][el] = st.d[1];
+            self.cs[0][el] = st.cs[0];
+            self.cs[1][el] = st.cs[1];
+            self.gamma[0][el] = st.gamma[0];
+            self.gamma[1][el] = st.gamma[1];
+            self.kappa[el] = st.kappa;
+        }
+    }
+
+    #[inline(always)]
+    fn start(&self, el: usize) -> ElementStart {
+        ElementStart {
+            d: [self.d[0][el], self.d[1][el]],
+            cs: [self.cs[0][el], self.cs[1][el]],
+            gamma: [self.gamma[0][el], self.gamma[1][el]],
+            kappa: self.kappa[el],
+        }
+    }
+
+    /// Element DOF increments of element `el` from `node_dq`.
+    #[inline(always)]
+    fn dq(&self, el: usize) -> [f64; 6] {
+        let [x, y, t] = &self.node_dq;
+        [x[el], y[el], t[el], x[el + 1], y[el + 1], t[el + 1]]
+    }
+
+    /// Add ½ of every element's midpoint Hessian ([`element_midpoint_hessian`]) at the increment last given to
+    /// [`Elements::gradients`] to the lower band (`band[i][k] = A[i][i − k]`, node 0 clamped).
+    fn add_half_hessians(&self, band: &mut [[f64; W]], h: f64, stiff: (f64, f64, f64)) {
+        let n = self.kappa.len();
+        let mut hm = [[0.0; 6]; 6];
+        // node 0 is clamped: element 0's local DOFs 3..6 are global 0..3
+        {
+            let dqe = self.dq(0);
+            let sc = sin_cos_small(0.25 * (dqe[2] + dqe[5]));
+            element_midpoint_hessian(&self.start(0), &dqe, sc, h, stiff, &mut hm);
+            let rows: &mut [[f64; W]; 3] = (&mut band[0..3]).try_into().expect("3 rows");
+            for a in 0..3 {
+                for b in 0..=a {
+                    rows[a][a - b] += 0.5 * hm[3 + a][3 + b];
+                }
+            }
+        }
+        // element e = i + 1 ≥ 1: local DOF a is global 3i + a (slices cut to n − 1: no bounds checks below)
+        let m = n - 1;
+        let (d0, d1) = (&self.d[0][1..n], &self.d[1][1..n]);
+        let (c, sn) = (&self.cs[0][1..n], &self.cs[1][1..n]);
+        let (g1, g2) = (&self.gamma[0][1..n], &self.gamma[1][1..n]);
+        let kap = &self.kappa[1..n];
+        let [x, y, t] = &self.node_dq;
+        let (xa, ya, ta) = (&x[1..n], &y[1..n], &t[1..n]);
+        let (xb, yb, tb) = (&x[2..n + 1], &y[2..n + 1], &t[2..n + 1]);
+        let band = &mut band[..3 * m + 3];
+        for i in 0..m {
+            let st = ElementStart {
+                d: [d0[i], d1[i]],
+                cs: [c[i], sn[i]],
+                gamma: [g1[i], g2[i]],
+                kappa: kap[i],
+            };
+            let dqe = [xa[i], ya[i], ta[i], xb[i], yb[i], tb[i]];
+            let sc = sin_cos_small(0.25 * (dqe[2] + dqe[5]));
+            element_midpoint_hessian(&st, &dqe, sc, h, stiff, &mut hm);
+            let rows: &mut [[f64; W]; 6] =
+                (&mut band[3 * i..3 * i + 6]).try_into().expect("6 rows");
+            for a in 0..6 {
+                for b in 0..=a {
+                    rows[a][a - b] += 0.5 * hm[a][b];
+                }
+            }
+        }
+    }
+
+    /// The discrete gradient of every element at the increment `dq` (nodal layout) into `fa`, `fb`: one
+    /// vectorisable pass with the polynomial `sin_cos` of Δφ/2, then the rare element with |Δφ/2| > 1/8 again
+    /// with `f64::sin_cos` ([`element_discrete_gradient`], bit-identical otherwise).
+    fn gradients(&mut self, dq: &[f64], h: f64, stiff: (f64, f64, f64)) {
+        let n = self.kappa.len();
+        for (k, nd) in self.node_dq.iter_mut().enumerate() {
+            nd[0] = 0.0;
+            for (x, d) in nd[1..].iter_mut().zip(dq.iter().skip(k).step_by(3)) {
+                *x = *d;
+            }
+        }
+        {
+            // every slice cut to n, so that the indexing below needs no bounds checks and the loop vectorises
+            let (d0, d1) = (&self.d[0][..n], &self.d[1][..n]);
+            let (c, sn) = (&self.cs[0][..n], &self.cs[1][..n]);
+            let (g1, g2) = (&self.gamma[0][..n], &self.gamma[1][..n]);
+            let kap = &self.kappa[..n];
+            let [x, y, t] = &self.node_dq;
+            let (xa, ya, ta) = (&x[..n], &y[..n], &t[..n]);
+            let (xb, yb, tb) = (&x[1..n + 1], &y[1..n + 1], &t[1..n + 1]);
+            let [fa0, fa1, fa2] = &mut self.fa;
+            let (fa0, fa1, fa2) = (&mut fa0[..n], &mut fa1[..n], &mut fa2[..n]);
+            let [fb0, fb1, fb2] = &mut self.fb;
+            let (fb0, fb1, fb2) = (&mut fb0[..n], &mut fb1[..n], &mut fb2[..n]);
+            for el in 0..n {
+                let st = ElementStart {
+                    d: [d0[el], d1[el]],
+                    cs: [c[el], sn[el]],
+                    gamma: [g1[el], g2[el]],
+                    kappa: kap[el],
+                };
+                let dqe = [xa[el], ya[el], ta[el], xb[el], yb[el], tb[el]];
+                let mut g = [0.0; 6];
+                let sc = sin_cos_poly(0.25 * (dqe[2] + dqe[5]));
+                element_discrete_gradient_sc(&st, &dqe, sc, h, stiff, &mut g, None);
+                (fa0[el], fa1[el], fa2[el]) = (g[0], g[1], g[2]);
+                (fb0[el], fb1[el], fb2[el]) = (g[3], g[4], g[5]);
+            }
+        }
+        for el in 0..n {
+            let dqe = self.dq(el);
+            if (0.25 * (dqe[2] + dqe[5])).abs() > 0.125 {
+                let mut g = [0.0; 6];
+                element_discrete_gradient(&self.start(el), &dqe, h, stiff, &mut g, None);
+                for k in 0..3 {
+                    self.fa[k][el] = g[k];
+                    self.fb[k][el] = g[3 + k];
+                }
+            }
+        }
+    }
+}
+
+/// Mean velocities `v̄ = Δq/Δt` of the last two accepted steps and their step sizes: the Newton predictor
+/// extrapolates them linearly to the midpoint of the next step.
+#[derive(Debug, Clone, Default)]
+struct History {
+    /// The last step's v̄.
+    last: Vec<f64>,
+    /// The step before's v̄.
+    before: Vec<f64>,
+    /// Their step sizes [s].
+    dt: [f64; 2],
+    /// How many of them are valid (0..=2).
+    len: u8,
+}
+
+impl History {
+    fn new(n: usize) -> Self {
+        Self {
+            last: vec![0.0; n],
+            before: vec![0.0; n],
+            ..Default::default()
+        }
+    }
+    /// Copy without allocating (same sizes).
+    fn copy_from(&mut self, o: &History) {
+        self.last.copy_from_slice(&o.last);
+        self.before.copy_from_slice(&o.before);
+        self.dt = o.dt;
+        self.len = o.len;
+    }
+    /// Record an accepted step Δq of size `dt`.
+    fn push(&mut self, dq: &[f64], dt: f64) {
+        std::mem::swap(&mut self.last, &mut self.before);
+        for (w, d) in self.last.iter_mut().zip(dq) {
+            *w = d / dt;
+        }
+        self.dt = [dt, self.dt[0]];
+        self.len = (self.len + 1).min(2);
+    }
+    /// Predicted Δq of a step of size `dt` from the state velocity `v`: `Δt·v` without history, `Δt·v̄` after one
+    /// step, then the linear extrapolation of v̄ to the new step's midpoint (second order in Δt for the smooth
+    /// modes).
+    fn predict(&self, v: &[f64], dt: f64, dq: &mut [f64]) {
+        match self.len {
+            0 => dq.iter_mut().zip(v).for_each(|(d, w)| *d = dt * w),
+            1 => dq.iter_mut().zip(&self.last).for_each(|(d, w)| *d = dt * w),
+            _ => {
+                // v̄ of step n sits at t_n − Δt_n/2, of step n−1 at t_n − Δt_n − Δt_{n−1}/2
+                let s = (self.dt[0] + dt) / (self.dt[0] + self.dt[1]);
+                for ((d, a), b) in dq.iter_mut().zip(&self.last).zip(&self.before) {
+                    *d = dt * (a + s * (a - b));
+                }
+            }
+        }
+    }
+}
+
+/// Work of the implicit solver since [`RodSim::new`] (every attempt, failed ones and retries included).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub struct NewtonStats {
+    /// Accepted steps (a retried step counts each accepted sub-step).
+    pub steps: u64,
+    /// Newton iterations (residual evaluations and solves).
+    pub iterations: u64,
+    /// Factorisations of the iteration matrix.
+    pub factorizations: u64,
 }
 
 /// Boundary tip quantities (what the encoder and load cell see).
@@ -207,19 +518,25 @@ impl RodSim {
             motor_torque: 0.0,
             v: vec![0.0; n_dof],
             dq: vec![0.0; n_dof],
-            qm: vec![0.0; n_dof],
             res: vec![0.0; n_dof],
-            band: vec![0.0; n_dof * (BAND + 1)],
+            band: vec![[0.0; W]; n_dof],
+            factor: BlockLdl::new(n),
+            elements: Elements::new(n),
+            history: History::new(n_dof),
+            saved: Saved {
+                q: vec![0.0; n_dof],
+                v: vec![0.0; n_dof],
+                history: History::new(n_dof),
+                ..Default::default()
+            },
             q,
             mass,
             cfg,
             time: 0.0,
-            tip_accel: 0.0,
-            tip_rate_mid: 0.0,
-            tension: 0.0,
-            applied_torque: 0.0,
+            readout: Readout::default(),
             newton_iters: 0,
             retries: 0,
+            stats: NewtonStats::default(),
         })
     }
 
@@ -238,6 +555,10 @@ impl RodSim {
     /// Newton iterations of the last step.
     pub fn last_newton_iterations(&self) -> u32 {
         self.newton_iters
+    }
+    /// Solver work so far (steps, Newton iterations, factorisations).
+    pub fn newton_stats(&self) -> NewtonStats {
+        self.stats
     }
     /// Select the tip boundary.
     pub fn set_drive(&mut self, drive: TipDrive) {
@@ -284,6 +605,8 @@ impl RodSim {
         }
         self.q.copy_from_slice(q);
         self.v.copy_from_slice(v);
+        // the predictor's history belonged to the old state
+        self.history.len = 0;
         Ok(())
     }
 
@@ -293,8 +616,8 @@ impl RodSim {
         TipReadout {
             angle: self.q[k + 2],
             rate: self.v[k + 2],
-            tension: self.tension,
-            motor_torque: self.applied_torque,
+            tension: self.readout.tension,
+            motor_torque: self.readout.applied_torque,
             position: [self.q[k], self.q[k + 1]],
         }
     }
@@ -348,61 +671,81 @@ impl RodSim {
         e
     }
 
-    /// Power dissipated right now by the tip damping, `c θ̇(L)²` with `c = B g²` (motor) or `Kd` (ideal
-    /// damper), evaluated at the last step's midpoint rate [W].
+    /// Power dissipated by the tip damping over the last step, `c θ̇(L)²` with `c = B g²` (motor) or `Kd` (ideal
+    /// damper) at the step's midpoint rate [W] (averaged over the sub-steps of a retried step), so that the
+    /// discrete Eq 17 is `ΔV = −Δt · tip_dissipation()` with no structural damping.
     pub fn tip_dissipation(&self) -> f64 {
-        let (_, c, _, _, _) = self.tip_terms();
-        c * self.tip_rate_mid * self.tip_rate_mid
+        self.readout.dissipation
     }
 
-    /// Tip rate at the midpoint of the last step, θ̇(L) averaged over it [rad/s].
+    /// Tip rate at the midpoint of the last step, θ̇(L) averaged over it, `(θ⁺ − θ)/Δt` [rad/s].
     pub fn last_midpoint_tip_rate(&self) -> f64 {
-        self.tip_rate_mid
+        self.readout.tip_rate_mid
     }
 
     #[inline]
     fn element_dofs(&self, q: &[f64], el: usize) -> [f64; 6] {
-        let b = 3 * el;
-        if el == 0 {
-            [0.0, 0.0, 0.0, q[0], q[1], q[2]]
-        } else {
-            [q[b - 3], q[b - 2], q[b - 1], q[b], q[b + 1], q[b + 2]]
-        }
+        element_dofs(q, el)
     }
 
-    /// Advance by one step Δt (implicit midpoint, Newton). If Newton fails (a violent transient), the step
-    /// is retried as 2, 4, ... 16 sub-steps; if that fails too, the error is returned and the state is
-    /// unchanged.
+    /// Advance by one step Δt (implicit midpoint, modified Newton). If Newton fails (a violent transient), the
+    /// step is retried as 2, 4, ... 16 sub-steps (the readings are then over the whole step: tension, torque and
+    /// dissipation averaged over the sub-steps, rate and acceleration from the end points); if that fails too,
+    /// the error is returned and the state, the time and the readings ([`RodSim::tip`]) are those of the last
+    /// accepted step: finite, never a diverged iterate. Does not allocate.
     pub fn step(&mut self) -> Result<(), RodError> {
         let dt = self.cfg.step;
-        match self.step_dt(dt) {
-            Ok(()) => Ok(()),
-            Err(first) => {
-                for split in [2usize, 4, 8, 16] {
-                    let saved_q = self.q.clone();
-                    let saved_v = self.v.clone();
-                    let t0 = self.time;
-                    let mut ok = true;
-                    let mut f_sum = 0.0;
-                    for _ in 0..split {
-                        if self.step_dt(dt / split as f64).is_err() {
-                            ok = false;
-                            break;
-                        }
-                        f_sum += self.tension;
-                    }
-                    if ok {
-                        self.tension = f_sum / split as f64;
-                        self.retries += 1;
-                        return Ok(());
-                    }
-                    self.q.copy_from_slice(&saved_q);
-                    self.v.copy_from_slice(&saved_v);
-                    self.time = t0;
+        let first = match self.step_dt(dt) {
+            Ok(()) => return Ok(()),
+            Err(e) => e,
+        };
+        self.save();
+        let tip = self.n_dof - 1;
+        for split in [2usize, 4, 8, 16] {
+            let mut ok = true;
+            let mut sum = Readout::default();
+            for _ in 0..split {
+                if self.step_dt(dt / split as f64).is_err() {
+                    ok = false;
+                    break;
                 }
-                Err(first)
+                sum.tension += self.readout.tension;
+                sum.applied_torque += self.readout.applied_torque;
+                sum.dissipation += self.readout.dissipation;
             }
+            if ok {
+                let k = split as f64;
+                self.readout = Readout {
+                    tip_accel: (self.v[tip] - self.saved.v[tip]) / dt,
+                    tip_rate_mid: (self.q[tip] - self.saved.q[tip]) / dt,
+                    tension: sum.tension / k,
+                    applied_torque: sum.applied_torque / k,
+                    dissipation: sum.dissipation / k,
+                };
+                self.retries += 1;
+                return Ok(());
+            }
+            self.restore();
         }
+        Err(first)
+    }
+
+    fn save(&mut self) {
+        let s = &mut self.saved;
+        s.q.copy_from_slice(&self.q);
+        s.v.copy_from_slice(&self.v);
+        s.history.copy_from(&self.history);
+        s.time = self.time;
+        s.readout = self.readout;
+    }
+
+    fn restore(&mut self) {
+        let s = &self.saved;
+        self.q.copy_from_slice(&s.q);
+        self.v.copy_from_slice(&s.v);
+        self.history.copy_from(&s.history);
+        self.time = s.time;
+        self.readout = s.readout;
     }
 
     /// Steps that needed sub-stepping so far (see [`RodSim::step`]).
@@ -410,129 +753,161 @@ impl RodSim {
         self.retries
     }
 
-    fn step_dt(&mut self, dt: f64) -> Result<(), RodError> {
+    /// Minus the residual of the step equations at the current Δq into `res` (the right-hand side of the Newton
+    /// correction), and, if `MATRIX`, the iteration matrix `2M/Δt² + C/Δt + ½K(q̄)` (plus the tip terms) into
+    /// `band`.
+    fn assemble<const MATRIX: bool>(&mut self, dt: f64, tip: (f64, f64, f64, f64, f64)) {
         let n = self.n_dof;
         let alpha = self.cfg.structural_damping;
-        let (ji, ct, kt, thd, mext) = self.tip_terms();
-        for i in 0..n {
-            self.dq[i] = dt * self.v[i];
+        let (ji, ct, kt, thd, mext) = tip;
+        let (h, stiff) = (self.h, self.stiff);
+        // elastic terms: the discrete gradient (Gonzalez 1996), ∇̄U·Δq = U(q⁺) − U(q) exactly
+        self.elements.gradients(&self.dq, h, stiff);
+        let (dq, q, v, mass, res) = (&self.dq, &self.q, &self.v, &self.mass, &mut self.res);
+        let el = &self.elements;
+        // inertia and damping (diagonal): M(v⁺ − v)/Δt + C v̄ with v⁺ = 2Δq/Δt − v, v̄ = Δq/Δt; node i + 1 gets
+        // the force of element i (as its node b) and of element i + 1 (as its node a)
+        let (idt, idt2) = (1.0 / dt, 2.0 / (dt * dt));
+        let (ca, cb) = (idt2 + alpha * idt, 2.0 * idt);
+        let (fa, fb) = (&el.fa, &el.fb);
+        for (i, (((r, m), d), w)) in res
+            .chunks_exact_mut(3)
+            .zip(mass.chunks_exact(3))
+            .zip(dq.chunks_exact(3))
+            .zip(v.chunks_exact(3))
+            .enumerate()
+        {
+            for k in 0..3 {
+                r[k] = -(m[k] * (ca * d[k] - cb * w[k]) + fb[k][i] + fa[k][i + 1]);
+            }
         }
+        // the tip drive: inertia, damping, spring about θd and the external moment
+        let t = n - 1;
+        res[t] -= (idt2 * ji + ct * idt) * dq[t]
+            - 2.0 * ji * idt * v[t]
+            - (mext - kt * (q[t] + 0.5 * dq[t] - thd));
+        if MATRIX {
+            for (row, m) in self.band.iter_mut().zip(mass) {
+                *row = [(idt2 + alpha * idt) * m, 0.0, 0.0, 0.0, 0.0, 0.0];
+            }
+            self.band[t][0] += idt2 * ji + ct * idt + 0.5 * kt;
+            // ½K(q̄) (the discrete gradient correction's derivative is left out)
+            el.add_half_hessians(&mut self.band, h, stiff);
+        }
+    }
+
+    /// One implicit-midpoint step of size `dt`: on success the state, time, history and readings advance; on
+    /// error nothing observable changes.
+    fn step_dt(&mut self, dt: f64) -> Result<(), RodError> {
+        let n = self.n_dof;
+        let tip_terms = self.tip_terms();
+        let ratio = self.cfg.refactor_ratio;
+        let tol = self.cfg.newton_tol;
+        self.elements.set_start(&self.q, self.h);
+        self.history.predict(&self.v, dt, &mut self.dq);
+        // Modified Newton: factor at the predictor, keep the factor while the corrections contract by `ratio` or
+        // better (a factor carried over from the previous step contracted at only ≈ 0.05 — the stiff axial and
+        // shear strains in ½K(q̄) change sign from step to step — so every step starts with a fresh one).
+        let mut refactor = true;
         let mut iters = 0;
         let mut corr = f64::INFINITY;
-        let mut accept = self.cfg.newton_tol;
+        let mut accept = tol;
         while iters < self.cfg.newton_max_iter {
             iters += 1;
             let prev = corr;
-            for i in 0..n {
-                self.qm[i] = self.q[i] + 0.5 * self.dq[i];
+            let fresh = refactor;
+            if refactor {
+                self.assemble::<true>(dt, tip_terms);
+                self.stats.factorizations += 1;
+                self.factor.factor(&self.band)?;
+            } else {
+                self.assemble::<false>(dt, tip_terms);
             }
-            // inertia, damping, external terms (diagonal)
-            self.band.iter_mut().for_each(|b| *b = 0.0);
-            for i in 0..n {
-                let mut m = self.mass[i];
-                let mut c = alpha * m;
-                let mut k = 0.0;
-                let mut f = 0.0;
-                if i == n - 1 {
-                    m += ji;
-                    c += ct;
-                    k = kt;
-                    f = mext - kt * (self.qm[i] - thd);
-                }
-                self.res[i] =
-                    m * (2.0 * self.dq[i] / dt - 2.0 * self.v[i]) / dt + c * self.dq[i] / dt - f;
-                self.band[i * (BAND + 1)] = 2.0 * m / (dt * dt) + c / dt + 0.5 * k;
-            }
-            // elastic terms
-            let mut g = [0.0; 6];
-            let mut hm = [[0.0; 6]; 6];
-            for el in 0..self.cfg.elements {
-                let qe = self.element_dofs(&self.qm, el);
-                element_energy(&qe, self.h, self.stiff, &mut g, Some(&mut hm));
-                // Discrete gradient (Gonzalez 1996): ∇̄U = ∇U(q̄) + [(U(q⁺) − U(q) − ∇U(q̄)·Δq)/|Δq|²] Δq, so
-                // that ∇̄U·Δq = U(q⁺) − U(q) exactly. The correction is O(|Δq|²); the Newton matrix keeps
-                // ½K(q̄) (the correction's derivative is left out: linear, fast convergence).
-                let dqe = self.element_dofs(&self.dq, el);
-                let norm2: f64 = dqe.iter().map(|d| d * d).sum();
-                if norm2 > DG_MIN_NORM2 {
-                    let q0 = self.element_dofs(&self.q, el);
-                    let du = element_energy_difference(&q0, &dqe, self.h, self.stiff);
-                    let lin: f64 = g.iter().zip(&dqe).map(|(a, d)| a * d).sum();
-                    let c = (du - lin) / norm2;
-                    for (a, d) in g.iter_mut().zip(&dqe) {
-                        *a += c * d;
-                    }
-                }
-                // global DOF of local DOF a (0..6) is 3·el + a − 3; node 0 (el = 0, a < 3) is clamped
-                let l0 = if el == 0 { 3 } else { 0 };
-                for a in l0..6 {
-                    let ia = 3 * el + a - 3;
-                    self.res[ia] += g[a];
-                    for (b, hab) in hm[a].iter().enumerate().take(a + 1).skip(l0) {
-                        let ib = 3 * el + b - 3;
-                        self.band[ia * (BAND + 1) + (ia - ib)] += 0.5 * hab;
-                    }
-                }
-            }
-            factor_band(&mut self.band, n)?;
-            for i in 0..n {
-                self.res[i] = -self.res[i];
-            }
-            solve_band(&self.band, n, &mut self.res);
+            self.factor.solve(&mut self.res);
+            // ∞-norm of the correction; NaN-aware (f64::max would drop a NaN and call a diverged iterate converged)
             corr = 0.0;
-            for i in 0..n {
-                self.dq[i] += self.res[i];
-                corr = f64::max(corr, self.res[i].abs());
+            for (d, r) in self.dq.iter_mut().zip(&self.res) {
+                *d += r;
+                let a = r.abs();
+                if a > corr || a.is_nan() {
+                    corr = a;
+                }
             }
-            if !corr.is_finite() {
+            if !corr.is_finite() || corr <= tol {
                 break;
             }
-            if corr <= self.cfg.newton_tol {
+            // Contraction estimate (Hairer & Wanner, Solving ODEs II, §IV.8): at the rate ρ = |δ_k|/|δ_{k−1}| the
+            // iterate after this correction is within ρ/(1 − ρ)·|δ_k| of the solution; accept when that is below
+            // tol/100 (and ρ < 0.1), i.e. well inside the tolerance, without spending a solve to confirm it.
+            let rho = corr / prev;
+            if iters >= 2 && rho < 0.1 && rho / (1.0 - rho) * corr <= 0.01 * tol {
+                accept = corr;
                 break;
             }
-            // Rounding floor: the iteration stopped contracting within 10× the tolerance (the discrete
-            // gradient's quotient leaves a noise floor of a few 1e-12 at the paper's stiffness).
-            if corr <= 10.0 * self.cfg.newton_tol && corr > 0.5 * prev {
-                accept = 10.0 * self.cfg.newton_tol;
+            // Rounding floor: with a fresh factor the iteration stopped contracting within 10× the tolerance (the
+            // discrete gradient's quotient leaves a noise floor of a few 1e-12 at the paper's stiffness).
+            if fresh && corr <= 10.0 * tol && corr > 0.5 * prev {
+                accept = 10.0 * tol;
                 break;
             }
+            refactor = ratio == 0.0 || corr > ratio * prev;
         }
         self.newton_iters = iters;
+        self.stats.iterations += u64::from(iters);
         if corr.is_nan() || corr > accept {
             return Err(RodError::NotConverged {
                 iterations: iters,
                 correction: corr,
             });
         }
+        // readings of the step, checked before anything is committed
         let tip = n - 1;
         let w_old = self.v[tip];
-        for i in 0..n {
-            let vn = 2.0 * self.dq[i] / dt - self.v[i];
-            self.q[i] += self.dq[i];
-            self.v[i] = vn;
-        }
-        self.tip_accel = (self.v[tip] - w_old) / dt;
-        self.tip_rate_mid = self.dq[tip] / dt;
-        let theta_mid = self.q[tip] - 0.5 * self.dq[tip];
-        match self.drive {
-            TipDrive::Motor => {
-                self.applied_torque = self.motor_torque;
-                self.tension =
-                    self.cfg
-                        .drive
-                        .tension(self.motor_torque, self.tip_rate_mid, self.tip_accel);
-            }
+        let w_new = 2.0 * self.dq[tip] / dt - w_old;
+        let tip_accel = (w_new - w_old) / dt;
+        let tip_rate_mid = self.dq[tip] / dt;
+        let theta_mid = self.q[tip] + 0.5 * self.dq[tip];
+        let (tension, applied_torque) = match self.drive {
+            TipDrive::Motor => (
+                self.cfg
+                    .drive
+                    .tension(self.motor_torque, tip_rate_mid, tip_accel),
+                self.motor_torque,
+            ),
             TipDrive::IdealDamper { gains, theta_d } => {
                 let tt = theta_mid - theta_d;
-                self.tension = (-gains.jeff * self.tip_accel
-                    - gains.kd_eff * self.tip_rate_mid
-                    - gains.kp_eff * tt)
+                let f = (-gains.jeff * tip_accel - gains.kd_eff * tip_rate_mid - gains.kp_eff * tt)
                     / self.cfg.drive.cable_offset;
-                self.applied_torque =
-                    -gains.kp * tt - gains.kd * self.tip_rate_mid - gains.kc * self.tension;
+                (f, -gains.kp * tt - gains.kd * tip_rate_mid - gains.kc * f)
             }
+        };
+        let dissipation = tip_terms.1 * tip_rate_mid * tip_rate_mid;
+        let finite = self
+            .q
+            .iter()
+            .zip(&self.v)
+            .zip(&self.dq)
+            .all(|((q, v), d)| (q + d).is_finite() && (2.0 * d / dt - v).is_finite())
+            && [tip_accel, tension, applied_torque, dissipation]
+                .iter()
+                .all(|x| x.is_finite());
+        if !finite {
+            return Err(RodError::NonFinite { field: "rod state" });
         }
+        for ((q, v), d) in self.q.iter_mut().zip(&mut self.v).zip(&self.dq) {
+            *q += d;
+            *v = 2.0 * d / dt - *v;
+        }
+        self.history.push(&self.dq, dt);
+        self.readout = Readout {
+            tip_accel,
+            tip_rate_mid,
+            tension,
+            applied_torque,
+            dissipation,
+        };
         self.time += dt;
+        self.stats.steps += 1;
         Ok(())
     }
 
@@ -545,55 +920,166 @@ impl RodSim {
     }
 }
 
-/// In-place banded LDLᵀ of the symmetric matrix stored as its lower band, `band[i*(BAND+1) + k] = A[i][i−k]`.
-fn factor_band(band: &mut [f64], n: usize) -> Result<(), RodError> {
-    let w = BAND + 1;
-    for j in 0..n {
-        // d_j
-        let mut d = band[j * w];
-        let k0 = j.saturating_sub(BAND);
-        for k in k0..j {
-            let l = band[j * w + (j - k)];
-            d -= l * l * band[k * w];
-        }
-        if d == 0.0 || !d.is_finite() {
-            return Err(RodError::Singular { dof: j, pivot: d });
-        }
-        band[j * w] = d;
-        let iend = (j + BAND + 1).min(n);
-        for i in (j + 1)..iend {
-            let mut a = band[i * w + (i - j)];
-            let k0 = i.saturating_sub(BAND);
-            for k in k0..j {
-                a -= band[i * w + (i - k)] * band[j * w + (j - k)] * band[k * w];
-            }
-            band[i * w + (i - j)] = a / d;
-        }
+/// The element DOFs `(x_a, y_a, θ_a, x_b, y_b, θ_b)` of element `el` from the nodal vector (node 0 clamped: 0).
+#[inline]
+fn element_dofs(q: &[f64], el: usize) -> [f64; 6] {
+    if el == 0 {
+        [0.0, 0.0, 0.0, q[0], q[1], q[2]]
+    } else {
+        let b = 3 * el - 3;
+        let e: &[f64; 6] = q[b..b + 6].try_into().expect("6 DOFs");
+        *e
     }
-    Ok(())
 }
 
-/// Solve `L D Lᵀ x = b` in place with the factor of [`factor_band`].
-fn solve_band(band: &[f64], n: usize, b: &mut [f64]) {
-    let w = BAND + 1;
-    for i in 0..n {
-        let k0 = i.saturating_sub(BAND);
-        let mut s = b[i];
-        for k in k0..i {
-            s -= band[i * w + (i - k)] * b[k];
+/// LDLᵀ factor of the iteration matrix, node by node, with what the solve needs precomputed.
+///
+/// With node-wise DOFs a node couples only to itself and the previous node: the matrix is block tridiagonal
+/// with 3×3 blocks inside the band, and LDLᵀ fills nothing outside that envelope. So `L` is block lower
+/// bidiagonal with unit-lower diagonal blocks `L_ii`: for node i, `L_{i,i−1} = A_{i,i−1} L_{i−1,i−1}⁻ᵀ D_{i−1}⁻¹`
+/// and `L_ii D_i L_iiᵀ = A_ii − L_{i,i−1} D_{i−1} L_{i,i−1}ᵀ` — the scalar band LDLᵀ in fixed 3×3 blocks (same
+/// result to rounding). The solve runs `y_i = L_ii⁻¹ b_i − G_i y_{i−1}`, `z = D⁻¹ y`,
+/// `x_i = L_ii⁻ᵀ z_i − H_i x_{i+1}` with `G_i = L_ii⁻¹ L_{i,i−1}` and `H_i = L_ii⁻ᵀ L_{i+1,i}ᵀ` stored, so each
+/// node waits on the previous one for one 3×3 product only (the substitutions are latency-bound).
+#[derive(Debug, Clone)]
+struct BlockLdl {
+    /// `(l10, l20, l21)` of each `L_ii`.
+    l: Vec<[f64; 3]>,
+    /// `D_i⁻¹`.
+    dinv: Vec<[f64; 3]>,
+    /// `G_i` (zero for node 0).
+    g: Vec<[[f64; 3]; 3]>,
+    /// `H_i` (zero for the last node).
+    h: Vec<[[f64; 3]; 3]>,
+}
+
+impl BlockLdl {
+    fn new(nodes: usize) -> Self {
+        Self {
+            l: vec![[0.0; 3]; nodes],
+            dinv: vec![[0.0; 3]; nodes],
+            g: vec![[[0.0; 3]; 3]; nodes],
+            h: vec![[[0.0; 3]; 3]; nodes],
         }
-        b[i] = s;
     }
-    for i in 0..n {
-        b[i] /= band[i * w];
-    }
-    for i in (0..n).rev() {
-        let iend = (i + BAND + 1).min(n);
-        let mut s = b[i];
-        for k in (i + 1)..iend {
-            s -= band[k * w + (k - i)] * b[k];
+
+    /// Factor the matrix given by its lower band (`band[i][k] = A[i][i−k]`, 3 rows per node). A zero or
+    /// non-finite pivot is an error (negative pivots are fine: the iteration matrix may be indefinite in a
+    /// buckled state).
+    fn factor(&mut self, band: &[[f64; W]]) -> Result<(), RodError> {
+        let nodes = self.l.len();
+        for i in 0..nodes {
+            let r = 3 * i;
+            let blk: &[[f64; W]; 3] = band[r..r + 3].try_into().expect("3 rows");
+            // S = A_ii (lower), then minus the previous node's contribution
+            let mut s = [
+                [blk[0][0], 0.0, 0.0],
+                [blk[1][1], blk[1][0], 0.0],
+                [blk[2][2], blk[2][1], blk[2][0]],
+            ];
+            // L_{i,i−1} (row c, column c'), and X = L_{i,i−1} D_{i−1}
+            let mut lo = [[0.0f64; 3]; 3];
+            if i > 0 {
+                let [p10, p20, p21] = self.l[i - 1];
+                let inv = self.dinv[i - 1];
+                let mut x = [[0.0f64; 3]; 3];
+                for c in 0..3 {
+                    // row c of A_{i,i−1}: A[r + c][r − 3 + c'] at band offset 3 + c − c'; X = A L⁻ᵀ
+                    let a0 = blk[c][3 + c];
+                    let x1 = blk[c][2 + c] - p10 * a0;
+                    let x2 = blk[c][1 + c] - p20 * a0 - p21 * x1;
+                    x[c] = [a0, x1, x2];
+                    lo[c] = [a0 * inv[0], x1 * inv[1], x2 * inv[2]];
+                }
+                for c in 0..3 {
+                    for d in 0..=c {
+                        s[c][d] -= lo[c][0] * x[d][0] + lo[c][1] * x[d][1] + lo[c][2] * x[d][2];
+                    }
+                }
+            }
+            // 3×3 LDLᵀ of S
+            let pivot = |k: usize, d: f64| {
+                if d == 0.0 || !d.is_finite() {
+                    Err(RodError::Singular {
+                        dof: r + k,
+                        pivot: d,
+                    })
+                } else {
+                    Ok(d)
+                }
+            };
+            let d0 = pivot(0, s[0][0])?;
+            let i0 = 1.0 / d0;
+            let l10 = s[1][0] * i0;
+            let l20 = s[2][0] * i0;
+            let d1 = pivot(1, s[1][1] - l10 * s[1][0])?;
+            let i1 = 1.0 / d1;
+            let t21 = s[2][1] - l20 * s[1][0];
+            let l21 = t21 * i1;
+            let d2 = pivot(2, s[2][2] - l20 * s[2][0] - l21 * t21)?;
+            self.l[i] = [l10, l20, l21];
+            self.dinv[i] = [i0, i1, 1.0 / d2];
+            if i > 0 {
+                // G_i = L_ii⁻¹ L_{i,i−1} (column by column)
+                let mut g = [[0.0f64; 3]; 3];
+                for c in 0..3 {
+                    let y0 = lo[0][c];
+                    let y1 = lo[1][c] - l10 * y0;
+                    let y2 = lo[2][c] - l20 * y0 - l21 * y1;
+                    (g[0][c], g[1][c], g[2][c]) = (y0, y1, y2);
+                }
+                self.g[i] = g;
+                // H_{i−1} = L_{i−1,i−1}⁻ᵀ L_{i,i−1}ᵀ: column c is L_{i−1,i−1}⁻ᵀ (row c of L_{i,i−1})
+                let [p10, p20, p21] = self.l[i - 1];
+                let mut hm = [[0.0f64; 3]; 3];
+                for c in 0..3 {
+                    let u2 = lo[c][2];
+                    let u1 = lo[c][1] - p21 * u2;
+                    let u0 = lo[c][0] - p10 * u1 - p20 * u2;
+                    (hm[0][c], hm[1][c], hm[2][c]) = (u0, u1, u2);
+                }
+                self.h[i - 1] = hm;
+            }
         }
-        b[i] = s;
+        if let Some(last) = self.h.last_mut() {
+            *last = [[0.0; 3]; 3];
+        }
+        Ok(())
+    }
+
+    /// Solve `L D Lᵀ x = b` in place.
+    fn solve(&self, b: &mut [f64]) {
+        // L y = b: y_i = L_ii⁻¹ b_i − G_i y_{i−1}; then z = D⁻¹ y
+        let mut prev = [0.0f64; 3];
+        for (((x, l), g), dinv) in b
+            .chunks_exact_mut(3)
+            .zip(&self.l)
+            .zip(&self.g)
+            .zip(&self.dinv)
+        {
+            let [l10, l20, l21] = *l;
+            let c0 = x[0];
+            let c1 = x[1] - l10 * c0;
+            let c2 = x[2] - l20 * c0 - l21 * c1;
+            let mv = |k: usize| g[k][0] * prev[0] + g[k][1] * prev[1] + g[k][2] * prev[2];
+            let y = [c0 - mv(0), c1 - mv(1), c2 - mv(2)];
+            prev = y;
+            x[0] = y[0] * dinv[0];
+            x[1] = y[1] * dinv[1];
+            x[2] = y[2] * dinv[2];
+        }
+        // Lᵀ x = z: x_i = L_ii⁻ᵀ z_i − H_i x_{i+1}
+        let mut next = [0.0f64; 3];
+        for ((x, l), hm) in b.chunks_exact_mut(3).zip(&self.l).zip(&self.h).rev() {
+            let [l10, l20, l21] = *l;
+            let w2 = x[2];
+            let w1 = x[1] - l21 * w2;
+            let w0 = x[0] - l10 * w1 - l20 * w2;
+            let mv = |k: usize| hm[k][0] * next[0] + hm[k][1] * next[1] + hm[k][2] * next[2];
+            let y = [w0 - mv(0), w1 - mv(1), w2 - mv(2)];
+            next = y;
+            x.copy_from_slice(&y);
+        }
     }
 }
 
@@ -908,3 +1394,263 @@ pub fn paper_coupled_gains(kp: f64, drive: &DriveParams) -> DamperGains {
 pub const PAPER_COUPLING_RATIO: f64 = 2.0;
 /// The paper's kd = 0.025 read as the tip-level damping g·kd [N·m·s/rad] (see [`paper_coupled_gains`]).
 pub const PAPER_KD_TIP: f64 = 0.025;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn all_finite(sim: &RodSim) -> bool {
+        let t = sim.tip();
+        [
+            t.angle,
+            t.rate,
+            t.tension,
+            t.motor_torque,
+            t.position[0],
+            t.position[1],
+        ]
+        .iter()
+        .chain(sim.positions())
+        .chain(sim.velocities())
+        .all(|x| x.is_finite())
+            && sim.energy().total().is_finite()
+    }
+
+    /// Everything a caller can read, to compare before and after a failed step.
+    fn snapshot(sim: &RodSim) -> (Vec<f64>, Vec<f64>, f64, TipReadout) {
+        (
+            sim.positions().to_vec(),
+            sim.velocities().to_vec(),
+            sim.time(),
+            sim.tip(),
+        )
+    }
+
+    #[test]
+    fn a_huge_motor_torque_never_yields_a_non_finite_state() {
+        // A finite but absurd torque (1e3 N·m, 1e4 × the damper's limit; 1e20) diverges Newton. Before the fix the
+        // diverged iterate was accepted (the correction norm was taken with f64::max, which drops NaN, so an
+        // all-NaN correction measured 0 and "converged") and the rod published NaN from then on; a failed retry
+        // also left a sub-step's NaN tension in the readout. Now every step either succeeds with a finite state
+        // or reports its error and changes nothing.
+        let mut failed = 0;
+        for step in [RodSimConfig::default().step, 1e-4] {
+            for tau in [1e3, 1e20] {
+                let mut sim = RodSim::new(RodSimConfig {
+                    step,
+                    ..Default::default()
+                })
+                .unwrap();
+                sim.set_motor_torque(tau).unwrap();
+                for _ in 0..20 {
+                    let before = snapshot(&sim);
+                    let r = sim.step();
+                    assert!(
+                        all_finite(&sim),
+                        "step {step}, τ {tau}: {r:?}, {:?}",
+                        sim.tip()
+                    );
+                    if r.is_err() {
+                        failed += 1;
+                        assert_eq!(snapshot(&sim), before, "step {step}, τ {tau}: {r:?}");
+                    }
+                }
+                // and it recovers once the torque is sane again
+                sim.set_motor_torque(0.0).unwrap();
+                let _ = sim.advance(4);
+                assert!(all_finite(&sim));
+            }
+        }
+        assert!(
+            failed > 0,
+            "no step failed: the failure path was not exercised"
+        );
+    }
+
+    #[test]
+    fn pumping_at_the_torque_limit_never_yields_a_non_finite_state() {
+        // τ = 0.1 N·m · sign(θ̇(L)) every millisecond: the damper's limit applied with the worst phase (what a
+        // delayed, saturated loop does at start-up) pumps energy in without bound until Newton cannot follow. With
+        // the previous default (0.1 ms) this produced a NaN state after ≈ 1.1 s, with a step reporting success.
+        // Every readout must stay finite, and a failed step must leave the state of the last good one.
+        for step in [RodSimConfig::default().step, 1e-4] {
+            let mut sim = RodSim::new(RodSimConfig {
+                step,
+                ..Default::default()
+            })
+            .unwrap();
+            let sub = (1e-3 / step).round() as usize;
+            let mut errors = 0;
+            for period in 0..1500 {
+                let tau = if period == 0 {
+                    0.1
+                } else {
+                    0.1 * sim.tip().rate.signum()
+                };
+                sim.set_motor_torque(tau).unwrap();
+                for _ in 0..sub {
+                    let before = snapshot(&sim);
+                    if sim.step().is_err() {
+                        errors += 1;
+                        assert_eq!(snapshot(&sim), before, "a failed step moved the state");
+                    }
+                    assert!(
+                        all_finite(&sim),
+                        "step {step}: non-finite at {} s: {:?}",
+                        sim.time(),
+                        sim.tip()
+                    );
+                }
+            }
+            eprintln!(
+                "pumped at ±0.1 N·m, Δt = {step}: {errors} failed steps, {} retried, tip rate {:.1} rad/s",
+                sim.retried_steps(),
+                sim.tip().rate
+            );
+        }
+    }
+
+    #[test]
+    fn the_readout_before_any_step_is_the_straight_rod_at_rest() {
+        let sim = RodSim::new(RodSimConfig::default()).unwrap();
+        let t = sim.tip();
+        assert!(all_finite(&sim));
+        assert_eq!(
+            (t.angle, t.rate, t.tension, t.motor_torque),
+            (0.0, 0.0, 0.0, 0.0)
+        );
+        assert!((t.position[0] - RodParams::default().length).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_retried_step_reports_its_readings_over_the_whole_step() {
+        // The continuous damper (Eq 15) driven to 90° from straight with a 1 ms step: the first steps are too
+        // violent for Newton and are retried as sub-steps. The discrete Eq 17, ΔV = −Δt·tip_dissipation(), must
+        // hold for those steps too (the dissipation is averaged over the sub-steps, not the last sub-step's), and
+        // the mean tip rate is the whole step's (θ⁺ − θ)/Δt.
+        use crate::control::damper::{DamperGains, EffectiveGains};
+        let cfg = RodSimConfig {
+            step: 1e-3,
+            ..Default::default()
+        };
+        let gains = EffectiveGains::new(
+            &DamperGains {
+                kp: 0.15,
+                kd: 0.002,
+                kc: 2.0 * cfg.drive.pulley_radius / cfg.drive.gear_ratio,
+            },
+            &cfg.drive,
+        );
+        let mut sim = RodSim::new(cfg).unwrap();
+        sim.set_drive(TipDrive::IdealDamper {
+            gains,
+            theta_d: std::f64::consts::PI / 2.0,
+        });
+        let v0 = sim.energy().total();
+        let mut worst = 0.0f64;
+        for _ in 0..300 {
+            let (v_before, th_before) = (sim.energy().total(), sim.tip().angle);
+            sim.step().unwrap();
+            let dv = sim.energy().total() - v_before;
+            worst = worst.max((dv + cfg.step * sim.tip_dissipation()).abs());
+            let rate = (sim.tip().angle - th_before) / cfg.step;
+            assert!((sim.last_midpoint_tip_rate() - rate).abs() <= 1e-9 * rate.abs().max(1.0));
+        }
+        assert!(
+            sim.retried_steps() > 0,
+            "no step was retried: the test needs a violent start"
+        );
+        assert!(
+            worst < 1e-9 * v0,
+            "per-step |ΔV + Δt·D| = {worst:e} (V0 = {v0:e})"
+        );
+    }
+
+    /// `A x` for the symmetric matrix given by its lower band.
+    fn band_mul(band: &[[f64; W]], x: &[f64]) -> Vec<f64> {
+        let n = band.len();
+        let mut y = vec![0.0; n];
+        for (i, row) in band.iter().enumerate() {
+            for (k, a) in row.iter().enumerate().take(W.min(i + 1)) {
+                let j = i - k;
+                y[i] += a * x[j];
+                if k > 0 {
+                    y[j] += a * x[i];
+                }
+            }
+        }
+        y
+    }
+
+    #[test]
+    fn block_ldl_solves_the_banded_system() {
+        // The iteration matrix of a bent, moving rod (from a real step), and an indefinite one (a negative pivot
+        // is legal): the node-block LDLᵀ solve must reproduce the right-hand side, checked by the band product.
+        let mut sim = RodSim::new(RodSimConfig::default()).unwrap();
+        sim.set_motor_torque(0.01).unwrap();
+        sim.advance(200).unwrap();
+        sim.elements.set_start(&sim.q, sim.h);
+        sim.history.predict(&sim.v, sim.cfg.step, &mut sim.dq);
+        let tip = sim.tip_terms();
+        sim.assemble::<true>(sim.cfg.step, tip);
+        let mut indefinite = sim.band.clone();
+        for (i, row) in indefinite.iter_mut().enumerate() {
+            if i % 7 == 3 {
+                row[0] = -row[0];
+            }
+        }
+        for band in [sim.band.clone(), indefinite] {
+            let n = band.len();
+            let b: Vec<f64> = (0..n)
+                .map(|i| ((i * 37 % 11) as f64 - 5.0) * 1e-3)
+                .collect();
+            let mut f = BlockLdl::new(n / 3);
+            f.factor(&band).unwrap();
+            let mut x = b.clone();
+            f.solve(&mut x);
+            let ax = band_mul(&band, &x);
+            let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let err = ax
+                .iter()
+                .zip(&b)
+                .fold(0.0f64, |m, (a, c)| m.max((a - c).abs()));
+            assert!(err <= 1e-9 * scale, "|Ax − b| = {err:e}");
+        }
+        // a zero pivot is reported with its DOF
+        let mut singular = sim.band.clone();
+        singular[0] = [0.0; W];
+        let e = BlockLdl::new(singular.len() / 3)
+            .factor(&singular)
+            .unwrap_err();
+        assert!(matches!(e, RodError::Singular { dof: 0, .. }), "{e:?}");
+    }
+
+    #[test]
+    fn modified_newton_converges_to_the_full_newton_step() {
+        // The factor kept across iterations (refactor_ratio 0.1) and the full Newton iteration (0) solve the same
+        // step equations: after a second of the sampled closed loop the states agree to the Newton tolerance's
+        // order, far below anything physical.
+        let run = |ratio: f64| {
+            let mut sim = RodSim::new(RodSimConfig {
+                refactor_ratio: ratio,
+                ..Default::default()
+            })
+            .unwrap();
+            for k in 0..1000 {
+                let tau = 0.05 * (k as f64 * 0.01).sin();
+                sim.set_motor_torque(tau).unwrap();
+                sim.advance(4).unwrap();
+            }
+            (sim.positions().to_vec(), sim.newton_stats())
+        };
+        let (a, sa) = run(0.1);
+        let (b, sb) = run(0.0);
+        let d = a
+            .iter()
+            .zip(&b)
+            .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+        eprintln!("modified vs full Newton: max |Δq| {d:e}; {sa:?} vs {sb:?}");
+        assert!(d < 1e-8, "{d:e}");
+        assert!(sa.factorizations < sb.factorizations);
+    }
+}
