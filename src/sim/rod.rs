@@ -1583,6 +1583,52 @@ mod tests {
     }
 
     #[test]
+    fn the_band_is_the_assembled_element_hessians() {
+        // The iteration matrix's lower band (inertia, tip terms, ½ of the element Hessians at q̄, assembled from
+        // their seven distinct entries) against a dense assembly of the full 6×6 element_midpoint_hessian.
+        let mut sim = RodSim::new(RodSimConfig::default()).unwrap();
+        sim.set_motor_torque(0.05).unwrap();
+        sim.advance(400).unwrap();
+        sim.elements.set_start(&sim.q, sim.h);
+        sim.history.predict(&sim.v, sim.cfg.step, &mut sim.dq);
+        let dt = sim.cfg.step;
+        let tip = sim.tip_terms();
+        sim.assemble::<true>(dt, tip);
+        let n = sim.n_dof;
+        let mut dense = vec![vec![0.0; n]; n];
+        for (i, m) in sim.mass.iter().enumerate() {
+            dense[i][i] = 2.0 * m / (dt * dt);
+        }
+        dense[n - 1][n - 1] += 2.0 * tip.0 / (dt * dt) + tip.1 / dt + 0.5 * tip.2;
+        for e in 0..sim.cfg.elements {
+            let dqe = element_dofs(&sim.dq, e);
+            let st = ElementStart::new(&element_dofs(&sim.q, e), sim.h);
+            let mut hm = [[0.0; 6]; 6];
+            let sc = sin_cos_small(0.25 * (dqe[2] + dqe[5]));
+            element_midpoint_hessian(&st, &dqe, sc, sim.h, sim.stiff, &mut hm);
+            for a in 0..6 {
+                for b in 0..6 {
+                    if 3 * e + a >= 3 && 3 * e + b >= 3 {
+                        dense[3 * e + a - 3][3 * e + b - 3] += 0.5 * hm[a][b];
+                    }
+                }
+            }
+        }
+        for i in 0..n {
+            for j in 0..n {
+                let k = i.abs_diff(j);
+                let band = if k > BAND { 0.0 } else { sim.band[i.max(j)][k] };
+                let scale = dense[i][i].abs().max(dense[j][j].abs());
+                assert!(
+                    (band - dense[i][j]).abs() <= 1e-14 * scale,
+                    "A[{i}][{j}]: band {band} vs dense {}",
+                    dense[i][j]
+                );
+            }
+        }
+    }
+
+    #[test]
     fn block_ldl_solves_the_banded_system() {
         // The iteration matrix of a bent, moving rod (from a real step), and an indefinite one (a negative pivot
         // is legal): the node-block LDLᵀ solve must reproduce the right-hand side, checked by the band product.
