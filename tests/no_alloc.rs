@@ -485,6 +485,7 @@ mod nodes {
             dt: 1e-3,
             now: Instant::now(),
             measured_period: Duration::from_millis(1),
+            late: Duration::ZERO,
             sim_ns: None,
             repeat: false,
         }

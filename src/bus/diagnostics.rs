@@ -15,6 +15,9 @@ pub struct NodeCounters {
     pub inputs_undecodable: AtomicU64,
     /// Transitions into the safe state because an input went stale.
     pub watchdog_trips: AtomicU64,
+    /// Wake-ups of the loop so late (the host held the thread) that an input's age was excused once
+    /// ([`crate::control::guard::Guard::check_late`]).
+    pub stalls_excused: AtomicU64,
     /// Publishes that failed (e.g. send window full: never blocks the loop).
     pub publish_failures: AtomicU64,
     /// Messages published by the loop thread (all topics).
@@ -96,6 +99,10 @@ pub fn status(
         kv(
             "watchdog_trips",
             counters.watchdog_trips.load(Ordering::Relaxed),
+        ),
+        kv(
+            "stalls_excused",
+            counters.stalls_excused.load(Ordering::Relaxed),
         ),
         kv(
             "publish_failures",

@@ -171,6 +171,10 @@ pub struct Tick {
     pub now: Instant,
     /// `now` − the previous cycle's `now` (zero on the first cycle).
     pub measured_period: Duration,
+    /// How much later than its deadline the thread woke for this cycle (zero under sim time and for a cycle run
+    /// by a fresh input). A large value means this thread itself was held (the host stalled it): the guard does
+    /// not take an input's age from such a wake-up alone ([`crate::control::guard::Guard::check_late`]).
+    pub late: Duration,
     /// Sim time of this cycle, ns (`None` on the wall-clock runner). Under sim time ([`crate::bus::sim_time`])
     /// `index`, `t` and `now` are derived from it: `index = sim_ns / period`, `t = sim_ns·1e-9`, and `now` is the
     /// sim clock's instant for it, so timeouts computed from `now` are in sim time.
@@ -508,6 +512,7 @@ pub fn timer_loop(
             dt,
             now,
             measured_period: measured.unwrap_or(Duration::ZERO),
+            late: Duration::from_nanos(clock.elapsed_ns(now).saturating_sub(sched.deadline_ns(k))),
             sim_ns: None,
             repeat: false,
         };

@@ -823,8 +823,12 @@ impl Cycle<'_> {
     /// Controller: what to do this cycle, from the arrival of the latest state (watchdog), `enabled` and the
     /// lifecycle state. A transition from fresh to stale counts one watchdog trip.
     pub fn guard(&mut self, state_at: Option<Instant>) -> GuardMode {
-        self.guard
-            .check(self.tick.now, state_at, self.enabled && self.active())
+        self.guard.check_late(
+            self.tick.now,
+            self.tick.late,
+            state_at,
+            self.enabled && self.active(),
+        )
     }
     /// Controller: the last check before a command is written (non-finite → `safe`, saturate to `[lo, hi]`).
     pub fn finalize(&mut self, cmd: &mut [f64], safe: &[f64], lo: f64, hi: f64) -> bool {
@@ -967,6 +971,9 @@ impl<L: NodeLogic> Looper<L> {
         self.counters
             .watchdog_trips
             .store(self.guard.trips(), Ordering::Relaxed);
+        self.counters
+            .stalls_excused
+            .store(self.guard.stalls_excused(), Ordering::Relaxed);
         if mode.is_fault() {
             self.safe_cycles.fetch_add(1, Ordering::Relaxed);
         }
@@ -1291,7 +1298,12 @@ fn thread_main<L: NodeLogic>(
                     }
                 }
                 let k = ((now - start).as_nanos() as u64) / period_ns.max(1);
-                if lp.step(wall_tick(k, dt, now)) {
+                let late = if fresh_input {
+                    Duration::ZERO
+                } else {
+                    now.saturating_duration_since(deadline)
+                };
+                if lp.step(wall_tick(k, dt, now, late)) {
                     return;
                 }
                 let next_tick = Instant::now() + period;
@@ -1406,13 +1418,14 @@ impl<L: NodeLogic> Looper<L> {
     }
 }
 
-fn wall_tick(k: u64, dt: f64, now: Instant) -> Tick {
+fn wall_tick(k: u64, dt: f64, now: Instant, late: Duration) -> Tick {
     Tick {
         index: k,
         t: k as f64 * dt,
         dt,
         now,
         measured_period: Duration::ZERO,
+        late,
         sim_ns: None,
         repeat: false,
     }
@@ -1425,6 +1438,7 @@ fn sim_tick(clock: &SimClock, ns: u64, period_ns: u64, repeat: bool) -> Tick {
         dt: period_ns as f64 * 1e-9,
         now: clock.instant(ns),
         measured_period: Duration::ZERO,
+        late: Duration::ZERO,
         sim_ns: Some(ns),
         repeat,
     }

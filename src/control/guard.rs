@@ -26,6 +26,9 @@ pub struct Guard {
     was_stale: bool,
     trips: u64,
     rejected_commands: u64,
+    /// The input (by arrival time) whose age was last excused by a stalled wake-up ([`Guard::check_late`]).
+    excused: Option<Instant>,
+    stalls_excused: u64,
 }
 
 impl Guard {
@@ -36,6 +39,8 @@ impl Guard {
             was_stale: true,
             trips: 0,
             rejected_commands: 0,
+            excused: None,
+            stalls_excused: 0,
         }
     }
     /// Back to the start-up state (no input seen yet); the counters are kept.
@@ -65,6 +70,37 @@ impl Guard {
         } else {
             GuardMode::Active
         }
+    }
+    /// [`check`](Self::check) for a cycle that woke `late` after its deadline. When the loop thread itself was
+    /// held for more than a quarter of the timeout (the host stopped it: on a shared or virtual machine every
+    /// thread of every process stops together for 10-30 ms at times, the input's producer too), an input that was
+    /// fresh on the previous cycle is not declared stale on this wake-up alone: the cycle runs on it once more and
+    /// the next cycle (on time, or with the producer's next sample) judges. Once per input sample, so a producer
+    /// that is really gone trips the watchdog at most one cycle later; counted ([`stalls_excused`](Self::stalls_excused)).
+    pub fn check_late(
+        &mut self,
+        now: Instant,
+        late: Duration,
+        last_input: Option<Instant>,
+        enabled: bool,
+    ) -> GuardMode {
+        if let Some(at) = last_input {
+            let stale = now.saturating_duration_since(at) > self.timeout;
+            if stale && !self.was_stale && late > self.timeout / 4 && self.excused != Some(at) {
+                self.excused = Some(at);
+                self.stalls_excused += 1;
+                return if enabled {
+                    GuardMode::Active
+                } else {
+                    GuardMode::Disabled
+                };
+            }
+        }
+        self.check(now, last_input, enabled)
+    }
+    /// Wake-ups whose stall excused an input's age ([`check_late`](Self::check_late)).
+    pub fn stalls_excused(&self) -> u64 {
+        self.stalls_excused
     }
     /// Watchdog trips so far.
     pub fn trips(&self) -> u64 {
@@ -157,6 +193,61 @@ mod tests {
             "tripped at age {age:?}"
         );
         assert_eq!(g.trips(), 1);
+    }
+
+    /// A host stall: the loop thread wakes 24 ms late, its input (fresh on the previous cycle) is 24 ms old. That
+    /// wake-up runs on it once more; if the producer is really gone the next cycle trips (one period later), if
+    /// it comes back nothing trips. A wake-up late by less than a quarter of the timeout is judged as usual, and a
+    /// stale-before input is never excused.
+    #[test]
+    fn a_stalled_wake_up_is_excused_once_per_input() {
+        let t0 = Instant::now();
+        let ms = Duration::from_millis;
+        let timeout = ms(20);
+        // the producer is gone: excused once, stale on the next (on-time) cycle
+        let mut g = Guard::new(timeout);
+        assert_eq!(g.check(t0, Some(t0), true), GuardMode::Active);
+        assert_eq!(
+            g.check_late(t0 + ms(24), ms(23), Some(t0), true),
+            GuardMode::Active
+        );
+        assert_eq!(
+            g.check_late(t0 + ms(24), ms(23), Some(t0), true),
+            GuardMode::Stale,
+            "excused twice"
+        );
+        assert_eq!((g.trips(), g.stalls_excused()), (1, 1));
+        // the producer comes back after the stall: no trip at all
+        let mut g = Guard::new(timeout);
+        assert_eq!(g.check(t0, Some(t0), true), GuardMode::Active);
+        assert_eq!(
+            g.check_late(t0 + ms(24), ms(23), Some(t0), true),
+            GuardMode::Active
+        );
+        let back = t0 + ms(24) + Duration::from_micros(100);
+        assert_eq!(
+            g.check_late(back, Duration::ZERO, Some(back), true),
+            GuardMode::Active
+        );
+        assert_eq!(g.trips(), 0);
+        // late by less than timeout/4: judged by the age alone
+        let mut g = Guard::new(timeout);
+        assert_eq!(g.check(t0, Some(t0), true), GuardMode::Active);
+        assert_eq!(
+            g.check_late(t0 + ms(21), ms(4), Some(t0), true),
+            GuardMode::Stale
+        );
+        // already stale before the stall: not excused; disabled stays disabled
+        assert_eq!(
+            g.check_late(t0 + ms(60), ms(30), Some(t0), true),
+            GuardMode::Stale
+        );
+        let mut g = Guard::new(timeout);
+        assert_eq!(g.check(t0, Some(t0), false), GuardMode::Disabled);
+        assert_eq!(
+            g.check_late(t0 + ms(24), ms(23), Some(t0), false),
+            GuardMode::Disabled
+        );
     }
 
     #[test]
