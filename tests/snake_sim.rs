@@ -6,6 +6,7 @@
 use continuum_control::model::backbone::arc::Arc;
 use continuum_control::model::backbone::fit::truss_leg_lengths;
 use continuum_control::model::backbone::{Frame2, PlanarBackbone};
+use continuum_control::model::range::RangeError;
 use continuum_control::sim::snake::{Pose, SnakeError, SnakePlant, SnakePlantConfig};
 use nalgebra::{Isometry2, Matrix3, Vector2, Vector3};
 
@@ -505,10 +506,10 @@ fn config_errors_name_the_field_and_range() {
     assert!(
         matches!(
             e,
-            SnakeError::OutOfRange {
+            SnakeError::Range(RangeError {
                 field: "plate_mass",
                 ..
-            }
+            })
         ),
         "{e}"
     );

@@ -18,8 +18,8 @@
 //! Units: SI throughout — τm [N·m] at the motor shaft, θ [rad], F [N]; `kp` [N·m/rad], `kd` [N·m·s/rad]
 //! (per rad and rad/s of *tip* angle), `kc` [N·m/N = m]. Plain struct, fixed size, no allocation, no I/O.
 
-use crate::model::rod::{DriveParams, RodError};
-use crate::model::shoulder::check_range;
+use crate::model::range::{check_range, RangeError};
+use crate::model::rod::DriveParams;
 
 /// Controller gains of Eq 12 (SI, see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -114,7 +114,7 @@ impl Default for DamperConfig {
 impl DamperConfig {
     /// Validate (names the field, value and range on error): kp ∈ [0, 1e3], kd ∈ [0, 1e2], kc ∈ [0, 1e2],
     /// torque limit ∈ (0, 1e3].
-    pub fn validate(&self) -> Result<(), RodError> {
+    pub fn validate(&self) -> Result<(), RangeError> {
         self.drive.validate()?;
         check_range("gains.kp", self.gains.kp, 0.0, 1e3)?;
         check_range("gains.kd", self.gains.kd, 0.0, 1e2)?;
@@ -165,7 +165,7 @@ pub struct DamperOutput {
 pub enum DamperError {
     /// Bad configuration (field, value, range).
     #[error("invalid damper config: {0}")]
-    Config(#[from] RodError),
+    Range(#[from] RangeError),
     /// An input is NaN/inf; the output holds the safe command.
     #[error("{field} is not finite")]
     NonFiniteInput {

@@ -37,14 +37,14 @@
 //! `B g²` and the motor torque `g τm`; the differential tension follows from the motor equation,
 //! `F = (r/b)(τm − g (J θ̈(L) + B θ̇(L)))` (what the load cell measures).
 
-use crate::model::shoulder::{check_range, ShoulderModelError};
+use crate::model::range::{check_range, RangeError};
 
 /// Errors of the rod model and its simulator (bad parameters, failed implicit solve).
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum RodError {
     /// A parameter is non-finite or out of range (field, value and allowed range named).
     #[error("invalid rod parameter: {0}")]
-    Config(#[from] ShoulderModelError),
+    Range(#[from] RangeError),
     /// An input (command, initial state) is NaN or infinite, or a step's result would be (the step is then
     /// refused and the state left as it was).
     #[error("{field} is not finite")]
@@ -110,7 +110,7 @@ impl Default for RodParams {
 
 impl RodParams {
     /// Check every field (names field, value and range on error).
-    pub fn validate(&self) -> Result<(), RodError> {
+    pub fn validate(&self) -> Result<(), RangeError> {
         check_range("rod.length", self.length, 1e-3, 100.0)?;
         check_range("rod.youngs_modulus", self.youngs_modulus, 1e3, 1e13)?;
         check_range("rod.poisson_ratio", self.poisson_ratio, -0.99, 0.5)?;
@@ -191,7 +191,7 @@ impl Default for DriveParams {
 impl DriveParams {
     /// Check every field (names field, value and range on error). J = 0 and B = 0 are allowed
     /// (a decoupled/ideal motor).
-    pub fn validate(&self) -> Result<(), RodError> {
+    pub fn validate(&self) -> Result<(), RangeError> {
         check_range("drive.inertia", self.inertia, 0.0, 1.0)?;
         check_range("drive.friction", self.friction, 0.0, 10.0)?;
         check_range("drive.gear_ratio", self.gear_ratio, 1e-3, 1e5)?;

@@ -591,14 +591,12 @@ impl RodSim {
     /// Overwrite the state (same layout; length 3N). Rejects non-finite values and wrong lengths.
     pub fn set_state(&mut self, q: &[f64], v: &[f64]) -> Result<(), RodError> {
         if q.len() != self.n_dof || v.len() != self.n_dof {
-            return Err(RodError::Config(
-                crate::model::shoulder::ShoulderModelError::OutOfRange {
-                    field: "state length",
-                    value: q.len().min(v.len()) as f64,
-                    min: self.n_dof as f64,
-                    max: self.n_dof as f64,
-                },
-            ));
+            return Err(RodError::Range(crate::model::range::RangeError {
+                field: "state length",
+                value: q.len().min(v.len()) as f64,
+                min: self.n_dof as f64,
+                max: self.n_dof as f64,
+            }));
         }
         if !q.iter().chain(v).all(|x| x.is_finite()) {
             return Err(RodError::NonFinite { field: "state" });
@@ -1237,7 +1235,7 @@ pub fn run_experiment(cfg: &ExperimentConfig) -> Result<ExperimentRun, RodError>
         period: cfg.control_period,
     })
     .map_err(|e| match e {
-        crate::control::damper::DamperError::Config(r) => r,
+        crate::control::damper::DamperError::Range(r) => RodError::Range(r),
         crate::control::damper::DamperError::NonFiniteInput { field } => {
             RodError::NonFinite { field }
         }

@@ -86,17 +86,8 @@ pub const RK4_STABLE_RADIUS: f64 = 2.5;
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum SnakeError {
     /// A configuration value is outside its range (or not finite).
-    #[error("`{field}` = {value} is outside [{min}, {max}]")]
-    OutOfRange {
-        /// Field name.
-        field: &'static str,
-        /// Rejected value.
-        value: f64,
-        /// Smallest allowed.
-        min: f64,
-        /// Largest allowed.
-        max: f64,
-    },
+    #[error("{0}")]
+    Range(#[from] RangeError),
     /// `stroke_min` must be below `stroke_max`.
     #[error("`stroke_min` = {min} must be < `stroke_max` = {max}")]
     StrokeOrder {
@@ -163,18 +154,7 @@ pub enum SnakeError {
     },
 }
 
-fn check_range(field: &'static str, value: f64, min: f64, max: f64) -> Result<(), SnakeError> {
-    if value.is_finite() && value >= min && value <= max {
-        Ok(())
-    } else {
-        Err(SnakeError::OutOfRange {
-            field,
-            value,
-            min,
-            max,
-        })
-    }
-}
+use crate::model::range::{check_range, RangeError};
 
 /// Snake plant parameters (SI units, planar base frame).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]

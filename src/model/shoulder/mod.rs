@@ -37,17 +37,8 @@ pub const ANGLE_LIMIT: f64 = std::f64::consts::FRAC_PI_6;
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum ShoulderModelError {
     /// A parameter is non-finite or outside its allowed range.
-    #[error("{field} = {value} is outside the allowed range [{min}, {max}]")]
-    OutOfRange {
-        /// Parameter name (e.g. `geometry.la`).
-        field: &'static str,
-        /// The offending value (SI units).
-        value: f64,
-        /// Smallest allowed value.
-        min: f64,
-        /// Largest allowed value.
-        max: f64,
-    },
+    #[error("{0}")]
+    Range(#[from] RangeError),
     /// An input vector has a NaN or infinite component.
     #[error("{field} has a non-finite component")]
     NonFinite {
@@ -84,24 +75,7 @@ pub enum ShoulderModelError {
     },
 }
 
-/// `Ok` if `value` is finite and in `[min, max]`, else [`ShoulderModelError::OutOfRange`] naming `field`.
-pub fn check_range(
-    field: &'static str,
-    value: f64,
-    min: f64,
-    max: f64,
-) -> Result<(), ShoulderModelError> {
-    if value.is_finite() && value >= min && value <= max {
-        Ok(())
-    } else {
-        Err(ShoulderModelError::OutOfRange {
-            field,
-            value,
-            min,
-            max,
-        })
-    }
-}
+pub use crate::model::range::{check_range, RangeError};
 
 /// Geometry of the hydraulic shoulder (paper Eq 5-6, Fig. 2), all lengths in metres, angles in radians.
 ///
@@ -151,7 +125,7 @@ impl Default for ShoulderGeometry {
 impl ShoulderGeometry {
     /// Check every field: lengths in [1 mm, 10 m], α in [1°, 89°], `lh` in [0, 10 m] and
     /// `platform_offset` in [lh + 0.01 m, 10 m] (see the degeneracy note on the type).
-    pub fn validate(&self) -> Result<(), ShoulderModelError> {
+    pub fn validate(&self) -> Result<(), RangeError> {
         check_range("geometry.la", self.la, 1e-3, 10.0)?;
         check_range("geometry.lb", self.lb, 1e-3, 10.0)?;
         check_range(
@@ -233,7 +207,7 @@ impl Default for ShoulderInertia {
 impl ShoulderInertia {
     /// Check: mass in (0, 1000] kg, inertia finite, symmetric (1e-9 relative) and positive definite,
     /// gravity finite with |g| ≤ 100 m/s².
-    pub fn validate(&self) -> Result<(), ShoulderModelError> {
+    pub fn validate(&self) -> Result<(), RangeError> {
         check_range("inertia.mass", self.mass, 1e-6, 1000.0)?;
         let scale = self.inertia.norm().max(1e-12);
         let asym = (self.inertia - self.inertia.transpose()).norm() / scale;
@@ -264,7 +238,7 @@ pub struct ShoulderModel {
 
 impl ShoulderModel {
     /// Validate geometry and inertia.
-    pub fn validate(&self) -> Result<(), ShoulderModelError> {
+    pub fn validate(&self) -> Result<(), RangeError> {
         self.geometry.validate()?;
         self.inertia.validate()
     }
@@ -286,16 +260,9 @@ mod tests {
             ..Default::default()
         };
         let err = g.validate().unwrap_err();
-        match err {
-            ShoulderModelError::OutOfRange {
-                field, value, min, ..
-            } => {
-                assert_eq!(field, "geometry.platform_offset");
-                assert_eq!(value, 0.05);
-                assert!((min - 0.06).abs() < 1e-12);
-            }
-            e => panic!("unexpected {e:?}"),
-        }
+        assert_eq!(err.field, "geometry.platform_offset");
+        assert_eq!(err.value, 0.05);
+        assert!((err.min - 0.06).abs() < 1e-12);
         let msg = err.to_string();
         assert!(msg.contains("geometry.platform_offset") && msg.contains("0.05"));
         let g = ShoulderGeometry {
