@@ -516,20 +516,7 @@ impl<'a> Io<'a> {
         T: Copy + Send + 'static,
         E: std::fmt::Display,
     {
-        let slot = Arc::new(Latest::<T>::new());
-        let s = slot.clone();
-        self.subscribe_with(
-            topic,
-            need,
-            None,
-            std::marker::PhantomData,
-            move |m: &M, at| {
-                convert(m)
-                    .map(|v| s.store_at(v, at))
-                    .map_err(|e| e.to_string())
-            },
-        )?;
-        Ok(slot)
+        self.input_from(topic, need, None, convert)
     }
 
     /// [`input`](Self::input) that ignores this node's own samples (a topic it both publishes and reads, e.g.
@@ -545,13 +532,28 @@ impl<'a> Io<'a> {
         T: Copy + Send + 'static,
         E: std::fmt::Display,
     {
+        let own = self.core.own_writers();
+        self.input_from(topic, need, Some(own), convert)
+    }
+
+    fn input_from<M, T, E>(
+        &mut self,
+        topic: &str,
+        need: Need,
+        not_from: Option<Arc<std::sync::RwLock<Vec<ros2_client::Gid>>>>,
+        convert: impl Fn(&M) -> Result<T, E> + Send + Sync + 'static,
+    ) -> anyhow::Result<Arc<Latest<T>>>
+    where
+        M: RosMessage + HasStamp,
+        T: Copy + Send + 'static,
+        E: std::fmt::Display,
+    {
         let slot = Arc::new(Latest::<T>::new());
         let s = slot.clone();
-        let own = self.core.own_writers();
         self.subscribe_with(
             topic,
             need,
-            Some(own),
+            not_from,
             std::marker::PhantomData,
             move |m: &M, at| {
                 convert(m)
