@@ -19,6 +19,7 @@ Examples:
   python3 launch_scripts/measure_graph.py                        # 10 s warm-up, 20 s measured
   python3 launch_scripts/measure_graph.py --duration 40 --record /tmp/bag1
   python3 launch_scripts/measure_graph.py --layout processes --trigger timer --json out.json
+  python3 launch_scripts/measure_graph.py --idle-node                 # the runtime's own cost per 1 kHz node
 Stops everything it started, also on failure or Ctrl-C.
 """
 import argparse
@@ -116,7 +117,12 @@ def main():
                                                        "release"))
     ap.add_argument("--domain", type=int, default=None, help="ROS_DOMAIN_ID (default: random 110..130)")
     ap.add_argument("--json", metavar="FILE", default=None, help="also write the figures as JSON")
+    ap.add_argument("--idle-node", action="store_true",
+                    help="instead of the graph: one shoulder_controller alone (trigger timer, no hardware: it cycles "
+                         "at 1 kHz on its safe command with nobody to talk to) -- the runtime's own cost per 1 kHz node")
     a = ap.parse_args()
+    if a.idle_node:
+        return idle_node(a)
 
     lf = launch_file(a.layout, a.trigger)
     env = dict(os.environ)
@@ -215,6 +221,39 @@ def main():
     if a.json:
         with open(a.json, "w") as f:
             json.dump(result, f, indent=2)
+    return 0
+
+
+def idle_node(a):
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(a.domain if a.domain is not None else 110 + os.getpid() % 20)
+    cmd = [os.path.join(a.bin_dir, "shoulder_controller"), "--ros-args", "--params-file",
+           os.path.join(REPO, "config", "shoulder.yaml"), "-p", "trigger:=timer"]
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        time.sleep(a.warmup)
+        if proc.poll() is not None:
+            sys.exit(f"measure_graph: the node exited early ({proc.returncode})")
+        s0, t0 = sample(proc.pid), time.monotonic()
+        time.sleep(a.duration)
+        s1, t1 = sample(proc.pid), time.monotonic()
+    finally:
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    dt = t1 - t0
+    rows = sorted((((v - s0.get(k, v)) / HZ / dt), k[3]) for k, v in s1.items())[::-1]
+    total = sum(u for u, _ in rows)
+    print(f"idle 1 kHz node (shoulder_controller alone, trigger timer): {total:.4f} cores over {dt:.1f} s; "
+          + "; ".join(f"{u:.4f} {n}" for u, n in rows if u > 0.0005))
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump({"idle_node_cores": round(total, 5), "window_s": round(dt, 2),
+                       "threads": {n: round(u, 5) for u, n in rows}}, f, indent=2)
     return 0
 
 
