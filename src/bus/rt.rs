@@ -479,6 +479,103 @@ pub fn setup_loop_thread(opts: &LoopOptions) -> (bool, bool) {
     (fifo, locked)
 }
 
+/// SCHED_FIFO priority of a node process's I/O threads (the DDS participant's threads, the tokio runtime, the DDS
+/// writer thread): below the loop threads' [`LoopOptions::default`] 50, above every `SCHED_OTHER` process. The loop
+/// thread alone being FIFO is not enough: each state reaches it, and each command leaves it, through these threads,
+/// and on a loaded 2-core machine `SCHED_OTHER` threads wait tens of ms for a core (measured: 2 × 1 kHz nodes
+/// next to other load, CPU pressure 60-70 %: sensor → actuator latency p99 9-24 ms and 46-438 SAFE cycles in 10 s
+/// with `SCHED_OTHER` I/O; 0.4-0.5 ms and 0 SAFE with FIFO I/O, `launch_scripts/two_hosts.py`).
+pub const IO_FIFO_PRIORITY: i32 = 40;
+
+/// Environment variable overriding [`IO_FIFO_PRIORITY`] for a node process: 1 ..= 49, or 0 to keep its I/O
+/// threads `SCHED_OTHER`.
+pub const IO_PRIORITY_ENV: &str = "CONTINUUM_IO_PRIORITY";
+
+/// The I/O thread priority of this process: [`IO_PRIORITY_ENV`] if set (0 = none), else [`IO_FIFO_PRIORITY`].
+pub fn io_priority() -> Option<i32> {
+    match std::env::var(IO_PRIORITY_ENV) {
+        Ok(v) => match v.trim().parse::<i32>() {
+            Ok(0) => None,
+            Ok(p) if (1..=49).contains(&p) => Some(p),
+            _ => {
+                eprintln!("{IO_PRIORITY_ENV} = {v:?} ignored: 0 (off) or a SCHED_FIFO priority in [1, 49]");
+                Some(IO_FIFO_PRIORITY)
+            }
+        },
+        Err(_) => Some(IO_FIFO_PRIORITY),
+    }
+}
+
+/// While alive, the calling thread runs `SCHED_FIFO` at a priority, so the threads it spawns inherit it (glibc's
+/// default `PTHREAD_INHERIT_SCHED`); dropping it gives the calling thread its previous policy back.
+pub struct InheritedFifo {
+    prio: Option<i32>,
+    #[cfg(target_os = "linux")]
+    prev: Option<(libc::c_int, libc::sched_param)>,
+}
+
+impl InheritedFifo {
+    /// `SCHED_FIFO` `prio` (1..=99) for the calling thread if permitted (root or `RLIMIT_RTPRIO`), else nothing.
+    pub fn new(prio: Option<i32>) -> InheritedFifo {
+        #[cfg(target_os = "linux")]
+        {
+            let Some(prio) = prio else {
+                return InheritedFifo {
+                    prio: None,
+                    prev: None,
+                };
+            };
+            // SAFETY: plain scheduling syscalls on the calling thread with valid arguments.
+            unsafe {
+                let mut policy: libc::c_int = 0;
+                let mut param = libc::sched_param { sched_priority: 0 };
+                if libc::pthread_getschedparam(libc::pthread_self(), &mut policy, &mut param) != 0 {
+                    return InheritedFifo {
+                        prio: None,
+                        prev: None,
+                    };
+                }
+                let fifo = libc::sched_param {
+                    sched_priority: prio.clamp(1, 99),
+                };
+                if libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &fifo) == 0 {
+                    InheritedFifo {
+                        prio: Some(fifo.sched_priority),
+                        prev: Some((policy, param)),
+                    }
+                } else {
+                    InheritedFifo {
+                        prio: None,
+                        prev: None,
+                    }
+                }
+            }
+        }
+        #[cfg(not(target_os = "linux"))]
+        {
+            let _ = prio;
+            InheritedFifo { prio: None }
+        }
+    }
+
+    /// The priority granted, `None` if refused or not asked for.
+    pub fn priority(&self) -> Option<i32> {
+        self.prio
+    }
+}
+
+impl Drop for InheritedFifo {
+    fn drop(&mut self) {
+        #[cfg(target_os = "linux")]
+        if let Some((policy, param)) = self.prev.take() {
+            // SAFETY: restores the calling thread's own earlier policy (valid values read from the kernel).
+            unsafe {
+                libc::pthread_setschedparam(libc::pthread_self(), policy, &param);
+            }
+        }
+    }
+}
+
 /// The fixed-rate loop of every wall-clock runner: cycle `k` starts at the absolute deadline `start + k·period`
 /// (the first one at once), sleeping (then yield-spinning `spin`) to it; its measured period and compute time go
 /// to `stats`, an overrun skips to the next future deadline ([`Schedule::after_cycle`]). Ends when `stop` is seen

@@ -1569,7 +1569,7 @@ fn spawn_diagnostics<L: NodeLogic>(core: &mut NodeCore, f: Figures) -> anyhow::R
 /// Runs node `L` as the whole process (a node's `main`): until SIGINT/SIGTERM, then the safe command, the exit
 /// linger and an orderly leave.
 pub fn run_main<L: NodeLogic>(argv: Vec<String>) -> anyhow::Result<()> {
-    let process = Process::start()?;
+    let process = Process::start_control()?;
     let mut node = start::<L>(&process, argv)?;
     process.wait_for_shutdown();
     node.join()?;
@@ -1585,7 +1585,7 @@ pub type Starter = fn(&Arc<Process>, Vec<String>) -> anyhow::Result<Running>;
 /// if one cannot start, the ones started are stopped and the error names it. Until SIGINT/SIGTERM; then every
 /// node writes its safe command and leaves.
 pub fn container(nodes: Vec<(Starter, Vec<String>)>) -> anyhow::Result<()> {
-    let process = Process::start()?;
+    let process = Process::start_control()?;
     let mut running = Vec::new();
     for (start, argv) in nodes {
         match start(&process, argv) {
