@@ -7,29 +7,35 @@ shoulder) in another (host hw), joined by a veth pair and nothing else: addresse
 routed out. The only routes are the /30 on the veth and the multicast range 224.0.0.0/4 on the veth (SPDP
 discovery multicast needs a route; it reaches only the other namespace). Discovery:
 `ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`. An rclpy observer (Fast DDS) runs next to the controller, in its
-namespace. UDP loss is an nftables random drop on the input hook of each namespace's veth, each way:
+namespace. UDP loss is an nftables random drop on the input hook of each namespace's veth, each way, of the
+packets from the other host:
 
     table inet loss { chain input { type filter hook input priority 0;
-        iifname VETH meta l4proto udp counter
-        iifname VETH meta l4proto udp numgen random mod 100 < P counter drop } }
+        iifname VETH ip saddr PEER meta l4proto udp counter
+        iifname VETH ip saddr PEER meta l4proto udp numgen random mod 100 < P counter drop } }
 
-(the two counters give the UDP packets that arrived and those dropped: the measured loss). The baseline is the
-same three processes in one namespace on loopback (`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`), measured in the same
-run. Every figure of a window comes from stamps and counters, not from wall-clock timing:
+(the two counters give the UDP packets that arrived and those dropped: the measured loss). `ip saddr PEER`: a
+host's own multicast (RustDDS sends user data to the readers' multicast locator) is looped back to it with the
+veth as its input interface; those copies are neither counted nor dropped. The baseline is the same three
+processes in one namespace on loopback (`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`), measured in the same run before
+and after the two hosts (`loopback`, `loopback after`). Every figure of a window comes from stamps and counters,
+not from wall-clock timing:
   - controller rate: the controller's own `cycles` counter in its `/diagnostics`, over the diagnostics' stamps (one
     `/shoulder/controller_state` per cycle; `sent:/shoulder/controller_state` is the same count as sent over DDS);
   - SAFE: the controller's `safe_cycles` and `watchdog_trips` counters, and the observed controller_state samples
     with `mode == MODE_SAFE`;
   - tracking error |θd − θ̂| (norm of `tracking_error`, rad) p50 / p99 / max over the observed samples;
-  - the hardware's state rate (`sent:/shoulder/actuator_states` over its diagnostics' stamps) and its
-    sensor → actuator latency p99 (`latency_p99_us`);
+  - the hardware's state rate (`sent:/shoulder/actuator_states` over its diagnostics' stamps), its
+    sensor → actuator latency p99 (`latency_p99_us`) and the longest its loop thread was held past its period
+    (`period_jitter_max_us`; a host stall: see `host_stall`, `--redo-stalls`);
   - CPU of each process (utime + stime from /proc) over the window, in cores; UDP packets per second into each
     namespace and the measured loss from the nftables counters.
 
 Usage (as root, with the ROS environment: `source launch_scripts/ros_env.sh`; binaries from
 `cargo build --release --bins`):
-  python3 launch_scripts/two_hosts.py                      # loopback, then two hosts at 0, 2, 10 % loss, 10 s each
+  python3 launch_scripts/two_hosts.py                      # loopback, two hosts at 0, 2, 10 % loss, loopback; 10 s each
   python3 launch_scripts/two_hosts.py --loss 0,1,2,5,10 --span 20 --json out.json
+  python3 launch_scripts/two_hosts.py --redo-stalls 2       # a window the host stalled in is measured again (the test)
   python3 launch_scripts/two_hosts.py --trigger timer      # the controller on its timer instead of on_state
 Needs iproute2 (`ip netns`) and nftables (`apt-get install -y nftables`). Stops every process it started (process
 groups; anything left in its namespaces is killed) and deletes its namespaces, also on failure or Ctrl-C.
@@ -168,19 +174,20 @@ class TwoHosts:
         return bad
 
     def set_loss(self, percent: int) -> None:
-        """Random UDP drop of `percent` % on the input of each namespace's veth (0: counters only)."""
+        """Random drop of `percent` % of the UDP packets from the other host, on the input of each namespace's veth
+        (0: counters only)."""
         if not 0 <= percent <= 100:
             raise ValueError(f"loss {percent} % outside [0, 100]")
-        for ns, ifn in ((self.ctl, self.if_ctl), (self.hw, self.if_hw)):
-            drop = (f'    iifname "{ifn}" meta l4proto udp numgen random mod 100 < {percent} counter drop\n'
-                    if percent > 0 else "")
+        for ns, ifn, peer in ((self.ctl, self.if_ctl, ADDR_HW), (self.hw, self.if_hw, ADDR_CTL)):
+            match = f'iifname "{ifn}" ip saddr {peer} meta l4proto udp'
+            drop = f"    {match} numgen random mod 100 < {percent} counter drop\n" if percent > 0 else ""
             script = (
                 "table inet loss\n"
                 "delete table inet loss\n"
                 "table inet loss {\n"
                 "  chain input {\n"
                 "    type filter hook input priority 0; policy accept;\n"
-                f'    iifname "{ifn}" meta l4proto udp counter\n'
+                f"    {match} counter\n"
                 f"{drop}"
                 "  }\n"
                 "}\n"
@@ -303,9 +310,11 @@ class Graph:
     """The shoulder system plus the observer, placed on the two hosts or all on one (loopback)."""
 
     def __init__(self, hosts: TwoHosts, layout: str, bin_dir: Path, log_dir: Path, domain: int,
-                 trigger: Optional[str] = None, config: Optional[Path] = None, prefix: tuple = ()):
+                 trigger: Optional[str] = None, config: Optional[Path] = None, prefix: tuple = (),
+                 tag: Optional[str] = None):
         assert layout in ("loopback", "two_hosts"), layout
         self.hosts, self.layout = hosts, layout
+        self.tag = tag or layout  # names its log files
         self.bin_dir, self.log_dir, self.domain = Path(bin_dir), Path(log_dir), domain
         self.trigger = trigger
         self.prefix = list(prefix)
@@ -333,7 +342,7 @@ class Graph:
             raise SetupError(f"not built: {', '.join(missing)} (cargo build --release --bins)")
         env = self.env()
         hw_ns = self.hosts.hw if self.layout == "two_hosts" else self.hosts.ctl
-        tag = self.layout
+        tag = self.tag
         self.procs[OBSERVER] = Proc(
             OBSERVER, self.hosts.ctl,
             [sys.executable, str(Path(__file__).resolve()), "observe", "--domain", str(self.domain)],
@@ -345,8 +354,8 @@ class Graph:
             [*self.prefix, str(self.bin_dir / "fake_hardware"), "--ros-args", "-r", f"__node:={HARDWARE}",
              "--params-file", str(self.config)],
             env, self.log_dir / f"{tag}-{HARDWARE}.log")
-        ctl_args = [*self.prefix, str(self.bin_dir / "shoulder_controller"), "--ros-args", "-r", f"__node:={CONTROLLER}",
-                    "--params-file", str(self.config)]
+        ctl_args = [*self.prefix, str(self.bin_dir / "shoulder_controller"), "--ros-args",
+                    "-r", f"__node:={CONTROLLER}", "--params-file", str(self.config)]
         if self.trigger:
             ctl_args += ["-p", f"trigger:={self.trigger}"]
         self.procs[CONTROLLER] = Proc(CONTROLLER, self.hosts.ctl, ctl_args, env,
@@ -448,22 +457,57 @@ class Graph:
 # The whole measurement
 
 
+# A hardware loop held this long (half the controller's 20 ms state timeout) is a host stall, and a hardware that
+# publishes less than this did not get its loop run on time (see host_stall).
+STALL_MS = 10.0
+MIN_PLANT_HZ = 990.0
+
+
+def _terminated(signum, frame) -> None:
+    raise SystemExit(128 + signum)
+
+
+def host_stall(w: dict) -> Optional[str]:
+    """Why window `w` saw the machine hold a loop thread (None if it did not): the hardware's loop went
+    `STALL_MS` or more past its period (the plant itself sent no state for that long) or sent fewer than
+    `MIN_PLANT_HZ` states a second, or the controller's guard excused a late wake-up of its own. All are the loop
+    threads' own timing, outside the network path between the hosts: on this kind of VM a lone SCHED_FIFO thread is
+    sometimes stopped 10-30 ms, long enough for a SAFE cycle that says nothing about the loss or the QoS."""
+    c, h = w["diag"].get(CONTROLLER, {}), w["diag"].get(HARDWARE, {})
+    why = []
+    if (h.get("jitter_max_ms") or 0) >= STALL_MS:
+        why.append(f"the hardware's loop was held {h['jitter_max_ms']} ms")
+    if (h.get("states_hz") or 0) < MIN_PLANT_HZ:
+        why.append(f"the hardware published {h.get('states_hz')} Hz (its loop did not keep 1 kHz)")
+    if c.get("stalls_excused"):
+        why.append(f"controller woke late {c['stalls_excused']}x")
+    return ", ".join(why) or None
+
+
 def measure(bin_dir: Path, log_dir: Path, domain: int, losses=(0, 2, 10), span: float = 10.0,
             warmup: float = 2.0, settle: float = 1.0, trigger: Optional[str] = None,
             progress: Callable[[str], None] = lambda s: None, layouts=("loopback", "two_hosts"),
-            prefix: tuple = ()) -> dict:
+            prefix: tuple = (), redo: Callable[[dict], Optional[str]] = lambda w: None,
+            max_redo: int = 0) -> dict:
     """Loopback baseline, then two hosts at each loss level (the same processes, loss changed between windows).
-    Returns {"windows": [...], "exit_codes": {...}, "isolation": [...], "namespaces_removed": bool}."""
+    A window for which `redo` gives a reason is measured again, at most `max_redo` times (the earlier attempts go
+    to "redone" with the reason). Returns {"windows": [...], "redone": [...], "exit_codes": {...},
+    "isolation": [...], "namespaces_removed": bool}."""
     hosts = TwoHosts()
-    out: dict = {"windows": [], "exit_codes": {}, "trigger": trigger or "config", "span_s": span}
+    out: dict = {"windows": [], "redone": [], "exit_codes": {}, "trigger": trigger or "config", "span_s": span}
     graph: Optional[Graph] = None
+    # SIGTERM (a CI timeout, `kill`) unwinds through the clean-up below like Ctrl-C, instead of leaving the
+    # processes and namespaces behind
+    main_thread = threading.current_thread() is threading.main_thread()
+    prev_term = signal.signal(signal.SIGTERM, _terminated) if main_thread else None
     try:
         hosts.create()
         out["isolation"] = hosts.isolated()
         out["addresses"] = {hosts.ctl: f"{ADDR_CTL}/{PREFIX}", hosts.hw: f"{ADDR_HW}/{PREFIX}"}
         out["routes"] = {ns: hosts.routes(ns) for ns in (hosts.ctl, hosts.hw)}
-        for layout in layouts:
-            graph = Graph(hosts, layout, bin_dir, log_dir, domain, trigger, prefix=prefix)
+        for n_layout, layout in enumerate(layouts):
+            graph = Graph(hosts, layout, bin_dir, log_dir, domain, trigger, prefix=prefix,
+                          tag=layout if layout not in layouts[:n_layout] else f"{layout}-{n_layout + 1}")
             progress(f"{layout}: starting")
             graph.start()
             r = graph.ready()
@@ -472,17 +516,28 @@ def measure(bin_dir: Path, log_dir: Path, domain: int, losses=(0, 2, 10), span: 
             for i, p in enumerate(levels):
                 if p is not None:
                     hosts.set_loss(p)
-                name = "loopback" if p is None else f"two hosts {p} %"
+                name = f"two hosts {p} %" if p is not None else (
+                    "loopback after" if "loopback" in layouts[:n_layout] else "loopback")
                 w = graph.window(name, warmup if i == 0 else settle, span)
-                out["windows"].append(w)
                 progress(f"{name}: {row_text(w)}")
-            out["exit_codes"][layout] = graph.stop()
+                for _ in range(max_redo):
+                    why = redo(w)
+                    if not why:
+                        break
+                    progress(f"{name}: measured again ({why})")
+                    out["redone"].append(dict(w, redo_reason=why))
+                    w = graph.window(name, settle, span)
+                    progress(f"{name}: {row_text(w)}")
+                out["windows"].append(w)
+            out["exit_codes"][f"{layout} ({n_layout + 1})"] = graph.stop()
             graph = None
     finally:
         if graph is not None:
             graph.stop()
         hosts.destroy()
         out["namespaces_removed"] = hosts.gone()
+        if main_thread:
+            signal.signal(signal.SIGTERM, prev_term if prev_term is not None else signal.SIG_DFL)
     return out
 
 
@@ -497,8 +552,8 @@ def row_text(w: dict) -> str:
 def table(result: dict) -> str:
     """The figure table (Markdown) of a measurement."""
     head = ("| run | UDP loss measured into ctl / hw | controller_state Hz (cycles) | observed Hz | SAFE cycles "
-            "(samples) | watchdog trips | error p50 / p99 / max rad | states Hz | latency p99 µs | CPU controller / "
-            "hardware / observer, cores | UDP in ctl / hw, pkt/s |")
+            "(samples) | watchdog trips | error p50 / p99 / max rad | states Hz | latency p99 µs | hardware held "
+            "max ms | CPU controller / hardware / observer, cores | UDP in ctl / hw, pkt/s |")
     rows = [head, "|" + "---|" * (head.count("|") - 1)]
     for w in result["windows"]:
         c, h = w["diag"].get(CONTROLLER, {}), w["diag"].get(HARDWARE, {})
@@ -508,7 +563,8 @@ def table(result: dict) -> str:
         rows.append(
             f"| {w['name']} | {loss} | {c.get('cycles_hz')} | {w['observed_hz']} | {c.get('safe_cycles')} "
             f"({w['safe_samples']}) | {c.get('watchdog_trips')} | {e['p50']:.2e} / {e['p99']:.2e} / {e['max']:.2e} | "
-            f"{h.get('states_hz')} | {h.get('latency_p99_us')} | {cpu.get(CONTROLLER)} / {cpu.get(HARDWARE)} / "
+            f"{h.get('states_hz')} | {h.get('latency_p99_us')} | {h.get('jitter_max_ms')} | "
+            f"{cpu.get(CONTROLLER)} / {cpu.get(HARDWARE)} / "
             f"{cpu.get(OBSERVER)} | {u['ctl']['udp_in_per_s']} / {u['hw']['udp_in_per_s']} |")
     return "\n".join(rows)
 
@@ -697,8 +753,8 @@ def emit_window(cmd: dict, cs: list, diags: dict, wait, emit) -> None:
         d = {"span_s": round(dt, 3)}
         cyc = delta("cycles")
         d["cycles_hz"] = round(cyc / dt, 1) if cyc is not None and dt > 0 else None
-        for key in ("safe_cycles", "watchdog_trips", "overruns", "publish_failures", "inputs_dropped",
-                    "inputs_undecodable"):
+        for key in ("safe_cycles", "watchdog_trips", "stalls_excused", "overruns", "publish_failures",
+                    "inputs_dropped", "inputs_undecodable"):
             x = delta(key)
             d[key] = int(x) if x is not None else None
         for key in b[1]:
@@ -706,6 +762,11 @@ def emit_window(cmd: dict, cs: list, diags: dict, wait, emit) -> None:
                 x = delta(key)
                 d[key + "_hz"] = round(x / dt, 1) if x is not None and dt > 0 else None
         d["states_hz"] = d.get("sent:/shoulder/actuator_states_hz")
+        # the longest the loop thread went between two cycles in the window, over |measured period - nominal|
+        # (each /diagnostics gives its max over the cycles since the previous one)
+        jit = [_num(x[1].get("period_jitter_max_us")) for x in v if a[0] < x[0] <= b[0]]
+        jit = [j for j in jit if j is not None]
+        d["jitter_max_ms"] = round(max(jit) * 1e-3, 2) if jit else None
         for key in ("latency_p50_us", "latency_p99_us", "latency_max_us", "mode", "rate_hz", "trigger"):
             if key in b[1]:
                 d[key] = b[1][key]
@@ -730,8 +791,11 @@ def main() -> int:
                                                        "release"))
     ap.add_argument("--domain", type=int, default=None, help="ROS_DOMAIN_ID (default: 1 + pid %% 100)")
     ap.add_argument("--prefix", default="", help="command prefix for the nodes (e.g. 'chrt -f 20')")
-    ap.add_argument("--layouts", default="loopback,two_hosts", help="which graphs to measure, in order")
+    ap.add_argument("--layouts", default="loopback,two_hosts,loopback",
+                    help="which graphs to measure, in order (a second loopback: the baseline again, `loopback after`)")
     ap.add_argument("--json", metavar="FILE", default=None, help="also write the figures as JSON")
+    ap.add_argument("--redo-stalls", type=int, default=0, metavar="N",
+                    help="measure a window again (at most N times) when the host held a loop thread in it")
     ap.add_argument("--log-dir", default=None, help="keep the nodes' logs here (default: a temporary directory)")
     a = ap.parse_args()
     if a.what == "observe":
@@ -743,13 +807,16 @@ def main() -> int:
     try:
         result = measure(Path(a.bin_dir), log_dir, domain, losses, a.span, a.warmup, a.settle, a.trigger,
                          progress=lambda s: print(f"[two_hosts] {s}", file=sys.stderr, flush=True),
-                         layouts=[x for x in a.layouts.split(",") if x], prefix=tuple(a.prefix.split()))
+                         layouts=[x for x in a.layouts.split(",") if x], prefix=tuple(a.prefix.split()),
+                         redo=host_stall, max_redo=a.redo_stalls)
     except SetupError as e:
         print(f"two_hosts: {e}", file=sys.stderr)
         return 2
     print(f"two hosts on one machine: {ADDR_CTL}/{PREFIX} (controller + observer) <-veth-> {ADDR_HW}/{PREFIX} "
           f"(hardware), trigger {result['trigger']}, {a.span:.0f} s of stamps per window; logs in {log_dir}")
     print(table(result))
+    for w in result["redone"]:
+        print(f"(measured again: {w['name']}, {w['redo_reason']}: {row_text(w)})")
     print(f"exit codes: {result['exit_codes']}; namespaces removed: {result['namespaces_removed']}")
     if a.json:
         Path(a.json).write_text(json.dumps(result, indent=2))

@@ -179,6 +179,14 @@ pub struct Tick {
     /// `index`, `t` and `now` are derived from it: `index = sim_ns / period`, `t = sim_ns·1e-9`, and `now` is the
     /// sim clock's instant for it, so timeouts computed from `now` are in sim time.
     pub sim_ns: Option<u64>,
+    /// Where this cycle stands on the clock its period is measured on, ns (`None`: not known). The timer: the
+    /// deadline `index·period` after the loop start, or the wake-up when the thread woke a period or more late
+    /// (the host held it: that time passed for a plant's physics and a controller's trajectory too); sim time:
+    /// the sim time; the `on_state` trigger: the header stamp of the actuator state that ran the cycle (the
+    /// plant's own clock, so the period after a lost state spans two plant periods). The length of a period
+    /// (a controller's and a plant's `dt`) is its difference to the previous cycle's
+    /// ([`crate::bus::runner::Cycle::control`], [`crate::bus::runner::Cycle::plant`]).
+    pub clock_ns: Option<u64>,
     /// Sim time only: the same step again (an input was re-sent, e.g. after a lost reply). The body must not
     /// advance anything; it re-publishes what it published for this step.
     pub repeat: bool,
@@ -482,9 +490,11 @@ pub fn setup_loop_thread(opts: &LoopOptions) -> (bool, bool) {
 /// SCHED_FIFO priority of a node process's I/O threads (the DDS participant's threads, the tokio runtime, the DDS
 /// writer thread): below the loop threads' [`LoopOptions::default`] 50, above every `SCHED_OTHER` process. The loop
 /// thread alone being FIFO is not enough: each state reaches it, and each command leaves it, through these threads,
-/// and on a loaded 2-core machine `SCHED_OTHER` threads wait tens of ms for a core (measured: 2 × 1 kHz nodes
-/// next to other load, CPU pressure 60-70 %: sensor → actuator latency p99 9-24 ms and 46-438 SAFE cycles in 10 s
-/// with `SCHED_OTHER` I/O; 0.4-0.5 ms and 0 SAFE with FIFO I/O, `launch_scripts/two_hosts.py`).
+/// and on a loaded 2-core machine `SCHED_OTHER` threads wait milliseconds for a core. Measured with
+/// `launch_scripts/two_hosts.py` (shoulder controller and hardware on two hosts, the machine shared with other
+/// builds, two consecutive runs): at 10 % loss each way, `SCHED_OTHER` I/O gave 27 SAFE cycles in 10 s (9 watchdog
+/// trips) and a sensor → actuator latency p99 of 2.7 ms, FIFO I/O 1 SAFE cycle (a host stall) and 0.8 ms; at 0 %,
+/// 1.9 ms against 1.0 ms.
 pub const IO_FIFO_PRIORITY: i32 = 40;
 
 /// Environment variable overriding [`IO_FIFO_PRIORITY`] for a node process: 1 ..= 49, or 0 to keep its I/O
@@ -603,14 +613,21 @@ pub fn timer_loop(
         }
         let now = Instant::now();
         let measured = prev_wake.map(|p| now - p);
+        let deadline = sched.deadline_ns(k);
+        let late = clock.elapsed_ns(now).saturating_sub(deadline);
         let tick = Tick {
             index: k,
             t: k as f64 * dt,
             dt,
             now,
             measured_period: measured.unwrap_or(Duration::ZERO),
-            late: Duration::from_nanos(clock.elapsed_ns(now).saturating_sub(sched.deadline_ns(k))),
+            late: Duration::from_nanos(late),
             sim_ns: None,
+            clock_ns: Some(if late >= sched.period_ns {
+                deadline + late
+            } else {
+                deadline
+            }),
             repeat: false,
         };
         let done = body(&tick);
