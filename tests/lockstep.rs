@@ -425,7 +425,11 @@ fn lockstep_controller_goes_safe_when_states_stop_while_sim_time_runs() {
         "lock-step never reached step 500"
     );
     procs.interrupt_nowait("hardware");
-    std::thread::sleep(Duration::from_millis(800)); // the hardware has stopped stepping (it lingers on exit)
+    // the hardware has stopped stepping once it has exited (after its exit linger): wait for that, not a clock
+    assert!(
+        procs.wait_stopping(Duration::from_secs(20)),
+        "the lock-step hardware did not exit on SIGINT"
+    );
     while let Ok(Some((m, _))) = states.take() {
         last_state = last_state.max(m.header.stamp.as_nanos().unwrap());
     }

@@ -278,18 +278,27 @@ fn snake_states_commands_statics_and_passive_legs_over_dds() {
     );
     assert!((25.0..=36.0).contains(&mrate), "marker rate {mrate:.1} Hz");
 
-    // 4. stale commands → passive legs: the unsupported snake sags onto its end stops
-    std::thread::sleep(Duration::from_millis(1000));
-    let sagged = mean_lengths(&states, 50);
-    while let Ok(Some(_)) = shape.take() {} // drop the markers queued while we slept
-    let mut tip = None;
-    take_until(&shape, Duration::from_secs(2), |m| {
-        tip = Some(m.points[N]);
-        true
-    });
-    let tip = tip.unwrap();
+    // 4. stale commands → passive legs: the unsupported snake sags onto its end stops. Judged on the states
+    //    themselves (until the legs have given way and the tip has dropped, at most 10 s), not after a fixed time.
+    let t_stale = Instant::now();
+    let (sagged, tip) = loop {
+        let sagged = mean_lengths(&states, 50);
+        while let Ok(Some(_)) = shape.take() {} // the markers queued meanwhile: only a fresh one counts
+        let mut tip = None;
+        take_until(&shape, Duration::from_secs(2), |m| {
+            tip = Some(m.points[N]);
+            true
+        });
+        let tip = tip.expect("no shape marker while the legs are passive");
+        if (max_dev(&sagged, &l0) > 0.01 && tip.y < -0.1)
+            || t_stale.elapsed() > Duration::from_secs(10)
+        {
+            break (sagged, tip);
+        }
+    };
     println!(
-        "1 s after the last command: legs up to {:.3} m off their lengths, tip at ({:.3}, {:.3}) m",
+        "{:.2} s after the last command: legs up to {:.3} m off their lengths, tip at ({:.3}, {:.3}) m",
+        t_stale.elapsed().as_secs_f64(),
         max_dev(&sagged, &l0),
         tip.x,
         tip.y

@@ -56,6 +56,25 @@ impl Procs {
             self.stopping.push(c);
         }
     }
+    /// Wait until every child sent SIGINT by [`Procs::interrupt_nowait`] has exited (a condition: its loop has
+    /// ended and it has left the domain), at most `timeout`; true if they all did.
+    #[allow(dead_code)]
+    pub fn wait_stopping(&mut self, timeout: Duration) -> bool {
+        let t0 = Instant::now();
+        loop {
+            if self
+                .stopping
+                .iter_mut()
+                .all(|c| matches!(c.try_wait(), Ok(Some(_))))
+            {
+                return true;
+            }
+            if t0.elapsed() >= timeout {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
     /// SIGINT one child and wait for it (up to 5 s); returns its exit status code.
     pub fn interrupt(&mut self, name: &str) -> Option<i32> {
         let i = self.children.iter().position(|(n, _)| n == name)?;

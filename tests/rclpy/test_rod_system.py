@@ -116,12 +116,19 @@ def test_rod_topics_types_and_rates(node, rod, probe, metrics):
 def publish_setpoint(node, value: float, cstate, what: str):
     pub = node.create_publisher(Float64, T_SETPOINT, PRODUCT_QOS)
     wait_until(lambda: pub.get_subscription_count() > 0, DISCOVERY_TIMEOUT, f"a subscriber on {T_SETPOINT}")
-    time.sleep(0.3)
-    after = cstate.seq
-    pub.publish(Float64(data=value))
-    s = cstate.wait_for(lambda m: m.setpoint_source == "external" and abs(m.setpoint - value) < 1e-12, timeout=5.0,
-                        after=after, what=what)
-    return pub, s
+    # re-sent until the controller shows it (the damper may not have matched our writer yet when we see its
+    # reader): a condition, not a pause; a setpoint is a level, so a repeat changes nothing
+    deadline = time.monotonic() + DISCOVERY_TIMEOUT
+    while True:
+        after = cstate.seq
+        pub.publish(Float64(data=value))
+        try:
+            s = cstate.wait_for(lambda m: m.setpoint_source == "external" and abs(m.setpoint - value) < 1e-12,
+                                timeout=1.0, after=after, what=what)
+            return pub, s
+        except AssertionError:
+            if time.monotonic() > deadline:
+                raise
 
 
 def test_rod_step_response_eq26_and_tension_decay(node, rod, probe, metrics):

@@ -46,20 +46,35 @@ def dropped(diags, name, after=0, more_than=None, timeout=DISCOVERY_TIMEOUT):
     return int(float(diag_for(s.msg, name)["inputs_dropped"])), s.seq
 
 
-def inject(node, topic, msgs):
+def inject(node, topic, msgs, diags, name):
+    """Publish `msgs` once each on `topic`, after the receiving node has been seen dropping (and counting) a first
+    bad message of ours, `msgs[0]` re-sent until it is: the match is proven on both sides, not assumed after a
+    pause. Returns the publisher and the node's (inputs_dropped, diagnostics seq) before the counted messages."""
     pub = node.create_publisher(JointState, topic, PRODUCT_QOS)
     wait_until(lambda: pub.get_subscription_count() > 0, DISCOVERY_TIMEOUT, f"a Rust subscriber on {topic}")
-    time.sleep(0.3)  # let the reliable match settle on both sides before the first sample
+    d0, seq = dropped(diags, name)
+    deadline = time.monotonic() + DISCOVERY_TIMEOUT
+    while True:
+        pub.publish(msgs[0])
+        try:
+            d0, seq = dropped(diags, name, after=seq, more_than=d0, timeout=1.5)
+            break
+        except AssertionError:
+            if time.monotonic() > deadline:
+                raise
+    # the first diagnostics after the count rose may still be rising from a late duplicate: settle on two equal ones
+    d_next, seq = dropped(diags, name, after=seq)
+    while d_next != d0:
+        d0, (d_next, seq) = d_next, dropped(diags, name, after=seq)
     for m in msgs:
         pub.publish(m)
-        time.sleep(0.01)
-    return pub
+        time.sleep(0.02)  # spacing: our control-path reader keeps the latest sample only (best effort, keep-last 1)
+    return pub, d0, seq
 
 
 def test_bad_actuator_commands_are_dropped_by_the_hardware(node, shoulder, probe, metrics):
     diags = probe(DiagnosticArray, T_DIAGNOSTICS)
     states = probe(JointState, T_ACTUATOR_STATES)
-    d0, seq = dropped(diags, HARDWARE_NODE)
     n = len(LEGS)
     bad = [
         joint_state(node, LEGS, effort=[math.nan] + [0.0] * (n - 1)),
@@ -69,7 +84,7 @@ def test_bad_actuator_commands_are_dropped_by_the_hardware(node, shoulder, probe
         joint_state(node, ["leg1", "leg1", "leg3", "leg4"], effort=[0.0] * n),  # duplicate name
     ]
     after = states.seq
-    pub = inject(node, T_ACTUATOR_COMMANDS, bad)
+    pub, d0, seq = inject(node, T_ACTUATOR_COMMANDS, bad, diags, HARDWARE_NODE)
     d1, _ = dropped(diags, HARDWARE_NODE, after=seq, more_than=d0 + len(bad) - 1, timeout=5.0)
     metrics["hardware_bad_commands_injected_vs_dropped"] = f"{len(bad)} vs {d1 - d0}"
     assert d1 - d0 == len(bad), f"injected {len(bad)} bad commands, hardware dropped {d1 - d0}"
@@ -87,7 +102,6 @@ def test_bad_actuator_states_are_dropped_by_the_controller(node, shoulder, probe
     cstate = probe(ShoulderControllerState, T_CONTROLLER_STATE)
     cstate.wait_for(lambda m: m.mode == ShoulderControllerState.MODE_COMPUTED_TORQUE, timeout=DISCOVERY_TIMEOUT,
                     what="computed-torque mode")
-    d0, seq = dropped(diags, CONTROLLER_NODE)
     ok = [0.2, 0.2, 0.2, 0.2]
     bad = [
         joint_state(node, LEGS, position=[math.nan, 0.2, 0.2, 0.2], velocity=[0.0] * 4, effort=[0.0] * 4),
@@ -97,7 +111,7 @@ def test_bad_actuator_states_are_dropped_by_the_controller(node, shoulder, probe
         joint_state(node, ["a", "b", "c", "d"], position=ok, velocity=[0.0] * 4, effort=[0.0] * 4),
     ]
     after = cmds.seq
-    pub = inject(node, T_ACTUATOR_STATES, bad)
+    pub, d0, seq = inject(node, T_ACTUATOR_STATES, bad, diags, CONTROLLER_NODE)
     d1, _ = dropped(diags, CONTROLLER_NODE, after=seq, more_than=d0 + len(bad) - 1, timeout=5.0)
     metrics["controller_bad_states_injected_vs_dropped"] = f"{len(bad)} vs {d1 - d0}"
     assert d1 - d0 == len(bad), f"injected {len(bad)} bad states, controller dropped {d1 - d0}"
