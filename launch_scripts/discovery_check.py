@@ -32,6 +32,7 @@ import json
 import math
 import os
 import random
+import select
 import shutil
 import signal
 import socket
@@ -168,8 +169,6 @@ def idle_main(n: int, domain: int) -> int:
             node = rclpy.create_node(f"discovery_idle_{os.getpid()}_{i}", context=ctx)
             ctxs.append((ctx, node))
         print("ready", flush=True)
-        import select
-
         while not stop["now"]:
             r, _, _ = select.select([sys.stdin], [], [], 0.2)
             if r and not sys.stdin.readline():
@@ -186,51 +185,95 @@ def idle_main(n: int, domain: int) -> int:
 
 
 class Group:
-    """A child in its own process group (so stopping it reaches everything it started)."""
+    """A child started in a session of its own (`start_new_session`), stopped with everything in that session.
+
+    `continuum launch` puts every node in a process group of its own (so a terminal's Ctrl-C reaches only the
+    launcher), but they all stay in the launcher's session: `stop` signals the child's process group first (the
+    launcher then stops its nodes in order), and SIGKILLs whatever is left in the session at the end, so no node
+    survives a launcher that hung or was killed."""
 
     def __init__(self, args: list[str], log: Optional[Path], env: dict, stdin=subprocess.DEVNULL,
                  stdout=None, cwd: Path = REPO):
         self.args = args
         self._log = open(log, "wb") if log is not None else subprocess.DEVNULL
-        self.proc = subprocess.Popen(args, cwd=str(cwd), env=env, stdin=stdin,
-                                     stdout=stdout if stdout is not None else self._log, stderr=self._log,
-                                     start_new_session=True)
-        self.pgid = self.proc.pid
+        try:
+            self.proc = subprocess.Popen(args, cwd=str(cwd), env=env, stdin=stdin,
+                                         stdout=stdout if stdout is not None else self._log, stderr=self._log,
+                                         start_new_session=True)
+        except BaseException:
+            if self._log is not subprocess.DEVNULL:
+                self._log.close()
+            raise
+        self.sid = self.proc.pid  # session id == process group id == the child's pid
+        self._stopped = False
 
     def alive(self) -> bool:
         return self.proc.poll() is None
 
     def stop(self, sigs=((signal.SIGINT, 8.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0))) -> Optional[int]:
-        for sig, wait in sigs:
+        """Signal the child's process group with each (signal, wait) in turn until the whole session is gone,
+        then SIGKILL anything left in the session. Idempotent."""
+        if self._stopped:
+            return self.proc.returncode
+        self._stopped = True
+        try:
+            for sig, wait in sigs:
+                if not _session_pids(self.sid, self.proc):
+                    break
+                try:
+                    os.killpg(self.sid, sig)
+                except ProcessLookupError:
+                    pass
+                if _wait_session_gone(self.sid, self.proc, wait):
+                    break
+            for _ in range(3):
+                left = _session_pids(self.sid, self.proc)
+                if not left:
+                    break
+                for pid in left:
+                    try:
+                        os.kill(pid, signal.SIGKILL)
+                    except ProcessLookupError:
+                        pass
+                _wait_session_gone(self.sid, self.proc, 2.0)
             try:
-                os.killpg(self.pgid, sig)
-            except ProcessLookupError:
-                break
-            if _wait_group_gone(self.proc, self.pgid, wait):
-                break
-        try:
-            os.killpg(self.pgid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        try:
-            self.proc.wait(timeout=3.0)
-        except subprocess.TimeoutExpired:
-            pass
-        if self._log is not subprocess.DEVNULL:
-            self._log.close()
+                self.proc.wait(timeout=3.0)
+            except subprocess.TimeoutExpired:
+                pass
+        finally:
+            if self._log is not subprocess.DEVNULL:
+                self._log.close()
         return self.proc.returncode
 
 
-def _wait_group_gone(proc, pgid: int, timeout: float) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
+def _session_pids(sid: int, proc: Optional[subprocess.Popen] = None) -> list[int]:
+    """Live (not zombie) processes of session `sid` (from /proc/PID/stat); reaps `proc` if it has exited."""
+    if proc is not None:
         proc.poll()
+    out = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
         try:
-            os.killpg(pgid, 0)
-        except ProcessLookupError:
+            with open(f"/proc/{d}/stat") as f:
+                stat = f.read()
+        except OSError:
+            continue
+        # pid (comm) state ppid pgrp session ...; comm may contain spaces and parentheses
+        fields = stat[stat.rindex(")") + 2:].split()
+        if len(fields) >= 4 and fields[0] != "Z" and int(fields[3]) == sid:
+            out.append(int(d))
+    return out
+
+
+def _wait_session_gone(sid: int, proc: Optional[subprocess.Popen], timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while True:
+        if not _session_pids(sid, proc):
             return True
-        time.sleep(0.02)
-    return False
+        if time.monotonic() >= end:
+            return False
+        time.sleep(0.05)
 
 
 def _ports_free(domain: int) -> bool:
@@ -324,11 +367,13 @@ def run_check(starts: int = 100, deadline: float = 10.0, extra: int = 12, layout
     results = []
     idle = None
     sut = cap = None
+    completed = False
     try:
         if extra > 0:
             idle = Group(me + ["--idle", str(extra), "--domain", str(domain)], None, env,
                          stdin=subprocess.PIPE, stdout=subprocess.PIPE)
-            line = idle.proc.stdout.readline().decode().strip()  # blocks until the participants exist
+            ready, _, _ = select.select([idle.proc.stdout], [], [], 120.0)  # until the participants exist
+            line = idle.proc.stdout.readline().decode().strip() if ready else "(nothing within 120 s)"
             if line != "ready":
                 raise RuntimeError(f"the idle participants did not start (got {line!r})")
         for i in range(starts):
@@ -343,9 +388,16 @@ def run_check(starts: int = 100, deadline: float = 10.0, extra: int = 12, layout
             args = [str(exe), "launch", str(launch), "--config-dir", str(REPO / "config")] + (
                 ["--status-interval", "5"] if status else ["--no-status"])
             sut = Group(args, log, env)
-            probe = subprocess.run(me + ["--probe", "--deadline", str(deadline), "--domain", str(domain),
-                                         "--topics", ",".join(topics)],
-                                   env=env, capture_output=True, text=True, timeout=deadline + 60)
+            probe_log = logs / f"probe-{i:03d}.log"
+            probe = Group(me + ["--probe", "--deadline", str(deadline), "--domain", str(domain),
+                                "--topics", ",".join(topics)], probe_log, env, stdout=subprocess.PIPE)
+            try:
+                probe_out, _ = probe.proc.communicate(timeout=deadline + 60)
+            except subprocess.TimeoutExpired:
+                probe_out = b""
+            finally:
+                probe.stop(sigs=((signal.SIGTERM, 3.0), (signal.SIGKILL, 2.0)))
+            probe_out = probe_out.decode(errors="replace")
             alive = sut.alive()
             sut.stop()
             sut = None
@@ -353,9 +405,9 @@ def run_check(starts: int = 100, deadline: float = 10.0, extra: int = 12, layout
                 cap.stop(sigs=((signal.SIGINT, 3.0), (signal.SIGKILL, 2.0)))
                 cap = None
             try:
-                r = json.loads(probe.stdout.strip().splitlines()[-1])
+                r = json.loads(probe_out.strip().splitlines()[-1])
             except (IndexError, json.JSONDecodeError):
-                raise RuntimeError(f"the probe failed (exit {probe.returncode}):\n{probe.stdout}\n{probe.stderr}")
+                raise RuntimeError(f"the probe failed (exit {probe.proc.returncode}):\n{probe_out}")
             first = r["first"]
             missed = sorted(t for t, v in first.items() if v is None)
             res = {
@@ -378,8 +430,10 @@ def run_check(starts: int = 100, deadline: float = 10.0, extra: int = 12, layout
                 pcap.unlink(missing_ok=True)
             if not keep_logs and not keep:
                 log.unlink(missing_ok=True)
+                probe_log.unlink(missing_ok=True)
             if missed and stop_on_miss:
                 break
+        completed = True
     finally:
         if cap:
             cap.stop(sigs=((signal.SIGINT, 3.0), (signal.SIGKILL, 2.0)))
@@ -391,7 +445,10 @@ def run_check(starts: int = 100, deadline: float = 10.0, extra: int = 12, layout
             except OSError:
                 pass
             idle.stop(sigs=((signal.SIGTERM, 10.0), (signal.SIGKILL, 3.0)))
-        if not keep_logs and not any(r["kept"] for r in results):
+        if not completed:
+            print(f"# discovery_check: stopped early; every process it started is stopped; logs in {logs}",
+                  file=sys.stderr, flush=True)
+        elif not keep_logs and not any(r["kept"] for r in results):
             shutil.rmtree(tmp, ignore_errors=True)
     summary = summarize(results, topics)
     summary.update(domain=domain, layout=layout, participants=participants, extra=extra, deadline=deadline,
@@ -437,9 +494,10 @@ def print_summary(s: dict) -> None:
     print(f"# time to first sample on every topic, from the probe's rclpy.init: p50 {a['p50']:.2f} s, "
           f"p90 {a['p90']:.2f} s, p99 {a['p99']:.2f} s, max {a['max']:.2f} s (n={a['n']})")
     print(f"#   from the graph's launch: p50 {b['p50']:.2f} s, p99 {b['p99']:.2f} s, max {b['max']:.2f} s")
-    print("# per topic (from the probe's init): misses, p50, p99")
+    print("# per topic, time to first sample from the probe's rclpy.init:")
+    print(f"#   {'topic':34s} {'misses':>6s} {'p50':>7s} {'p99':>7s} {'max':>7s}")
     for t, d in s["per_topic_from_probe_init_s"].items():
-        print(f"#   {t:30s} {d['misses']:3d}  {d['p50']:.2f} s  {d['p99']:.2f} s")
+        print(f"#   {t:34s} {d['misses']:6d} {d['p50']:6.2f}s {d['p99']:6.2f}s {d['max']:6.2f}s")
     if s.get("logs"):
         print(f"# logs: {s['logs']}")
 
@@ -470,6 +528,12 @@ def main(argv=None) -> int:
         return probe_main(topics, a.deadline, a.domain)
     if a.idle is not None:
         return idle_main(a.idle, a.domain)
+    # SIGTERM / SIGHUP end the run like Ctrl-C: run_check's finally stops every process it started.
+    def _interrupt(_sig, _frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGHUP, _interrupt)
     s = run_check(starts=a.starts, deadline=a.deadline, extra=a.extra, layout=a.layout, domain=a.domain,
                   bin_dir=a.bin_dir, topics=topics, capture=a.capture, keep_logs=a.keep_logs, rust_log=a.rust_log,
                   status=not a.no_status, stop_on_miss=a.stop_on_miss, keep_slow=a.keep_slow)

@@ -30,7 +30,10 @@ pub fn qos() -> QosProfile {
 /// The writers' side of [`qos`]: the same profile with a keep-last-100 history (history depth is not part of QoS
 /// matching, so every reader of [`qos`] — rclpy's depth 10, `ros2 bag record` — still matches). The deeper writer
 /// history is the reliable repair window: 100 ms of a 1 kHz topic that a reader stalled by a loaded machine (a
-/// recorder behind 7 real-time nodes on 2 cores) can still have resent, instead of 10 ms.
+/// recorder behind 7 real-time nodes on 2 cores) can still have resent, instead of 10 ms. Older samples are not
+/// kept, also not for a reliable reader that has not acknowledged them (DDS KEEP_LAST; our patched RustDDS,
+/// `src/vendor/rustdds/PATCHES.md` 1): a reader further behind is told they are gone and skips ahead, instead
+/// of replaying seconds of stale samples while the writer's send window fills.
 pub fn writer_qos() -> QosProfile {
     qos().history(ros2_client::qos::History::KeepLast { depth: 100 })
 }
@@ -88,7 +91,8 @@ pub fn distro_env() {
 /// QoS of our readers on the control path (states, commands, setpoints, `/clock`): **best effort, keep-last 1**.
 /// A control loop wants the newest sample, never a late repair of an old one (a reliable reader holds back every
 /// sample behind a lost one until it is repaired). Our writers stay reliable ([`writer_qos`]), so users' default
-/// (reliable) subscriptions and recorders still match them and see every sample.
+/// (reliable) subscriptions and recorders still match them and see every sample (every one of the newest 100,
+/// should a reader fall that far behind).
 pub fn control_qos() -> QosProfile {
     qos()
         .reliability_best_effort()
