@@ -83,12 +83,17 @@ def test_rod_topics_types_and_rates(node, rod, probe, metrics):
     wait_until(lambda: time.monotonic() - t0 >= 3.0, 10.0, "3 s of rod topics")
     rod.check_alive()
     for topic, p in probes.items():
-        got = [s.msg for s in p.samples(after=after[topic])]
+        samples = p.samples(after=after[topic])
+        got = [s.msg for s in samples]
+        got_t = [s.t for s in samples]
         assert len(got) > 20, f"only {len(got)} messages on {topic} in 3 s"
         stamps = [stamp_s(m.header) for m in got]
         med, steps = median_rate(stamps)
         exact = [stamp_ns(m.header) for m in got]
-        assert all(b > a for a, b in zip(exact, exact[1:])), f"{topic}: stamps not strictly increasing"
+        back = [(i, b - a, round(got_t[i + 1] - got_t[i], 6)) for i, (a, b) in enumerate(zip(exact, exact[1:]))
+                if b <= a]
+        assert not back, (f"{topic}: stamps not strictly increasing at {len(back)} of {len(exact) - 1} steps, "
+                          f"first (index, stamp step ns, arrival step s): {back[:5]}")
         metrics[f"rod_rate{topic.replace('/', '_')}"] = {"median_hz": round(med, 1), "n": len(got)}
         expect = 30.0 if topic == T_MARKER else rate_hz
         # the median period, not the max: tolerant of a loaded 2-core machine
@@ -116,12 +121,19 @@ def test_rod_topics_types_and_rates(node, rod, probe, metrics):
 def publish_setpoint(node, value: float, cstate, what: str):
     pub = node.create_publisher(Float64, T_SETPOINT, PRODUCT_QOS)
     wait_until(lambda: pub.get_subscription_count() > 0, DISCOVERY_TIMEOUT, f"a subscriber on {T_SETPOINT}")
-    time.sleep(0.3)
-    after = cstate.seq
-    pub.publish(Float64(data=value))
-    s = cstate.wait_for(lambda m: m.setpoint_source == "external" and abs(m.setpoint - value) < 1e-12, timeout=5.0,
-                        after=after, what=what)
-    return pub, s
+    # re-sent until the controller shows it (the damper may not have matched our writer yet when we see its
+    # reader): a condition, not a pause; a setpoint is a level, so a repeat changes nothing
+    deadline = time.monotonic() + DISCOVERY_TIMEOUT
+    while True:
+        after = cstate.seq
+        pub.publish(Float64(data=value))
+        try:
+            s = cstate.wait_for(lambda m: m.setpoint_source == "external" and abs(m.setpoint - value) < 1e-12,
+                                timeout=1.0, after=after, what=what)
+            return pub, s
+        except AssertionError:
+            if time.monotonic() > deadline:
+                raise
 
 
 def test_rod_step_response_eq26_and_tension_decay(node, rod, probe, metrics):
