@@ -327,7 +327,7 @@ def _env(domain: int, rust_log: Optional[str]) -> dict:
 
 def _with_rust_log(launch: Path, rust_log: str, tmp: Path) -> Path:
     """A copy of the launch file whose processes get RUST_LOG=`rust_log` (debug: RustDDS's own logs too)."""
-    text = launch.read_text().replace("RUST_LOG: info", f"RUST_LOG: {rust_log}")
+    text = launch.read_text().replace("RUST_LOG: info", f"RUST_LOG: {json.dumps(rust_log)}")
     dst = tmp / ("rustlog_" + launch.name)
     dst.write_text(text)
     return dst

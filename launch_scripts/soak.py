@@ -57,6 +57,14 @@ def proc_figures(root):
     return out
 
 
+def steal_ticks():
+    """Steal time of the whole machine (all CPUs) from /proc/stat, in clock ticks: time the hypervisor ran
+    something else while this VM wanted its CPU."""
+    with open("/proc/stat") as f:
+        parts = f.readline().split()
+    return int(parts[8]) if len(parts) > 8 else 0
+
+
 def growth(series):
     """median of the last three minus median of the first three."""
     if len(series) < 2:
@@ -122,6 +130,7 @@ def main():
     th = threading.Thread(target=reader, daemon=True)
     th.start()
     samples = collections.defaultdict(list)  # (pid, comm) -> [(rss, fds)]
+    steal = []  # (monotonic s, machine steal ticks)
     failed = None
     t0 = t1 = None
 
@@ -138,8 +147,12 @@ def main():
         t0 = time.monotonic()
         end = t0 + a.duration
         nxt = t0
+        nxt_steal = t0
         while True:
             now = time.monotonic()
+            if now >= nxt_steal:
+                steal.append((now, steal_ticks()))
+                nxt_steal += 0.25
             if proc.poll() is not None:
                 raise RuntimeError(f"the launcher exited during the soak ({proc.returncode})")
             if now >= nxt:
@@ -148,7 +161,7 @@ def main():
                 nxt += a.interval
             if now >= end:
                 break
-            time.sleep(min(0.5, max(0.0, min(nxt, end) - now)))
+            time.sleep(min(0.25, max(0.0, min(nxt, nxt_steal, end) - now)))
         t1 = time.monotonic()
     except (RuntimeError, KeyboardInterrupt) as e:
         failed = str(e) or type(e).__name__
@@ -172,7 +185,16 @@ def main():
                                   "samples": len(s)}
     result["processes"] = mem
     # status lines of the window
-    systems = collections.defaultdict(lambda: {"rate": [], "min_rate": [], "error": [], "safe": [], "lines": 0})
+    systems = collections.defaultdict(lambda: {"rate": [], "min_rate": [], "error": [], "safe": [], "lines": 0,
+                                                     "low_steal": []})
+    hz = os.sysconf("SC_CLK_TCK")
+
+    def steal_before(t, span=1.0):
+        """Machine steal time (s, all CPUs) in the `span` s before `t`, from the samples around it."""
+        before = [v for ts, v in steal if ts <= t - span]
+        after = [v for ts, v in steal if ts >= t]
+        return (after[0] - before[-1]) / hz if before and after else None
+
     for t, line in lines:
         if t0 is None or not (t0 <= t <= (t1 or t)):
             continue
@@ -182,14 +204,21 @@ def main():
         name, f = ps
         s = systems[name]
         s["lines"] += 1
+        mr = num(f.get("min_rate_hz"))
+        if mr is not None and mr < 990.0:
+            st = steal_before(t)
+            s["low_steal"].append(st if st is not None else float("nan"))
         for key, fld in (("rate", "rate_hz"), ("min_rate", "min_rate_hz"), ("error", "error"), ("safe", "safe_cycles")):
             v = num(f.get(fld))
             if v is not None:
                 s[key].append(v)
+    result["steal_s"] = round((steal[-1][1] - steal[0][1]) / hz, 2) if len(steal) > 1 else None
     result["systems"] = {
         name: {"status_lines": s["lines"], "controller_rate_min_hz": min(s["rate"], default=None),
                "node_rate_min_hz": min(s["min_rate"], default=None),
                "lines_below_990_hz": sum(1 for v in s["min_rate"] if v < 990.0),
+               # of those, the ones whose second saw >= 50 ms of the machine's CPU taken by the hypervisor
+               "lines_below_990_hz_with_steal": sum(1 for v in s["low_steal"] if v >= 0.05),
                "node_rate_median_hz": statistics.median(s["min_rate"]) if s["min_rate"] else None,
                "error_max": max(s["error"], default=None),
                "safe_cycles_in_window": (max(s["safe"]) - min(s["safe"])) if s["safe"] else None}
@@ -244,8 +273,10 @@ def main():
               f"(max {m['rss_max_kb'] / 1024:.1f} MB); FDs {m['fds_start']} growth {m['fds_growth']:+.0f}")
     for name, s in result["systems"].items():
         print(f"  {name:9s} node rate min {s['node_rate_min_hz']} Hz (median {s['node_rate_median_hz']}, "
-              f"{s['lines_below_990_hz']} of {s['status_lines']} lines < 990 Hz), error max {s['error_max']}, "
+              f"{s['lines_below_990_hz']} of {s['status_lines']} lines < 990 Hz, "
+              f"{s['lines_below_990_hz_with_steal']} of them with >= 50 ms steal), error max {s['error_max']}, "
               f"safe cycles {s['safe_cycles_in_window']}")
+    print(f"  machine steal time over the window: {result['steal_s']} s (all CPUs)")
     if rec is not None:
         tot_s = sum(v["sent"] for v in result["recorded_vs_sent"].values())
         tot_r = sum(v["recorded"] for v in result["recorded_vs_sent"].values())

@@ -120,6 +120,23 @@ class Sample:
     seq: int
     t: float  # time.monotonic() at the callback
     msg: Any
+    # the writer's sequence number of the sample (rmw MessageInfo publication_sequence_number; None if unknown):
+    # publication order, which a reliable reader's repair of a lost sample may deliver out of
+    pub_seq: Optional[int] = None
+
+
+def publication_order(samples: list[Sample]) -> tuple[list[Sample], int]:
+    """`samples` in the order their writer published them (its sequence numbers, when the rmw gives them all), and
+    how many arrived after a sample published later (a reliable reader delivers a repaired sample when it comes,
+    behind newer ones; Fast DDS does). A check of a writer's stamps belongs to this order, not to arrival order."""
+    if not samples or any(x.pub_seq is None for x in samples):
+        return list(samples), 0
+    late, newest = 0, None
+    for x in samples:
+        if newest is not None and x.pub_seq < newest:
+            late += 1
+        newest = x.pub_seq if newest is None else max(newest, x.pub_seq)
+    return sorted(samples, key=lambda x: x.pub_seq), late
 
 
 class TopicProbe:
@@ -134,11 +151,12 @@ class TopicProbe:
         self._seq = 0
         self.sub = node.create_subscription(msg_type, topic, self._cb, qos)
 
-    def _cb(self, msg) -> None:
+    def _cb(self, msg, info) -> None:
         t = time.monotonic()
+        pub_seq = info.get("publication_sequence_number") if isinstance(info, dict) else None
         with self._cond:
             self._seq += 1
-            self._buf.append(Sample(self._seq, t, msg))
+            self._buf.append(Sample(self._seq, t, msg, pub_seq))
             self._cond.notify_all()
 
     @property

@@ -28,6 +28,7 @@ from harness import (
     all_finite,
     diag_for,
     percentile,
+    publication_order,
     stamp_ns,
     stamp_s,
     topic_types,
@@ -83,17 +84,19 @@ def test_rod_topics_types_and_rates(node, rod, probe, metrics):
     wait_until(lambda: time.monotonic() - t0 >= 3.0, 10.0, "3 s of rod topics")
     rod.check_alive()
     for topic, p in probes.items():
-        samples = p.samples(after=after[topic])
+        samples, late = publication_order(p.samples(after=after[topic]))
         got = [s.msg for s in samples]
         got_t = [s.t for s in samples]
+        metrics[f"rod_arrived_out_of_publication_order{topic.replace('/', '_')}"] = late
         assert len(got) > 20, f"only {len(got)} messages on {topic} in 3 s"
         stamps = [stamp_s(m.header) for m in got]
         med, steps = median_rate(stamps)
         exact = [stamp_ns(m.header) for m in got]
         back = [(i, b - a, round(got_t[i + 1] - got_t[i], 6)) for i, (a, b) in enumerate(zip(exact, exact[1:]))
                 if b <= a]
-        assert not back, (f"{topic}: stamps not strictly increasing at {len(back)} of {len(exact) - 1} steps, "
-                          f"first (index, stamp step ns, arrival step s): {back[:5]}")
+        assert not back, (f"{topic}: stamps not strictly increasing in publication order at {len(back)} of "
+                          f"{len(exact) - 1} steps, first (index, stamp step ns, arrival step s): {back[:5]}; "
+                          f"{late} samples arrived out of publication order")
         metrics[f"rod_rate{topic.replace('/', '_')}"] = {"median_hz": round(med, 1), "n": len(got)}
         expect = 30.0 if topic == T_MARKER else rate_hz
         # the median period, not the max: tolerant of a loaded 2-core machine

@@ -22,6 +22,7 @@ from harness import (
     all_finite,
     diag_for,
     percentile,
+    publication_order,
     stamp_ns,
     stamp_s,
     topic_types,
@@ -136,6 +137,7 @@ def test_rate_is_1khz_with_monotonic_stamps(node, shoulder, probe, metrics, topi
     s = p.samples(after=after)
     assert len(s) > 100, f"only {len(s)} messages on {topic} in {window} s"
     rx_rate = (len(s) - 1) / (s[-1].t - s[0].t)
+    s, late = publication_order(s)
     stamps = [stamp_s(x.msg.header) for x in s]
     steps = [b - a for a, b in zip(stamps, stamps[1:])]
     exact = [stamp_ns(x.msg.header) for x in s]
@@ -148,7 +150,10 @@ def test_rate_is_1khz_with_monotonic_stamps(node, shoulder, probe, metrics, topi
         "stamp_step_p50_ms": round(percentile(steps, 50) * 1e3, 3),
         "stamp_step_max_ms": round(max(steps) * 1e3, 3),
         "n": len(s),
+        "arrived_out_of_publication_order": late,
     }
-    assert not non_increasing, f"header stamps not strictly increasing at {non_increasing[:5]} (of {len(steps)} steps)"
+    assert not non_increasing, (
+        f"header stamps not strictly increasing in publication order at {non_increasing[:5]} (of {len(steps)} steps; "
+        f"{late} samples arrived out of publication order)")
     assert 800 <= rx_rate <= 1100, f"{topic} received at {rx_rate:.0f} Hz over {window} s (documented 1 kHz)"
     assert 800 <= stamp_rate <= 1100, f"{topic} stamps advance at {stamp_rate:.0f} Hz (documented 1 kHz)"

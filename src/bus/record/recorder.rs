@@ -7,8 +7,9 @@
 //! [`crate::bus::record::defs`]).
 //!
 //! Never blocks a publisher: the readers are reliable and volatile like our writers (so they match them and
-//! acknowledge what they got) with a deep reader history (10 000 samples per topic, so a stalled reader task
-//! does not overwrite unread samples); each reader task copies the bytes out and hands them to the disk thread
+//! acknowledge what they got) with a reader history deep enough that a stalled reader task does not overwrite
+//! unread samples ([`reader_depth`]: 1000 samples, 1 s at the control rate; 100 for markers and diagnostics —
+//! bounded because RustDDS holds the whole history in memory); each reader task copies the bytes out and hands them to the disk thread
 //! through a bounded queue (`--queue`, default 200 000 messages); a full queue drops the message and counts it.
 //!
 //! Shutdown: on SIGINT/SIGTERM the readers keep reading until 0.5 s pass without a new sample (at most `--drain`
@@ -66,8 +67,23 @@ pub const DEFAULT_TOPICS: &[(&str, &str)] = &[
     ("/clock", "rosgraph_msgs/msg/Clock"),
 ];
 
-/// Reader history depth per topic (see the module doc).
-pub const READER_DEPTH: usize = 10_000;
+/// Reader history depth of a topic published at the control rate: 1 s at 1 kHz (see the module doc).
+pub const READER_DEPTH: usize = 1000;
+/// Reader history depth of the low-rate topics (markers at 30 Hz, `/diagnostics` at a few Hz): 3-15 s of them.
+pub const READER_DEPTH_SLOW: usize = 100;
+
+/// The reader history depth for a topic of this type. RustDDS keeps a reader's whole history (`depth` samples)
+/// in its topic cache also after they were taken, so the depth is memory held for as long as the recorder runs:
+/// depth × sample size per topic (a 30 Hz marker of a few kB at 10 000 samples: tens of MB, reached only after
+/// 5 min — measured: +50 MB of recorder RSS over a 10 min soak with 10 000 on every topic).
+pub fn reader_depth(type_name: &str) -> usize {
+    match defs::canonical(type_name).as_str() {
+        "visualization_msgs/msg/Marker"
+        | "visualization_msgs/msg/MarkerArray"
+        | "diagnostic_msgs/msg/DiagnosticArray" => READER_DEPTH_SLOW,
+        _ => READER_DEPTH,
+    }
+}
 
 /// Command line of the recorder (outside `--ros-args`).
 #[derive(Debug, Clone, PartialEq)]
@@ -321,14 +337,11 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     let dropped: Arc<Vec<AtomicU64>> = Arc::new((0..n).map(|_| AtomicU64::new(0)).collect());
     let seen: Arc<Vec<WritersSeen>> = Arc::new((0..n).map(|_| Mutex::default()).collect());
     let stop = Arc::new(AtomicBool::new(false));
-    let reader_qos = qos().history(ros2_client::qos::History::KeepLast {
-        depth: READER_DEPTH,
-    });
-    let dds_qos = rustdds::QosPolicies::from(&reader_qos);
+    let subscriber_qos = rustdds::QosPolicies::from(&qos());
     let subscriber = node
         .context()
         .domain_participant()
-        .create_subscriber(&dds_qos)
+        .create_subscriber(&subscriber_qos)
         .map_err(|e| anyhow!("DDS subscriber: {e:?}"))?;
     for (i, spec) in specs.iter().enumerate() {
         let (pkg, ty) = {
@@ -337,8 +350,14 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
             (parts[0].to_string(), parts[parts.len() - 1].to_string())
         };
         let topic = node.topic_of_type(&spec.name, &pkg, &ty)?;
+        let reader_qos = qos().history(ros2_client::qos::History::KeepLast {
+            depth: reader_depth(&spec.type_name),
+        });
         let reader = subscriber
-            .create_simple_datareader_no_key::<RawCdr, RawAdapter>(&topic, Some(dds_qos.clone()))
+            .create_simple_datareader_no_key::<RawCdr, RawAdapter>(
+                &topic,
+                Some(rustdds::QosPolicies::from(&reader_qos)),
+            )
             .map_err(|e| anyhow!("reader of {}: {e:?}", spec.name))?;
         let (tx, stop, received, dropped, seen) = (
             tx.clone(),
