@@ -88,7 +88,7 @@ fn record(
     let domain = private_domain();
     let mut procs = Procs::new(domain);
     let mut node = test_node(domain, "lockstep_test");
-    let sub = subscribe::<JointState>(&mut node, topic);
+    let sub = subscribe_every::<JointState>(&mut node, topic);
     let clock = subscribe::<Clock>(&mut node, "/clock");
     for (name, bin, args) in ctl {
         let a: Vec<&str> = args.iter().map(String::as_str).collect();
@@ -484,7 +484,7 @@ fn lockstep_hardware_restart_starts_a_new_run_identical_to_the_first() {
     let domain = private_domain();
     let mut procs = Procs::new(domain);
     let (ctx, mut node) = test_node_ctx(domain, "lockstep_restart");
-    let sub = subscribe::<JointState>(&mut node, "/shoulder/actuator_commands");
+    let sub = subscribe_every::<JointState>(&mut node, "/shoulder/actuator_commands");
     procs.spawn(
         "shoulder_controller",
         CTL,

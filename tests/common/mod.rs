@@ -153,6 +153,24 @@ pub fn subscribe<M: RosMessage>(node: &mut Node, topic: &str) -> ros2_client::Su
     node.create_subscription::<M>(&t, Some(qos())).unwrap()
 }
 
+/// [`subscribe`] with a reader history that holds every sample of a whole run (100 000): for a test that checks
+/// that no sample of a stream is missing, so that its own thread being descheduled on a loaded machine for more than
+/// 10 samples (the depth of [`qos`]) does not make a gap the product did not make.
+pub fn subscribe_every<M: RosMessage>(
+    node: &mut Node,
+    topic: &str,
+) -> ros2_client::Subscription<M> {
+    let t = node
+        .create_topic(
+            &Name::parse(topic).unwrap(),
+            MessageTypeName::new(M::PACKAGE, M::NAME),
+            &qos(),
+        )
+        .unwrap();
+    let deep = qos().history(ros2_client::qos::History::KeepLast { depth: 100_000 });
+    node.create_subscription::<M>(&t, Some(deep)).unwrap()
+}
+
 /// Publish with our QoS.
 pub fn publisher<M: RosMessage>(node: &mut Node, topic: &str) -> ros2_client::Publisher<M> {
     let t = node
