@@ -190,5 +190,8 @@ fn lost_states_keep_the_trajectory_on_the_plants_time() {
     assert!(lossy <= 1.5 * clean, "lossy {lossy} vs clean {clean}");
     // the failure this guards against: a trajectory clock that advances one period per period run falls behind
     // the plant by one period per lost state, and the setpoint's rates no longer match its motion
-    assert!(nominal_dt > 2.0 * lossy, "nominal dt {nominal_dt} vs {lossy}");
+    assert!(
+        nominal_dt > 2.0 * lossy,
+        "nominal dt {nominal_dt} vs {lossy}"
+    );
 }
