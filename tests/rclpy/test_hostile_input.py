@@ -164,6 +164,17 @@ def test_hostile_cdr_and_an_oversized_message_change_nothing(node, graph, probe,
             pubs["/snake/actuator_states"].publish(big)
             time.sleep(0.05)
 
+    # the loops' own rate on this machine right now, without hostile input: the same counters over >= 3 s of
+    # diagnostics just before the bursts (a shared VM's capacity moves between minutes; the bursts must not cost
+    # cycles relative to it)
+    seq_q = diags.seq
+    t_q = time.time()
+    wait_until(lambda: all(any(t >= t_q + 3.0 for t, _ in v) for v in cycles(diags, seq_q).values()), 15.0,
+               "3 s of diagnostics of every node before the bursts")
+    quiet = {}
+    for n, v in cycles(diags, seq_q).items():
+        (ta, ca), (tb, cb) = v[0], v[-1]
+        quiet[n] = (cb - ca) / (tb - ta) if tb > ta else float("nan")
     log_before = graph.log_tail(100000).count("\n")
     seq0 = diags.seq
     t_start = time.time()
@@ -210,8 +221,12 @@ def test_hostile_cdr_and_an_oversized_message_change_nothing(node, graph, probe,
     metrics["hostile_rss_kib"] = f"{rss[0]} before, {rss_a} after {len(rss) - 1} bursts (settled), +{rss_b - rss_a} over 3 more"
     metrics["hostile_loop_rate_hz_during"] = {n: round(r, 1) for n, r in rates.items()}
     metrics["hostile_warn_lines_per_topic"] = per_topic
+    metrics["hostile_loop_rate_hz_before"] = {n: round(r, 1) for n, r in quiet.items()}
     for n, r in rates.items():
-        assert r >= 950, f"{n}: {r:.0f} cycles/s during the hostile bursts"
+        # 1 kHz, or (on a VM that gives less than 950 cycles/s even without hostile input) at least 95 % of the
+        # quiet rate measured just before
+        assert r >= min(950.0, 0.95 * quiet[n]), (
+            f"{n}: {r:.0f} cycles/s during the hostile bursts, {quiet[n]:.0f} just before without them")
     for t, n in per_topic.items():
         assert n <= limit, f"{t}: {n} warning lines in {window:.1f} s (throttled: at most {limit})"
     assert rss_b - rss_a <= 1024, f"the container's RSS grew by {rss_b - rss_a} KiB over 3 more bursts ({rss})"
