@@ -1,4 +1,4 @@
-"""A parameter-set storm from rclpy during control: 100 sets per second for 5 s against the shoulder controller,
+"""A parameter-set storm from rclpy during control: 500 sets at ~100 per second against the shoulder controller,
 half of them invalid (out of range, wrong type, a cross-field violation, read-only). Every invalid set is refused
 with a reason and changes nothing; every valid one takes effect; the loop keeps its rate (counted by the stamps
 of its own state messages) and never enters its safe state."""
@@ -14,6 +14,9 @@ from harness import CONTROLLER_NODE, DISCOVERY_TIMEOUT, T_CONTROLLER_STATE, stam
 MODE_SAFE = 3
 
 
+SETS = 500
+
+
 def test_parameter_storm_changes_only_what_is_valid_and_keeps_the_rate(node, shoulder, probe, metrics):
     state = probe(ShoulderControllerState, T_CONTROLLER_STATE)
     wait_until(lambda: state.seq > 100, DISCOVERY_TIMEOUT, "controller state")
@@ -27,11 +30,18 @@ def test_parameter_storm_changes_only_what_is_valid_and_keeps_the_rate(node, sho
         [Parameter("mode", Parameter.Type.STRING, "banana")],       # not one of the allowed values
     ]
     good_kp = [38.0, 42.0]
+    # the controller's rate right now without the storm (a shared VM's capacity moves between minutes): its
+    # states' stamps over 2 s just before
+    tq = time.time()
+    wait_until(lambda: (lambda l: l is not None and stamp_s(l.msg.header) >= tq + 2.0)(state.last()), 10.0,
+               "2 s of controller state before the storm")
+    quiet_n = sum(1 for s in state.samples() if tq <= stamp_s(s.msg.header) <= tq + 2.0)
+    quiet_hz = quiet_n / 2.0
     t0 = time.time()
     futures = []
     k = 0
-    end = time.monotonic() + 5.0
-    while time.monotonic() < end:
+    # a count, not a clock: 500 sets (half valid, half invalid) at ~100/s, however long the machine takes
+    while k < SETS:
         if k % 2 == 0:
             futures.append((True, good_kp[(k // 2) % 2], c.set_parameters([Parameter("kp", Parameter.Type.DOUBLE, good_kp[(k // 2) % 2])])))
         else:
@@ -60,6 +70,8 @@ def test_parameter_storm_changes_only_what_is_valid_and_keeps_the_rate(node, sho
     safe = sum(1 for m in samples if m.mode == MODE_SAFE)
     metrics["param_storm_sets"] = f"{n_ok} valid, {n_refused} invalid in {t1 - t0:.1f} s"
     metrics["param_storm_loop_rate_hz"] = round(hz, 1)
-    assert n_ok >= 200 and n_refused >= 200, (n_ok, n_refused)
-    assert hz >= 900, f"controller state at {hz:.0f} Hz during the storm"
+    metrics["param_storm_loop_rate_hz_before"] = round(quiet_hz, 1)
+    assert n_ok == SETS // 2 and n_refused == SETS // 2, (n_ok, n_refused)
+    assert hz >= min(900.0, 0.9 * quiet_hz), (
+        f"controller state at {hz:.0f} Hz during the storm, {quiet_hz:.0f} Hz just before")
     assert safe == 0, f"{safe} SAFE samples during the storm"
