@@ -143,6 +143,15 @@ pub fn test_node(domain: u16, name: &str) -> Node {
 
 /// Subscribe with our QoS.
 pub fn subscribe<M: RosMessage>(node: &mut Node, topic: &str) -> ros2_client::Subscription<M> {
+    subscribe_with(node, topic, qos())
+}
+
+/// Subscribe to `topic` (created with our QoS) with reader QoS `reader`.
+fn subscribe_with<M: RosMessage>(
+    node: &mut Node,
+    topic: &str,
+    reader: ros2_client::QosProfile,
+) -> ros2_client::Subscription<M> {
     let t = node
         .create_topic(
             &Name::parse(topic).unwrap(),
@@ -150,7 +159,7 @@ pub fn subscribe<M: RosMessage>(node: &mut Node, topic: &str) -> ros2_client::Su
             &qos(),
         )
         .unwrap();
-    node.create_subscription::<M>(&t, Some(qos())).unwrap()
+    node.create_subscription::<M>(&t, Some(reader)).unwrap()
 }
 
 /// [`subscribe`] with a reader history that holds every sample of a whole run (100 000): for a test that checks
@@ -160,15 +169,11 @@ pub fn subscribe_every<M: RosMessage>(
     node: &mut Node,
     topic: &str,
 ) -> ros2_client::Subscription<M> {
-    let t = node
-        .create_topic(
-            &Name::parse(topic).unwrap(),
-            MessageTypeName::new(M::PACKAGE, M::NAME),
-            &qos(),
-        )
-        .unwrap();
-    let deep = qos().history(ros2_client::qos::History::KeepLast { depth: 100_000 });
-    node.create_subscription::<M>(&t, Some(deep)).unwrap()
+    subscribe_with(
+        node,
+        topic,
+        qos().history(ros2_client::qos::History::KeepLast { depth: 100_000 }),
+    )
 }
 
 /// Publish with our QoS.
