@@ -487,6 +487,7 @@ mod nodes {
             measured_period: Duration::from_millis(1),
             late: Duration::ZERO,
             sim_ns: None,
+            clock_ns: Some(k * 1_000_000),
             repeat: false,
         }
     }

@@ -131,3 +131,67 @@ fn closed_loop_is_deterministic() {
     );
     assert_eq!(a.rms.to_bits(), b.rms.to_bits());
 }
+
+/// Tracking error of [`ShoulderLoop`] (the node's whole period: the internal trajectory's clock, the blend, the
+/// law) in closed loop, with `loss` % of the states lost at random (a lost state: no period of the loop, the plant
+/// holds the previous command, as over a lossy network with the `on_state` trigger). `elapsed_dt`: the loop gets
+/// the time since its previous period (what the runner passes: the states' stamps), else the nominal period.
+/// RMS of |θd − θ| over the periods that ran, after the 0.5 s blend and the first second.
+fn lossy_loop_rms(loss: u64, elapsed_dt: bool) -> f64 {
+    use continuum_control::control::shoulder::{
+        ShoulderLoop, ShoulderLoopConfig, ShoulderLoopInput, ShoulderLoopOutput,
+    };
+    use continuum_control::control::Controller;
+    let mut ctl = ShoulderLoop::new(ShoulderLoopConfig {
+        controller: ShoulderControllerConfig::default(),
+        time_scale: 1.0,
+        recovery_time: 0.5,
+    })
+    .unwrap();
+    let mut plant = ShoulderPlant::new(ShoulderPlantConfig::default()).unwrap();
+    let dt = 1e-3;
+    let mut input = ShoulderLoopInput::default();
+    let mut out = ShoulderLoopOutput::default();
+    let mut rng: u64 = 0x2545_f491_4f6c_dd1d;
+    let (mut sum2, mut count, mut since) = (0.0, 0usize, 1u64);
+    for k in 0..10_000u64 {
+        rng = rng
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        let lost = k > 0 && (rng >> 33) % 100 < loss;
+        let meas = plant.measure();
+        if !lost {
+            input.measurement = meas;
+            let period = if elapsed_dt { since as f64 * dt } else { dt };
+            ctl.update(k as f64 * dt, period, &input, &mut out);
+            since = 0;
+            if k >= 1000 {
+                let e = (out.tracked.angles - plant.angles()).norm();
+                sum2 += e * e;
+                count += 1;
+            }
+        }
+        since += 1;
+        plant.step(dt, &out.control.forces);
+    }
+    (sum2 / count as f64).sqrt()
+}
+
+#[test]
+fn lost_states_keep_the_trajectory_on_the_plants_time() {
+    let clean = lossy_loop_rms(0, true);
+    let lossy = lossy_loop_rms(10, true);
+    let nominal_dt = lossy_loop_rms(10, false);
+    eprintln!(
+        "10 % states lost: RMS {lossy:.3e} rad with the elapsed time per period, {nominal_dt:.3e} with the nominal \
+         period; no loss {clean:.3e}"
+    );
+    // a lost state only delays one command by a period: tracking stays as good as without loss
+    assert!(lossy <= 1.5 * clean, "lossy {lossy} vs clean {clean}");
+    // the failure this guards against: a trajectory clock that advances one period per period run falls behind
+    // the plant by one period per lost state, and the setpoint's rates no longer match its motion
+    assert!(
+        nominal_dt > 2.0 * lossy,
+        "nominal dt {nominal_dt} vs {lossy}"
+    );
+}

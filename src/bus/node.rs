@@ -239,7 +239,14 @@ impl NodeCore {
                 log::error!("spinner stopped: {e:?}");
             }
         });
-        log::info!("node {fqn} up on ROS_DOMAIN_ID {}", process.domain());
+        log::info!(
+            "node {fqn} up on ROS_DOMAIN_ID {} (I/O threads {})",
+            process.domain(),
+            match process.io_priority() {
+                Some(p) => format!("SCHED_FIFO {p}"),
+                None => "SCHED_OTHER".into(),
+            }
+        );
         Ok(NodeCore {
             process: process.clone(),
             ros: Some(node),

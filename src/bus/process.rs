@@ -41,6 +41,7 @@ pub struct Process {
     local: LocalBus,
     writer: Arc<RtWriter>,
     domain: u16,
+    io_priority: Option<i32>,
 }
 
 impl std::fmt::Debug for Process {
@@ -67,9 +68,28 @@ pub fn domain_from_env() -> anyhow::Result<u16> {
 impl Process {
     /// Joins `ROS_DOMAIN_ID` with one participant (our discovery range, see [`dds_context`]), starts the tokio
     /// runtime (one worker thread: subscriptions, parameter services and diagnostics of every node), the
-    /// SIGINT/SIGTERM handlers and the DDS writer thread.
+    /// SIGINT/SIGTERM handlers and the DDS writer thread, all `SCHED_OTHER` (tools: the recorder).
     pub fn start() -> anyhow::Result<Arc<Process>> {
+        Self::start_with(None)
+    }
+
+    /// [`start`](Self::start) for a process of control nodes: its I/O threads (the DDS participant's, the tokio
+    /// runtime's, the DDS writer thread) run `SCHED_FIFO` at [`crate::bus::rt::io_priority`] where permitted, below
+    /// the loop threads, so that the states and commands between the loops are not held up by other processes on
+    /// a loaded machine (see [`crate::bus::rt::IO_FIFO_PRIORITY`]).
+    pub fn start_control() -> anyhow::Result<Arc<Process>> {
+        Self::start_with(crate::bus::rt::io_priority())
+    }
+
+    /// The `SCHED_FIFO` priority of this process's I/O threads, `None` when they are `SCHED_OTHER`.
+    pub fn io_priority(&self) -> Option<i32> {
+        self.io_priority
+    }
+
+    fn start_with(io_priority: Option<i32>) -> anyhow::Result<Arc<Process>> {
         bounded_heap();
+        // every thread created from here to the end of this function inherits the policy
+        let fifo = crate::bus::rt::InheritedFifo::new(io_priority);
         let domain = domain_from_env()?;
         distro_env();
         let context = dds_context(domain)?;
@@ -128,14 +148,18 @@ impl Process {
                 }
             });
         }
+        let writer = RtWriter::start()?;
+        let io_priority = fifo.priority();
+        drop(fifo);
         Ok(Arc::new(Process {
             remote,
             context: Some(context),
             runtime: Some(runtime),
             shutdown,
             local: LocalBus::default(),
-            writer: RtWriter::start()?,
+            writer,
             domain,
+            io_priority,
         }))
     }
 

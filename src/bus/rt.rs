@@ -179,6 +179,14 @@ pub struct Tick {
     /// `index`, `t` and `now` are derived from it: `index = sim_ns / period`, `t = sim_ns·1e-9`, and `now` is the
     /// sim clock's instant for it, so timeouts computed from `now` are in sim time.
     pub sim_ns: Option<u64>,
+    /// Where this cycle stands on the clock its period is measured on, ns (`None`: not known). The timer: the
+    /// deadline `index·period` after the loop start, or the wake-up when the thread woke a period or more late
+    /// (the host held it: that time passed for a plant's physics and a controller's trajectory too); sim time:
+    /// the sim time; the `on_state` trigger: the header stamp of the actuator state that ran the cycle (the
+    /// plant's own clock, so the period after a lost state spans two plant periods). The length of a period
+    /// (a controller's and a plant's `dt`) is its difference to the previous cycle's
+    /// ([`crate::bus::runner::Cycle::control`], [`crate::bus::runner::Cycle::plant`]).
+    pub clock_ns: Option<u64>,
     /// Sim time only: the same step again (an input was re-sent, e.g. after a lost reply). The body must not
     /// advance anything; it re-publishes what it published for this step.
     pub repeat: bool,
@@ -479,6 +487,105 @@ pub fn setup_loop_thread(opts: &LoopOptions) -> (bool, bool) {
     (fifo, locked)
 }
 
+/// SCHED_FIFO priority of a node process's I/O threads (the DDS participant's threads, the tokio runtime, the DDS
+/// writer thread): below the loop threads' [`LoopOptions::default`] 50, above every `SCHED_OTHER` process. The loop
+/// thread alone being FIFO is not enough: each state reaches it, and each command leaves it, through these threads,
+/// and on a loaded 2-core machine `SCHED_OTHER` threads wait milliseconds for a core. Measured with
+/// `launch_scripts/two_hosts.py` (shoulder controller and hardware on two hosts, the machine shared with other
+/// builds, two consecutive runs): at 10 % loss each way, `SCHED_OTHER` I/O gave 27 SAFE cycles in 10 s (9 watchdog
+/// trips) and a sensor → actuator latency p99 of 2.7 ms, FIFO I/O 1 SAFE cycle (a host stall) and 0.8 ms; at 0 %,
+/// 1.9 ms against 1.0 ms.
+pub const IO_FIFO_PRIORITY: i32 = 40;
+
+/// Environment variable overriding [`IO_FIFO_PRIORITY`] for a node process: 1 ..= 49, or 0 to keep its I/O
+/// threads `SCHED_OTHER`.
+pub const IO_PRIORITY_ENV: &str = "CONTINUUM_IO_PRIORITY";
+
+/// The I/O thread priority of this process: [`IO_PRIORITY_ENV`] if set (0 = none), else [`IO_FIFO_PRIORITY`].
+pub fn io_priority() -> Option<i32> {
+    match std::env::var(IO_PRIORITY_ENV) {
+        Ok(v) => match v.trim().parse::<i32>() {
+            Ok(0) => None,
+            Ok(p) if (1..=49).contains(&p) => Some(p),
+            _ => {
+                eprintln!("{IO_PRIORITY_ENV} = {v:?} ignored: 0 (off) or a SCHED_FIFO priority in [1, 49]");
+                Some(IO_FIFO_PRIORITY)
+            }
+        },
+        Err(_) => Some(IO_FIFO_PRIORITY),
+    }
+}
+
+/// While alive, the calling thread runs `SCHED_FIFO` at a priority, so the threads it spawns inherit it (glibc's
+/// default `PTHREAD_INHERIT_SCHED`); dropping it gives the calling thread its previous policy back.
+pub struct InheritedFifo {
+    prio: Option<i32>,
+    #[cfg(target_os = "linux")]
+    prev: Option<(libc::c_int, libc::sched_param)>,
+}
+
+impl InheritedFifo {
+    /// `SCHED_FIFO` `prio` (1..=99) for the calling thread if permitted (root or `RLIMIT_RTPRIO`), else nothing.
+    pub fn new(prio: Option<i32>) -> InheritedFifo {
+        #[cfg(target_os = "linux")]
+        {
+            let Some(prio) = prio else {
+                return InheritedFifo {
+                    prio: None,
+                    prev: None,
+                };
+            };
+            // SAFETY: plain scheduling syscalls on the calling thread with valid arguments.
+            unsafe {
+                let mut policy: libc::c_int = 0;
+                let mut param = libc::sched_param { sched_priority: 0 };
+                if libc::pthread_getschedparam(libc::pthread_self(), &mut policy, &mut param) != 0 {
+                    return InheritedFifo {
+                        prio: None,
+                        prev: None,
+                    };
+                }
+                let fifo = libc::sched_param {
+                    sched_priority: prio.clamp(1, 99),
+                };
+                if libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &fifo) == 0 {
+                    InheritedFifo {
+                        prio: Some(fifo.sched_priority),
+                        prev: Some((policy, param)),
+                    }
+                } else {
+                    InheritedFifo {
+                        prio: None,
+                        prev: None,
+                    }
+                }
+            }
+        }
+        #[cfg(not(target_os = "linux"))]
+        {
+            let _ = prio;
+            InheritedFifo { prio: None }
+        }
+    }
+
+    /// The priority granted, `None` if refused or not asked for.
+    pub fn priority(&self) -> Option<i32> {
+        self.prio
+    }
+}
+
+impl Drop for InheritedFifo {
+    fn drop(&mut self) {
+        #[cfg(target_os = "linux")]
+        if let Some((policy, param)) = self.prev.take() {
+            // SAFETY: restores the calling thread's own earlier policy (valid values read from the kernel).
+            unsafe {
+                libc::pthread_setschedparam(libc::pthread_self(), policy, &param);
+            }
+        }
+    }
+}
+
 /// The fixed-rate loop of every wall-clock runner: cycle `k` starts at the absolute deadline `start + k·period`
 /// (the first one at once), sleeping (then yield-spinning `spin`) to it; its measured period and compute time go
 /// to `stats`, an overrun skips to the next future deadline ([`Schedule::after_cycle`]). Ends when `stop` is seen
@@ -506,14 +613,21 @@ pub fn timer_loop(
         }
         let now = Instant::now();
         let measured = prev_wake.map(|p| now - p);
+        let deadline = sched.deadline_ns(k);
+        let late = clock.elapsed_ns(now).saturating_sub(deadline);
         let tick = Tick {
             index: k,
             t: k as f64 * dt,
             dt,
             now,
             measured_period: measured.unwrap_or(Duration::ZERO),
-            late: Duration::from_nanos(clock.elapsed_ns(now).saturating_sub(sched.deadline_ns(k))),
+            late: Duration::from_nanos(late),
             sim_ns: None,
+            clock_ns: Some(if late >= sched.period_ns {
+                deadline + late
+            } else {
+                deadline
+            }),
             repeat: false,
         };
         let done = body(&tick);

@@ -281,6 +281,8 @@ pub struct Wake {
     epoch: Instant,
     /// Arrival of the latest input, ns after `epoch` (0: none yet).
     arrived: AtomicU64,
+    /// Header stamp of the latest input, ns (0: none, or it had none).
+    stamp: AtomicU64,
 }
 
 impl Default for Wake {
@@ -290,15 +292,17 @@ impl Default for Wake {
             pending: AtomicBool::new(false),
             epoch: Instant::now(),
             arrived: AtomicU64::new(0),
+            stamp: AtomicU64::new(0),
         }
     }
 }
 
 impl Wake {
-    /// A new input arrived.
-    pub fn notify(&self) {
+    /// A new input arrived, with this header stamp (ns; `None` if it has none).
+    pub fn notify(&self, stamp_ns: Option<u64>) {
         let ns = self.epoch.elapsed().as_nanos() as u64;
         self.arrived.store(ns.max(1), Ordering::Relaxed);
+        self.stamp.store(stamp_ns.unwrap_or(0), Ordering::Relaxed);
         self.pending.store(true, Ordering::Release);
         if let Some(t) = self.thread.get() {
             t.unpark();
@@ -322,6 +326,13 @@ impl Wake {
         match self.arrived.load(Ordering::Relaxed) {
             0 => None,
             ns => Some(self.epoch + Duration::from_nanos(ns)),
+        }
+    }
+    /// The header stamp of the latest input, ns (`None` before the first or if it had none).
+    fn last_stamp(&self) -> Option<u64> {
+        match self.stamp.load(Ordering::Relaxed) {
+            0 => None,
+            ns => Some(ns),
         }
     }
 }
@@ -700,7 +711,7 @@ impl<'a> Io<'a> {
                         c.arrive_ns(k, ns);
                     }
                     if let Some(w) = &wake {
-                        w.notify();
+                        w.notify(m.stamp().and_then(|s| s.as_nanos()));
                     }
                 }
                 Err(e) => {
@@ -815,6 +826,8 @@ pub struct Cycle<'a> {
     /// Plant: integrate this period (false on lock-step step 0, which publishes the initial state).
     pub integrate: bool,
     stamp: Time,
+    /// The length of this period, s (see [`control`](Self::control) and [`plant`](Self::plant)).
+    period_dt: f64,
 }
 
 impl Cycle<'_> {
@@ -839,6 +852,14 @@ impl Cycle<'_> {
     /// Controller: one period of `ctl` — the law when the guard says active (state fresh, enabled, node active),
     /// its safe command otherwise — then the last check of the command before it is written: a non-finite entry
     /// replaces it by the safe command (counted), every entry saturated to the controller's limits.
+    ///
+    /// The law's `dt` (what its clocks — an internal trajectory, a blend — advance by) is the length of this
+    /// period: the time the cycle's clock ([`Tick::clock_ns`]) moved since the previous cycle's — the deadlines
+    /// that passed on the timer (and the time the host held the thread), the plant's stamps on `on_state` (a lost
+    /// state: the next period is two plant periods long, so the trajectory stays on the plant's time instead of
+    /// falling behind by one period per lost state), the sim time under sim time. At most the state timeout (a
+    /// longer gap is a pause the clocks do not jump over); the nominal period on the first cycle, or when the clock
+    /// is not known or went back.
     pub fn control<C: Controller>(
         &mut self,
         ctl: &mut C,
@@ -846,7 +867,7 @@ impl Cycle<'_> {
         input: &C::Input,
         out: &mut C::Output,
     ) -> C::Mode {
-        let (t, dt) = (self.tick.t, self.tick.dt);
+        let (t, dt) = (self.tick.t, self.period_dt);
         let mut mode = match self.guard(state_at) {
             GuardMode::Active => ctl.update(t, dt, input, out),
             GuardMode::Disabled => ctl.safe(Some(input), out, SafeReason::Disabled),
@@ -861,14 +882,17 @@ impl Cycle<'_> {
         mode
     }
     /// Plant: one period of `plant` — integrate with `cmd` if it is fresh (`command_timeout`, node active), with
-    /// the zero command otherwise (nothing is integrated on lock-step step 0), then measure into `out`.
+    /// the zero command otherwise (nothing is integrated on lock-step step 0), then measure into `out`. The
+    /// period's length is that of [`control`](Self::control): the nominal one, and on the timer also the time
+    /// the host held the thread (at most 20 ms): a plant's physics does not stop while its computer does, so
+    /// the states stamped after a stall show the motion of the whole stall.
     pub fn plant<P: Plant>(
         &mut self,
         plant: &mut P,
         cmd: Option<(&P::Command, Instant)>,
         out: &mut P::Measurement,
     ) -> Result<(), PlantError> {
-        let dt = if self.integrate { self.tick.dt } else { 0.0 };
+        let dt = if self.integrate { self.period_dt } else { 0.0 };
         let cmd = cmd.and_then(|(c, at)| self.command_fresh(Some(at)).then_some(c));
         plant.update(self.tick.t, dt, cmd, out)
     }
@@ -903,6 +927,8 @@ struct Looper<L: NodeLogic> {
     lifecycle: Lifecycle,
     last_cycle: u64,
     prev_wake: Option<Instant>,
+    /// [`Tick::clock_ns`] of the previous cycle.
+    prev_clock_ns: Option<u64>,
     published: Arc<Published>,
 }
 
@@ -954,8 +980,10 @@ impl<L: NodeLogic> Looper<L> {
             ),
             Std::Source(_) => (true, Duration::ZERO, false),
         };
+        let period_dt = self.period_dt(&tick);
         let mut c = Cycle {
             integrate: tick.sim_ns != Some(0),
+            period_dt,
             stamp: tick.stamp(),
             tick,
             lifecycle: self.lifecycle,
@@ -992,6 +1020,21 @@ impl<L: NodeLogic> Looper<L> {
         self.logic.reset();
         self.guard.reset();
         self.prev_wake = None;
+        self.prev_clock_ns = None;
+    }
+
+    /// The length of the period of `tick`, s ([`Cycle::control`]).
+    fn period_dt(&mut self, tick: &Tick) -> f64 {
+        let Some(now) = tick.clock_ns else {
+            return tick.dt;
+        };
+        match self.prev_clock_ns.replace(now) {
+            Some(prev) if now >= prev => {
+                let cap = self.state_timeout().as_secs_f64().max(tick.dt);
+                ((now - prev) as f64 * 1e-9).min(cap)
+            }
+            _ => tick.dt,
+        }
     }
 
     fn measured(&mut self, now: Instant) -> Option<Duration> {
@@ -1226,6 +1269,7 @@ pub fn build<L: NodeLogic>(process: &Arc<Process>, argv: Vec<String>) -> anyhow:
         published: published.clone(),
         last_cycle: 0,
         prev_wake: None,
+        prev_clock_ns: None,
     };
     spawn_diagnostics::<L>(
         &mut core,
@@ -1279,6 +1323,7 @@ fn thread_main<L: NodeLogic>(
             let _ = wake.thread.set(std::thread::current());
             let start = Instant::now();
             let mut deadline = start;
+            let mut clock_ns: Option<u64> = None;
             loop {
                 // A fresh state runs the cycle at once: one cycle per state. The timer is the watchdog: it wakes
                 // when the latest state turns stale (`state_timeout` after it arrived; the guard then gives the safe
@@ -1305,7 +1350,17 @@ fn thread_main<L: NodeLogic>(
                 } else {
                     now.saturating_duration_since(deadline)
                 };
-                if lp.step(wall_tick(k, dt, now, late)) {
+                // the plant's clock: the stamp of the state that ran this cycle; one nominal period for a fresh
+                // state whose stamp did not move forward (none, a repeated or a stepped-back stamp)
+                if fresh_input {
+                    clock_ns = match (wake.last_stamp(), clock_ns) {
+                        (Some(s), Some(c)) if s > c => Some(s),
+                        (Some(s), None) => Some(s),
+                        (_, Some(c)) => Some(c + period_ns),
+                        (None, None) => None,
+                    };
+                }
+                if lp.step(wall_tick(k, dt, now, late, clock_ns)) {
                     return;
                 }
                 let next_tick = Instant::now() + period;
@@ -1420,7 +1475,7 @@ impl<L: NodeLogic> Looper<L> {
     }
 }
 
-fn wall_tick(k: u64, dt: f64, now: Instant, late: Duration) -> Tick {
+fn wall_tick(k: u64, dt: f64, now: Instant, late: Duration, clock_ns: Option<u64>) -> Tick {
     Tick {
         index: k,
         t: k as f64 * dt,
@@ -1429,6 +1484,7 @@ fn wall_tick(k: u64, dt: f64, now: Instant, late: Duration) -> Tick {
         measured_period: Duration::ZERO,
         late,
         sim_ns: None,
+        clock_ns,
         repeat: false,
     }
 }
@@ -1442,6 +1498,7 @@ fn sim_tick(clock: &SimClock, ns: u64, period_ns: u64, repeat: bool) -> Tick {
         measured_period: Duration::ZERO,
         late: Duration::ZERO,
         sim_ns: Some(ns),
+        clock_ns: Some(ns),
         repeat,
     }
 }
@@ -1569,7 +1626,7 @@ fn spawn_diagnostics<L: NodeLogic>(core: &mut NodeCore, f: Figures) -> anyhow::R
 /// Runs node `L` as the whole process (a node's `main`): until SIGINT/SIGTERM, then the safe command, the exit
 /// linger and an orderly leave.
 pub fn run_main<L: NodeLogic>(argv: Vec<String>) -> anyhow::Result<()> {
-    let process = Process::start()?;
+    let process = Process::start_control()?;
     let mut node = start::<L>(&process, argv)?;
     process.wait_for_shutdown();
     node.join()?;
@@ -1585,7 +1642,7 @@ pub type Starter = fn(&Arc<Process>, Vec<String>) -> anyhow::Result<Running>;
 /// if one cannot start, the ones started are stopped and the error names it. Until SIGINT/SIGTERM; then every
 /// node writes its safe command and leaves.
 pub fn container(nodes: Vec<(Starter, Vec<String>)>) -> anyhow::Result<()> {
-    let process = Process::start()?;
+    let process = Process::start_control()?;
     let mut running = Vec::new();
     for (start, argv) in nodes {
         match start(&process, argv) {
