@@ -74,9 +74,9 @@ impl Process {
     }
 
     /// [`start`](Self::start) for a process of control nodes: its I/O threads (the DDS participant's, the tokio
-    /// runtime's, the DDS writer thread) run `SCHED_FIFO` at [`crate::bus::rt::io_priority`] where permitted, below
-    /// the loop threads, so that the states and commands between the loops are not held up by other processes on
-    /// a loaded machine (see [`crate::bus::rt::IO_FIFO_PRIORITY`]).
+    /// runtime's, the DDS writer thread) run `SCHED_FIFO` at [`crate::bus::rt::io_priority`] where permitted and
+    /// asked for (`CONTINUUM_IO_PRIORITY`, off by default), below the loop threads, so that the states and
+    /// commands between the loops are not held up by other processes (see [`crate::bus::rt::IO_FIFO_PRIORITY`]).
     pub fn start_control() -> anyhow::Result<Arc<Process>> {
         Self::start_with(crate::bus::rt::io_priority())
     }

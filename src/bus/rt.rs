@@ -487,32 +487,37 @@ pub fn setup_loop_thread(opts: &LoopOptions) -> (bool, bool) {
     (fifo, locked)
 }
 
-/// SCHED_FIFO priority of a node process's I/O threads (the DDS participant's threads, the tokio runtime, the DDS
-/// writer thread): below the loop threads' [`LoopOptions::default`] 50, above every `SCHED_OTHER` process. The loop
-/// thread alone being FIFO is not enough: each state reaches it, and each command leaves it, through these threads,
-/// and on a loaded 2-core machine `SCHED_OTHER` threads wait milliseconds for a core. Measured with
-/// `launch_scripts/two_hosts.py` (shoulder controller and hardware on two hosts, the machine shared with other
-/// builds, two consecutive runs): at 10 % loss each way, `SCHED_OTHER` I/O gave 27 SAFE cycles in 10 s (9 watchdog
-/// trips) and a sensor → actuator latency p99 of 2.7 ms, FIFO I/O 1 SAFE cycle (a host stall) and 0.8 ms; at 0 %,
-/// 1.9 ms against 1.0 ms.
+/// `SCHED_FIFO` priority a node process's I/O threads (the DDS participant's threads, the tokio runtime, the DDS
+/// writer thread) get when [`IO_PRIORITY_ENV`] asks for FIFO without a number in range: below the loop threads'
+/// [`LoopOptions::default`] 50, above every `SCHED_OTHER` process.
+///
+/// By default the I/O threads stay `SCHED_OTHER`. FIFO I/O helps a control pair on a machine loaded by *other*
+/// work (measured with `launch_scripts/two_hosts.py`, shoulder controller and hardware on two hosts, at 10 % loss
+/// each way: `SCHED_OTHER` I/O 27 SAFE cycles in 10 s and a sensor → actuator latency p99 of 2.7 ms, FIFO I/O
+/// 1 SAFE cycle and 0.8 ms), but with every control process's I/O threads FIFO on a 2-core machine the
+/// `SCHED_OTHER` rest of the graph — a user's rclpy nodes, a recorder, our own test probes — waits behind them
+/// (a fresh-clone CI run with FIFO I/O everywhere failed on starved rclpy tests), so it is opt-in.
 pub const IO_FIFO_PRIORITY: i32 = 40;
 
-/// Environment variable overriding [`IO_FIFO_PRIORITY`] for a node process: 1 ..= 49, or 0 to keep its I/O
-/// threads `SCHED_OTHER`.
+/// Environment variable setting a node process's I/O thread policy: a `SCHED_FIFO` priority 1 ..= 49, or 0 / unset
+/// for `SCHED_OTHER` (the default).
 pub const IO_PRIORITY_ENV: &str = "CONTINUUM_IO_PRIORITY";
 
-/// The I/O thread priority of this process: [`IO_PRIORITY_ENV`] if set (0 = none), else [`IO_FIFO_PRIORITY`].
+/// The I/O thread priority of this process: [`IO_PRIORITY_ENV`] if set to 1 ..= 49, else `None` (`SCHED_OTHER`).
 pub fn io_priority() -> Option<i32> {
     match std::env::var(IO_PRIORITY_ENV) {
         Ok(v) => match v.trim().parse::<i32>() {
             Ok(0) => None,
             Ok(p) if (1..=49).contains(&p) => Some(p),
             _ => {
-                eprintln!("{IO_PRIORITY_ENV} = {v:?} ignored: 0 (off) or a SCHED_FIFO priority in [1, 49]");
+                eprintln!(
+                    "{IO_PRIORITY_ENV} = {v:?}: not 0 (SCHED_OTHER) or a SCHED_FIFO priority in [1, 49]; \
+                     using SCHED_FIFO {IO_FIFO_PRIORITY}"
+                );
                 Some(IO_FIFO_PRIORITY)
             }
         },
-        Err(_) => Some(IO_FIFO_PRIORITY),
+        Err(_) => None,
     }
 }
 
