@@ -19,7 +19,9 @@ for the slowest topic of each start and per topic.
   python3 launch_scripts/discovery_check.py --rust-log debug --keep-logs /tmp/disc-logs
 
 --capture DIR runs tcpdump on lo (udp, this domain's ports) during each start and keeps the pcap of the starts
-that missed (DIR/start-NNN.pcap). Participants on the domain: the container + the launcher's status observer
+that missed (DIR/start-NNN.pcap; read them with launch_scripts/rtps_trace.py). CONTINUUM_FASTDDS_LOG=warning
+(or info) in the environment raises the probe's Fast DDS log verbosity (kept in the probe logs with --keep-logs).
+Participants on the domain: the container + the launcher's status observer
 (`--layout container`, as all.yaml ships; seven node processes + observer with `--layout processes`) + the
 probe + --extra. Stops everything it started, also on failure or Ctrl-C. Exit code 1 if any start missed.
 
@@ -112,6 +114,27 @@ def _msg_class(type_name: str):
     return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
+def _fastdds_verbosity(level: Optional[str]) -> None:
+    """Raise Fast DDS's log verbosity in this process (`warning` or `info`; default `error`): Fast DDS has no
+    environment or XML setting for it, so call `eprosima::fastdds::dds::Log::SetVerbosity` from the RMW's
+    libfastdds. Its messages go to stdout (the probe's log). Warnings such as EDP's "Received message from
+    UNKNOWN RTPSParticipant, removing" are compiled in but not printed by default."""
+    if not level:
+        return
+    import ctypes
+    import glob
+    kind = {"error": 0, "warning": 1, "info": 2}[level.lower()]
+    # the file named as the SONAME the RMW links against (libfastdds.so.MAJOR.MINOR): pip installs the three names
+    # as copies, not symlinks, and a second copy would have its own logger
+    libs = [f for f in sorted(glob.glob(os.path.join(sys.prefix, "lib", "libfastdds.so.*")))
+            if f.rsplit(".so.", 1)[1].count(".") == 1]
+    if not libs:
+        print(f"# CONTINUUM_FASTDDS_LOG: no libfastdds under {sys.prefix}/lib", file=sys.stderr)
+        return
+    lib = ctypes.CDLL(libs[0], mode=ctypes.RTLD_GLOBAL)
+    lib._ZN8eprosima7fastdds3dds3Log12SetVerbosityENS2_4KindE(ctypes.c_int(kind))
+
+
 def probe_main(topics: list[str], deadline: float, domain: int) -> int:
     """A fresh participant: subscribe to `topics`, print one JSON line with the time (monotonic, s) of the first
     sample on each (null: none within `deadline` s of the participant's creation)."""
@@ -119,6 +142,7 @@ def probe_main(topics: list[str], deadline: float, domain: int) -> int:
     from rclpy.executors import SingleThreadedExecutor
 
     classes = {t: _msg_class(TOPICS_1KHZ[t]) for t in topics}  # imports before the clock starts
+    _fastdds_verbosity(os.environ.get("CONTINUUM_FASTDDS_LOG"))
     first: dict[str, Optional[float]] = {t: None for t in topics}
     t_init = time.monotonic()
     ctx = rclpy.Context()
