@@ -487,9 +487,9 @@ pub fn setup_loop_thread(opts: &LoopOptions) -> (bool, bool) {
     (fifo, locked)
 }
 
-/// `SCHED_FIFO` priority a node process's I/O threads (the DDS participant's threads, the tokio runtime, the DDS
-/// writer thread) get when [`IO_PRIORITY_ENV`] asks for FIFO without a number in range: below the loop threads'
-/// [`LoopOptions::default`] 50, above every `SCHED_OTHER` process.
+/// A `SCHED_FIFO` priority for a node process's I/O threads (the DDS participant's threads, the tokio runtime, the
+/// DDS writer thread) to set with [`IO_PRIORITY_ENV`]: below the loop threads' [`LoopOptions::default`] 50, above
+/// every `SCHED_OTHER` process (the one measured below).
 ///
 /// By default the I/O threads stay `SCHED_OTHER`. FIFO I/O helps a control pair on a machine loaded by *other*
 /// work (measured with `launch_scripts/two_hosts.py`, shoulder controller and hardware on two hosts, at 10 % loss
@@ -511,10 +511,10 @@ pub fn io_priority() -> Option<i32> {
             Ok(p) if (1..=49).contains(&p) => Some(p),
             _ => {
                 eprintln!(
-                    "{IO_PRIORITY_ENV} = {v:?}: not 0 (SCHED_OTHER) or a SCHED_FIFO priority in [1, 49]; \
-                     using SCHED_FIFO {IO_FIFO_PRIORITY}"
+                    "{IO_PRIORITY_ENV} = {v:?} ignored: allowed are 0 (SCHED_OTHER, the default) or a SCHED_FIFO \
+                     priority in [1, 49]; the I/O threads stay SCHED_OTHER"
                 );
-                Some(IO_FIFO_PRIORITY)
+                None
             }
         },
         Err(_) => None,
