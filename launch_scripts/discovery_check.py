@@ -442,11 +442,12 @@ def run_check(starts: int = 100, deadline: float = 10.0, extra: int = 12, layout
                 "from_launch": {t: (v - t_launch) if v is not None else None for t, v in first.items()},
                 "probe_after_launch": r["t_init"] - t_launch,
                 "probe_udp_drops": sum(r.get("udp_drops", {}).values()),
+                "probe_udp_drops_by_port": r.get("udp_drops", {}),
             }
             results.append(res)
             slowest = max((v for v in res["from_probe"].values() if v is not None), default=float("nan"))
             say(f"start {i:3d}: {'MISS ' + ','.join(missed) + ', the others' if missed else 'ok, all topics'} "
-                f"within {slowest:.2f} s of the probe's init, probe's UDP drops {res['probe_udp_drops']}"
+                f"within {slowest:.2f} s of the probe's init, probe's UDP drops {res['probe_udp_drops']} {res['probe_udp_drops_by_port']}"
                 f"{'' if alive else ' (the graph had exited!)'}", flush=True)
             keep = bool(missed) or (keep_slow is not None and slowest > keep_slow)
             res["kept"] = keep

@@ -6,7 +6,10 @@
 //!   0-11, so such a pair never met);
 //! - a reliable KEEP_LAST writer whose reliable reader stops responding (its process stopped with SIGSTOP, its
 //!   lease not yet expired) keeps accepting writes: it retains only its newest `depth` samples (RustDDS 0.15.1
-//!   retained every unacknowledged sample and failed every write once 8192 were outstanding).
+//!   retained every unacknowledged sample and failed every write once 8192 were outstanding);
+//! - a participant that discovers a new one announces itself and its endpoints again ~1 s and ~3 s later (a fake
+//!   participant made of a UDP socket counts the announcements; RustDDS 0.15.1 sent one quick response, then
+//!   nothing for 10 s).
 //!
 //! Every wait polls a condition with a deadline.
 
@@ -173,5 +176,244 @@ fn keep_last_writer_survives_a_stopped_reader() {
     assert_eq!(
         failed, 0,
         "{failed} of 12000 writes failed while the reliable reader was stopped"
+    );
+}
+
+/// The SPDP announcement (DATA(p)) of a fake participant: RTPS 2.3, vendor RustDDS, loopback unicast metatraffic
+/// and user locators at `port` / `port + 1`, the standard builtin endpoints (SPDP, SEDP publications and
+/// subscriptions, participant messages), lease 50 s.
+fn fake_spdp(prefix: [u8; 12], sn: u32, port: u16) -> Vec<u8> {
+    let mut params: Vec<u8> = Vec::new();
+    let mut param = |pid: u16, value: &[u8]| {
+        params.extend_from_slice(&pid.to_le_bytes());
+        params.extend_from_slice(&(value.len() as u16).to_le_bytes());
+        params.extend_from_slice(value);
+    };
+    let locator = |port: u16| {
+        let mut l = Vec::with_capacity(24);
+        l.extend_from_slice(&1i32.to_le_bytes()); // LOCATOR_KIND_UDPv4
+        l.extend_from_slice(&(port as u32).to_le_bytes());
+        l.extend_from_slice(&[0; 12]);
+        l.extend_from_slice(&[127, 0, 0, 1]);
+        l
+    };
+    param(0x0015, &[2, 3, 0, 0]); // PID_PROTOCOL_VERSION
+    param(0x0016, &[0x01, 0x12, 0, 0]); // PID_VENDORID
+    let mut guid = prefix.to_vec();
+    guid.extend_from_slice(&[0, 0, 1, 0xc1]);
+    param(0x0050, &guid); // PID_PARTICIPANT_GUID
+    param(0x0032, &locator(port)); // PID_METATRAFFIC_UNICAST_LOCATOR
+    param(0x0031, &locator(port + 1)); // PID_DEFAULT_UNICAST_LOCATOR
+    param(0x0058, &0x0000_0c3fu32.to_le_bytes()); // PID_BUILTIN_ENDPOINT_SET
+    param(0x0002, &[50, 0, 0, 0, 0, 0, 0, 0]); // PID_PARTICIPANT_LEASE_DURATION
+    param(0x0001, &[]); // PID_SENTINEL
+    let mut data = vec![0, 0, 16, 0]; // extraFlags, octetsToInlineQos
+    data.extend_from_slice(&[0, 0, 0, 0]); // readerId: unknown
+    data.extend_from_slice(&[0, 1, 0, 0xc2]); // writerId: SPDP writer
+    data.extend_from_slice(&0i32.to_le_bytes());
+    data.extend_from_slice(&sn.to_le_bytes());
+    data.extend_from_slice(&[0, 3, 0, 0]); // PL_CDR_LE
+    data.extend_from_slice(&params);
+    let mut msg = b"RTPS".to_vec();
+    msg.extend_from_slice(&[2, 3, 0x01, 0x12]);
+    msg.extend_from_slice(&prefix);
+    msg.extend_from_slice(&[0x15, 0x05]); // DATA, little endian + data present
+    msg.extend_from_slice(&(data.len() as u16).to_le_bytes());
+    msg.extend_from_slice(&data);
+    msg
+}
+
+/// An ACKNACK from the fake participant's SEDP publications reader to `writer_prefix`'s SEDP publications writer
+/// asking for sequence numbers 1..=`n` (n <= 256).
+fn fake_acknack_all(prefix: [u8; 12], writer_prefix: [u8; 12], n: u32) -> Vec<u8> {
+    let mut msg = b"RTPS".to_vec();
+    msg.extend_from_slice(&[2, 3, 0x01, 0x12]);
+    msg.extend_from_slice(&prefix);
+    msg.extend_from_slice(&[0x0e, 0x01, 12, 0]); // INFO_DST
+    msg.extend_from_slice(&writer_prefix);
+    let words = n.div_ceil(32) as usize;
+    let mut body = vec![0, 0, 3, 0xc7, 0, 0, 3, 0xc2]; // reader, writer: SEDP publications
+    body.extend_from_slice(&0i32.to_le_bytes());
+    body.extend_from_slice(&1u32.to_le_bytes()); // bitmapBase 1
+    body.extend_from_slice(&n.to_le_bytes());
+    for w in 0..words {
+        let bits = (n as usize - 32 * w).min(32);
+        let word: u32 = if bits == 32 {
+            u32::MAX
+        } else {
+            !(u32::MAX >> bits)
+        };
+        body.extend_from_slice(&word.to_le_bytes());
+    }
+    body.extend_from_slice(&1i32.to_le_bytes()); // count
+    msg.extend_from_slice(&[0x06, 0x01]);
+    msg.extend_from_slice(&(body.len() as u16).to_le_bytes());
+    msg.extend_from_slice(&body);
+    msg
+}
+
+/// The DATA, HEARTBEAT and GAP submessages of one RTPS message: (kind, writer entity id, sequence number; for a
+/// HEARTBEAT its lastSN, for a GAP its gapStart).
+fn rtps_sequence_numbers(msg: &[u8]) -> Vec<(&'static str, u32, i64)> {
+    let mut out = Vec::new();
+    if msg.len() < 20 || &msg[..4] != b"RTPS" {
+        return out;
+    }
+    let mut i = 20;
+    while i + 4 <= msg.len() {
+        let (id, flags) = (msg[i], msg[i + 1]);
+        let le = flags & 1 == 1;
+        let u16_at = |j: usize| {
+            let b = [msg[j], msg[j + 1]];
+            if le {
+                u16::from_le_bytes(b)
+            } else {
+                u16::from_be_bytes(b)
+            }
+        };
+        let u32_at = |j: usize| {
+            let b = [msg[j], msg[j + 1], msg[j + 2], msg[j + 3]];
+            if le {
+                u32::from_le_bytes(b)
+            } else {
+                u32::from_be_bytes(b)
+            }
+        };
+        let len = u16_at(i + 2) as usize;
+        let body = i + 4;
+        let end = if len == 0 { msg.len() } else { body + len };
+        if end > msg.len() {
+            break;
+        }
+        let sn_at = |j: usize| ((u32_at(j) as i32 as i64) << 32) | u32_at(j + 4) as i64;
+        let writer = |j: usize| u32::from_be_bytes([msg[j], msg[j + 1], msg[j + 2], msg[j + 3]]);
+        if id == 0x15 && end >= body + 20 {
+            out.push(("DATA", writer(body + 8), sn_at(body + 12)));
+        } else if id == 0x07 && end >= body + 24 {
+            out.push(("HB", writer(body + 4), sn_at(body + 16)));
+        } else if id == 0x08 && end >= body + 16 {
+            out.push(("GAP", writer(body + 4), sn_at(body + 8)));
+        }
+        if len == 0 {
+            break;
+        }
+        i = end;
+    }
+    out
+}
+
+/// PATCHES.md 5: once a participant discovers a new one, it announces itself (SPDP) and re-publishes every
+/// local endpoint (SEDP) again 1 s and 3 s later, so that a newcomer that let our first announcements go
+/// (Fast DDS 3.2.2 during its own start-up, measured with rclpy) gets them once more without waiting for the
+/// 10 s periodic announcement. A fake participant (a UDP socket) announces itself to one of ours and counts what
+/// it receives: distinct SPDP sequence numbers, and new SEDP publications (sequence numbers above those of the
+/// first round) while no endpoint is created. Upstream 0.15.1 sends one quick response and nothing else for 10 s.
+#[test]
+fn a_new_participant_gets_our_announcements_again() {
+    const SPDP_WRITER: u32 = 0x0001_00c2;
+    const SEDP_PUB_WRITER: u32 = 0x0000_03c2;
+    let domain = private_domain();
+    let (id, mut node) = participant(domain, "announcer");
+    let _p = publisher::<Float64>(&mut node, "/dds_loopback/announced");
+    let sock = std::net::UdpSocket::bind("127.0.0.1:0").expect("fake participant socket");
+    sock.set_read_timeout(Some(Duration::from_millis(20)))
+        .unwrap();
+    let port = sock.local_addr().unwrap().port();
+    let mut prefix = [0u8; 12];
+    prefix[..2].copy_from_slice(&[0x01, 0x12]);
+    prefix[2..6].copy_from_slice(&std::process::id().to_le_bytes());
+    prefix[6..8].copy_from_slice(&port.to_le_bytes());
+    prefix[8..12].copy_from_slice(&[0xfa, 0x4e, 0x00, 0x05]);
+    let target = (
+        std::net::Ipv4Addr::LOCALHOST,
+        7400 + 250 * domain + 10 + 2 * id, // its SPDP well-known unicast port
+    );
+    sock.send_to(&fake_spdp(prefix, 1, port), target).unwrap();
+
+    // Wait (up to 20 s) for both: an SPDP announcement with a new sequence number between 0.5 s and 8 s after
+    // the first contact (the quick response comes within milliseconds, our periodic one 10 s after the
+    // participant started), and a SEDP publication with a sequence number above those of the first round.
+    let t0 = Instant::now();
+    let mut spdp_early = std::collections::BTreeSet::new();
+    let mut spdp_again = std::collections::BTreeSet::new();
+    let mut first_round_max: Option<i64> = None;
+    let mut sedp_max = 0i64;
+    let mut node_prefix: Option<[u8; 12]> = None;
+    let mut buf = vec![0u8; 65536];
+    let republished = |first: Option<i64>, max: i64| first.is_some_and(|f| max > f);
+    while t0.elapsed() < Duration::from_secs(20)
+        && (spdp_again.is_empty() || !republished(first_round_max, sedp_max))
+    {
+        let Ok((n, _)) = sock.recv_from(&mut buf) else {
+            continue;
+        };
+        if n < 20 || buf[8..20] == prefix {
+            continue;
+        }
+        node_prefix.get_or_insert_with(|| buf[8..20].try_into().unwrap());
+        let t = t0.elapsed();
+        for (kind, writer, sn) in rtps_sequence_numbers(&buf[..n]) {
+            match (kind, writer) {
+                ("DATA", SPDP_WRITER) if t < Duration::from_millis(500) => {
+                    spdp_early.insert(sn);
+                }
+                ("DATA", SPDP_WRITER)
+                    if t < Duration::from_secs(8) && !spdp_early.contains(&sn) =>
+                {
+                    spdp_again.insert(sn);
+                }
+                (_, SEDP_PUB_WRITER) => {
+                    sedp_max = sedp_max.max(sn);
+                    // What the writer had announced 0.5 s after the first contact: the first round.
+                    if first_round_max.is_none() && t > Duration::from_millis(500) {
+                        first_round_max = Some(sedp_max);
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+    assert!(
+        !spdp_again.is_empty(),
+        "no SPDP re-announcement between 0.5 s and 8 s after the first contact (quick response(s): sequence \
+         numbers {spdp_early:?}), domain {domain}"
+    );
+    assert!(
+        republished(first_round_max, sedp_max),
+        "no SEDP publication re-published (highest sequence number {sedp_max}, {first_round_max:?} after the \
+         first round), domain {domain}"
+    );
+
+    // A re-publication replaces the endpoint's previous sample instead of adding to the history (which late
+    // joiners receive whole): asked for everything again, the writer answers the first round's sequence numbers
+    // with a GAP and sends none of them.
+    let first_round = first_round_max.unwrap();
+    let writer_prefix: [u8; 12] = node_prefix.expect("a packet from the participant");
+    sock.send_to(
+        &fake_acknack_all(prefix, writer_prefix, sedp_max.min(256) as u32),
+        target, // it listens for metatraffic on its SPDP well-known unicast port
+    )
+    .unwrap();
+    let t1 = Instant::now();
+    let (mut gap_from, mut old_data) = (None, Vec::new());
+    while t1.elapsed() < Duration::from_secs(10) && gap_from.is_none() {
+        let Ok((n, _)) = sock.recv_from(&mut buf) else {
+            continue;
+        };
+        for (kind, writer, sn) in rtps_sequence_numbers(&buf[..n]) {
+            match (kind, writer) {
+                ("DATA", SEDP_PUB_WRITER) if sn <= first_round => old_data.push(sn),
+                ("GAP", SEDP_PUB_WRITER) => {
+                    gap_from = Some(gap_from.map_or(sn, |g: i64| g.min(sn)))
+                }
+                _ => {}
+            }
+        }
+    }
+    assert!(
+        gap_from.is_some_and(|g| g <= 1) && old_data.is_empty(),
+        "asked for SEDP publications 1..={}: GAP from {gap_from:?}, first-round samples resent {old_data:?} (want \
+         a GAP from 1 and none resent), domain {domain}",
+        sedp_max.min(256)
     );
 }
