@@ -40,13 +40,18 @@ pub fn starter(exe: &str) -> Option<Starter> {
 /// Publishes a plant's state message only if every value is finite: a plant never publishes a non-finite state
 /// (the runner marks the period a failed step). Returns whether it was published.
 pub fn publish_state(p: &Pub<JointState>, m: &JointState) -> bool {
-    let ok = [&m.position, &m.velocity, &m.effort]
-        .iter()
-        .all(|v| v.iter().all(|x| x.is_finite()));
+    let ok = state_is_finite(m);
     if ok {
         p.publish(m);
     }
     ok
+}
+
+/// Whether every position, velocity and effort of a plant's state is finite (what [`publish_state`] requires).
+pub fn state_is_finite(m: &JointState) -> bool {
+    [&m.position, &m.velocity, &m.effort]
+        .iter()
+        .all(|v| v.iter().all(|x| x.is_finite()))
 }
 
 /// A LINE_STRIP marker for RViz with `points` preallocated points (filled in place each time it is sent).
@@ -160,4 +165,32 @@ pub fn run_container(argv: Vec<String>) -> anyhow::Result<()> {
         nodes.push((start, args));
     }
     runner::container(nodes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_state_with_any_non_finite_value_is_refused() {
+        let m = JointState {
+            position: vec![0.1, 0.2],
+            velocity: vec![0.0, -1.0],
+            effort: vec![5.0, 6.0],
+            ..JointState::default()
+        };
+        assert!(state_is_finite(&m));
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for field in 0..3 {
+                for i in 0..2 {
+                    let mut b = m.clone();
+                    [&mut b.position, &mut b.velocity, &mut b.effort][field][i] = bad;
+                    assert!(
+                        !state_is_finite(&b),
+                        "{bad} in field {field} entry {i} passed"
+                    );
+                }
+            }
+        }
+    }
 }

@@ -11,7 +11,7 @@
 
 use crate::bus::msgs::JointState;
 use crate::bus::nodes::shoulder_common::{ShoulderInertiaParams, ShoulderModelParams};
-use crate::bus::nodes::{shoulder_topics as topics, SHOULDER_LEGS};
+use crate::bus::nodes::{publish_state, shoulder_topics as topics, SHOULDER_LEGS};
 use crate::bus::runner::{Cycle, Io, Latest, Need, NodeLogic, Role};
 use crate::bus::topic::Pub;
 use crate::bus::validate::{self, Fields};
@@ -125,7 +125,10 @@ impl NodeLogic for ShoulderHardwareNode {
             .velocity
             .copy_from_slice(self.meas.rates.as_slice());
         self.msg.effort.copy_from_slice(self.meas.forces.as_slice());
-        self.state_pub.publish(&self.msg);
+        // A plant never publishes a non-finite state (as the rod and snake hardware).
+        if !publish_state(&self.state_pub, &self.msg) {
+            return PlantMode::StepFailed;
+        }
         PlantMode::Running
     }
 }
