@@ -19,6 +19,7 @@ use common::{private_domain, publisher, subscribe, take_until};
 use continuum_control::bus::msgs::{Float64, RosMessage};
 use continuum_control::bus::node::{dds_context, qos, writer_qos};
 use ros2_client::{Context, MessageTypeName, Name, Node, NodeName, NodeOptions};
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -223,6 +224,37 @@ fn fake_spdp(prefix: [u8; 12], sn: u32, port: u16) -> Vec<u8> {
     msg
 }
 
+/// PID_ENDPOINT_GUID of a serialized parameter list (PL_CDR_LE / PL_CDR_BE encapsulation), if present.
+fn endpoint_guid(payload: &[u8]) -> Option<[u8; 16]> {
+    let le = match payload.get(..2)? {
+        [0, 3] => true,
+        [0, 2] => false,
+        _ => return None,
+    };
+    let mut j = 4;
+    while j + 4 <= payload.len() {
+        let (pid, len) = if le {
+            (
+                u16::from_le_bytes([payload[j], payload[j + 1]]),
+                u16::from_le_bytes([payload[j + 2], payload[j + 3]]) as usize,
+            )
+        } else {
+            (
+                u16::from_be_bytes([payload[j], payload[j + 1]]),
+                u16::from_be_bytes([payload[j + 2], payload[j + 3]]) as usize,
+            )
+        };
+        if pid == 0x0001 {
+            return None;
+        }
+        if pid == 0x005a && len >= 16 && j + 20 <= payload.len() {
+            return payload[j + 4..j + 20].try_into().ok();
+        }
+        j += 4 + len;
+    }
+    None
+}
+
 /// An ACKNACK from the fake participant's SEDP publications reader to `writer_prefix`'s SEDP publications writer
 /// asking for sequence numbers 1..=`n` (n <= 256).
 fn fake_acknack_all(prefix: [u8; 12], writer_prefix: [u8; 12], n: u32) -> Vec<u8> {
@@ -252,9 +284,11 @@ fn fake_acknack_all(prefix: [u8; 12], writer_prefix: [u8; 12], n: u32) -> Vec<u8
     msg
 }
 
-/// The DATA, HEARTBEAT and GAP submessages of one RTPS message: (kind, writer entity id, sequence number; for a
-/// HEARTBEAT its lastSN, for a GAP its gapStart).
-fn rtps_sequence_numbers(msg: &[u8]) -> Vec<(&'static str, u32, i64)> {
+/// The DATA, HEARTBEAT and GAP submessages of one RTPS message: (kind, writer entity id, sequence number — for a
+/// HEARTBEAT its lastSN, for a GAP its gapStart — and for a DATA carrying a parameter list with
+/// PID_ENDPOINT_GUID, that GUID: the SEDP instance).
+type Submessage = (&'static str, u32, i64, Option<[u8; 16]>);
+fn rtps_sequence_numbers(msg: &[u8]) -> Vec<Submessage> {
     let mut out = Vec::new();
     if msg.len() < 20 || &msg[..4] != b"RTPS" {
         return out;
@@ -288,11 +322,27 @@ fn rtps_sequence_numbers(msg: &[u8]) -> Vec<(&'static str, u32, i64)> {
         let sn_at = |j: usize| ((u32_at(j) as i32 as i64) << 32) | u32_at(j + 4) as i64;
         let writer = |j: usize| u32::from_be_bytes([msg[j], msg[j + 1], msg[j + 2], msg[j + 3]]);
         if id == 0x15 && end >= body + 20 {
-            out.push(("DATA", writer(body + 8), sn_at(body + 12)));
+            let mut payload = (body + 4 + u16_at(body + 2) as usize).min(end);
+            if flags & 0x02 != 0 {
+                // inline QoS: a parameter list in the submessage's endianness, up to its sentinel
+                while payload + 4 <= end {
+                    let (pid, plen) = (u16_at(payload), u16_at(payload + 2) as usize);
+                    payload = (payload + 4 + plen).min(end);
+                    if pid == 0x0001 {
+                        break;
+                    }
+                }
+            }
+            let endpoint = if flags & 0x04 != 0 {
+                endpoint_guid(&msg[payload..end])
+            } else {
+                None
+            };
+            out.push(("DATA", writer(body + 8), sn_at(body + 12), endpoint));
         } else if id == 0x07 && end >= body + 24 {
-            out.push(("HB", writer(body + 4), sn_at(body + 16)));
+            out.push(("HB", writer(body + 4), sn_at(body + 16), None));
         } else if id == 0x08 && end >= body + 16 {
-            out.push(("GAP", writer(body + 4), sn_at(body + 8)));
+            out.push(("GAP", writer(body + 4), sn_at(body + 8), None));
         }
         if len == 0 {
             break;
@@ -306,8 +356,8 @@ fn rtps_sequence_numbers(msg: &[u8]) -> Vec<(&'static str, u32, i64)> {
 /// local endpoint (SEDP) again 1 s and 3 s later, so that a newcomer that let our first announcements go
 /// (Fast DDS 3.2.2 during its own start-up, measured with rclpy) gets them once more without waiting for the
 /// 10 s periodic announcement. A fake participant (a UDP socket) announces itself to one of ours and counts what
-/// it receives: distinct SPDP sequence numbers, and new SEDP publications (sequence numbers above those of the
-/// first round) while no endpoint is created. Upstream 0.15.1 sends one quick response and nothing else for 10 s.
+/// it receives: distinct SPDP sequence numbers, and the same endpoints' SEDP publications again under new
+/// sequence numbers while no endpoint is created; then that the replaced ones are gone from the history. Upstream 0.15.1 sends one quick response and nothing else for 10 s.
 #[test]
 fn a_new_participant_gets_our_announcements_again() {
     const SPDP_WRITER: u32 = 0x0001_00c2;
@@ -332,17 +382,19 @@ fn a_new_participant_gets_our_announcements_again() {
 
     // Wait (up to 20 s) for both: an SPDP announcement with a new sequence number between 0.5 s and 8 s after
     // the first contact (the quick response comes within milliseconds, our periodic one 10 s after the
-    // participant started), and a SEDP publication with a sequence number above those of the first round.
+    // participant started), and SEDP publications re-published: two endpoints (told apart by their
+    // PID_ENDPOINT_GUID) each seen with two sequence numbers. No clock decides which samples were the first round.
     let t0 = Instant::now();
     let mut spdp_early = std::collections::BTreeSet::new();
     let mut spdp_again = std::collections::BTreeSet::new();
-    let mut first_round_max: Option<i64> = None;
+    let mut sns_of: BTreeMap<[u8; 16], BTreeSet<i64>> = BTreeMap::new();
     let mut sedp_max = 0i64;
     let mut node_prefix: Option<[u8; 12]> = None;
     let mut buf = vec![0u8; 65536];
-    let republished = |first: Option<i64>, max: i64| first.is_some_and(|f| max > f);
-    while t0.elapsed() < Duration::from_secs(20)
-        && (spdp_again.is_empty() || !republished(first_round_max, sedp_max))
+    let republished = |sns_of: &BTreeMap<[u8; 16], BTreeSet<i64>>| {
+        sns_of.values().filter(|s| s.len() >= 2).count() >= 2
+    };
+    while t0.elapsed() < Duration::from_secs(20) && (spdp_again.is_empty() || !republished(&sns_of))
     {
         let Ok((n, _)) = sock.recv_from(&mut buf) else {
             continue;
@@ -352,7 +404,7 @@ fn a_new_participant_gets_our_announcements_again() {
         }
         node_prefix.get_or_insert_with(|| buf[8..20].try_into().unwrap());
         let t = t0.elapsed();
-        for (kind, writer, sn) in rtps_sequence_numbers(&buf[..n]) {
+        for (kind, writer, sn, endpoint) in rtps_sequence_numbers(&buf[..n]) {
             match (kind, writer) {
                 ("DATA", SPDP_WRITER) if t < Duration::from_millis(500) => {
                     spdp_early.insert(sn);
@@ -364,9 +416,8 @@ fn a_new_participant_gets_our_announcements_again() {
                 }
                 (_, SEDP_PUB_WRITER) => {
                     sedp_max = sedp_max.max(sn);
-                    // What the writer had announced 0.5 s after the first contact: the first round.
-                    if first_round_max.is_none() && t > Duration::from_millis(500) {
-                        first_round_max = Some(sedp_max);
+                    if let Some(e) = endpoint {
+                        sns_of.entry(e).or_default().insert(sn);
                     }
                 }
                 _ => {}
@@ -379,15 +430,29 @@ fn a_new_participant_gets_our_announcements_again() {
          numbers {spdp_early:?}), domain {domain}"
     );
     assert!(
-        republished(first_round_max, sedp_max),
-        "no SEDP publication re-published (highest sequence number {sedp_max}, {first_round_max:?} after the \
-         first round), domain {domain}"
+        republished(&sns_of),
+        "no SEDP publication re-published within 20 s (sequence numbers per endpoint {:?}), domain {domain}",
+        sns_of.values().collect::<Vec<_>>()
     );
 
     // A re-publication replaces the endpoint's previous sample instead of adding to the history (which late
-    // joiners receive whole): asked for everything again, the writer answers the first round's sequence numbers
-    // with a GAP and sends none of them.
-    let first_round = first_round_max.unwrap();
+    // joiners receive whole): asked for everything again, the writer answers superseded sequence numbers with a
+    // GAP and sends none of them. Superseded for sure: every older sample of a re-published endpoint except the
+    // one written last (the discovery thread replaces each endpoint's previous sample right after writing the
+    // new one, endpoint after endpoint, so once a later endpoint's new sample is out the earlier replacements
+    // are done).
+    let newest_of = |s: &BTreeSet<i64>| *s.iter().next_back().unwrap();
+    let last_written = sns_of
+        .values()
+        .filter(|s| s.len() >= 2)
+        .map(newest_of)
+        .max()
+        .unwrap();
+    let superseded: BTreeSet<i64> = sns_of
+        .values()
+        .filter(|s| s.len() >= 2 && newest_of(s) != last_written)
+        .flat_map(|s| s.iter().copied().filter(|&sn| sn != newest_of(s)))
+        .collect();
     let writer_prefix: [u8; 12] = node_prefix.expect("a packet from the participant");
     sock.send_to(
         &fake_acknack_all(prefix, writer_prefix, sedp_max.min(256) as u32),
@@ -395,25 +460,23 @@ fn a_new_participant_gets_our_announcements_again() {
     )
     .unwrap();
     let t1 = Instant::now();
-    let (mut gap_from, mut old_data) = (None, Vec::new());
-    while t1.elapsed() < Duration::from_secs(10) && gap_from.is_none() {
+    let (mut gap_seen, mut resent) = (false, Vec::new());
+    while t1.elapsed() < Duration::from_secs(10) && !gap_seen {
         let Ok((n, _)) = sock.recv_from(&mut buf) else {
             continue;
         };
-        for (kind, writer, sn) in rtps_sequence_numbers(&buf[..n]) {
+        for (kind, writer, sn, _) in rtps_sequence_numbers(&buf[..n]) {
             match (kind, writer) {
-                ("DATA", SEDP_PUB_WRITER) if sn <= first_round => old_data.push(sn),
-                ("GAP", SEDP_PUB_WRITER) => {
-                    gap_from = Some(gap_from.map_or(sn, |g: i64| g.min(sn)))
-                }
+                ("DATA", SEDP_PUB_WRITER) if superseded.contains(&sn) => resent.push(sn),
+                ("GAP", SEDP_PUB_WRITER) => gap_seen = true,
                 _ => {}
             }
         }
     }
     assert!(
-        gap_from.is_some_and(|g| g <= 1) && old_data.is_empty(),
-        "asked for SEDP publications 1..={}: GAP from {gap_from:?}, first-round samples resent {old_data:?} (want \
-         a GAP from 1 and none resent), domain {domain}",
+        !superseded.is_empty() && gap_seen && resent.is_empty(),
+        "asked for SEDP publications 1..={}: superseded {superseded:?}, GAP seen {gap_seen}, superseded samples \
+         resent {resent:?} (want a GAP and none resent), domain {domain}",
         sedp_max.min(256)
     );
 }
