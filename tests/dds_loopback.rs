@@ -480,3 +480,106 @@ fn a_new_participant_gets_our_announcements_again() {
         sedp_max.min(256)
     );
 }
+
+/// A service reply too big for one RTPS fragment arrives (RustDDS patch 6). The reply of a parameter service
+/// carries the request's sample identity as inline QoS; RustDDS 0.15.1 wrote an inline QoS of a DATA_FRAG with a
+/// one-byte Option tag in front of it, so the receiver read a parameter id 0x8301 of length 6144 and dropped every
+/// fragment: `get_parameters` of more than ~24 names (`ros2 param dump`) never got an answer, from rclpy nor from
+/// us. Between two of our loopback participants a reply is fragmented only past the loopback datagram budget
+/// (~64 KB; towards Fast DDS, which announces its eth0 locators, past ~1.4 KB): the controller's own parameter
+/// service answers a request for all its parameters 60 times over (1500 names: a reply of ~84 KB, two DATA_FRAG
+/// runs), with the values in the order asked. Without the patch the reply never arrives.
+#[test]
+fn a_service_reply_of_many_fragments_arrives() {
+    use ros2_client::rcl_interfaces::{
+        GetParametersRequest, GetParametersResponse, ListParametersRequest, ListParametersResponse,
+    };
+    use ros2_client::{ServiceMapping, ServiceTypeName};
+    let domain = private_domain();
+    let mut procs = common::Procs::new(domain);
+    procs.spawn(
+        "shoulder_controller",
+        env!("CARGO_BIN_EXE_shoulder_controller"),
+        &["--ros-args", "--params-file", &common::config("shoulder.yaml")],
+    );
+    let (_, mut node) = participant(domain, "big_reply");
+    let qos = ros2_client::ros2::QosProfile::publisher_default()
+        .history(ros2_client::qos::History::KeepLast { depth: 1 });
+    let list = node
+        .create_client::<ListParametersRequest, ListParametersResponse>(
+            ServiceMapping::Enhanced,
+            &Name::new("/shoulder_controller", "list_parameters").unwrap(),
+            &ServiceTypeName::new("rcl_interfaces", "ListParameters"),
+            qos.clone(),
+            qos.clone(),
+        )
+        .expect("client");
+    let get = node
+        .create_client::<GetParametersRequest, GetParametersResponse>(
+            ServiceMapping::Enhanced,
+            &Name::new("/shoulder_controller", "get_parameters").unwrap(),
+            &ServiceTypeName::new("rcl_interfaces", "GetParameters"),
+            qos.clone(),
+            qos,
+        )
+        .expect("client");
+    // A request is sent again every 0.5 s until one is answered (the server may not have matched our request
+    // writer yet when the first goes out); the deadline only bounds a failure.
+    fn call<Q: ros2_client::Message + Clone + 'static, R: ros2_client::Message + 'static>(
+        c: &ros2_client::Client<Q, R>,
+        req: Q,
+        what: &str,
+    ) -> R {
+        let t0 = Instant::now();
+        let mut sent: Vec<ros2_client::service::RmwRequestId> = vec![];
+        let mut last = None::<Instant>;
+        while t0.elapsed() < Duration::from_secs(30) {
+            if last.is_none_or(|t| t.elapsed() > Duration::from_millis(500)) {
+                if let Ok(id) = c.send_request(req.clone()) {
+                    sent.push(id);
+                }
+                last = Some(Instant::now());
+            }
+            match c.receive_response() {
+                Ok(Some((id, r))) if sent.contains(&id) => return r,
+                Ok(Some(_)) => {}
+                _ => std::thread::sleep(Duration::from_millis(2)),
+            }
+        }
+        panic!("{what}: no reply within 30 s to {} requests", sent.len());
+    }
+    let names = call(
+        &list,
+        ListParametersRequest {
+            prefixes: vec![],
+            depth: 0,
+        },
+        "list_parameters",
+    )
+    .result
+    .names;
+    assert!(names.len() >= 20, "{names:?}");
+    const COPIES: usize = 60;
+    let asked: Vec<String> = (0..COPIES).flat_map(|_| names.iter().cloned()).collect();
+    let t = Instant::now();
+    let reply = call(
+        &get,
+        GetParametersRequest {
+            names: asked.clone(),
+        },
+        &format!("get_parameters of {} names", asked.len()),
+    );
+    println!(
+        "get_parameters of {} names: {} values in {:.0} ms",
+        asked.len(),
+        reply.values.len(),
+        t.elapsed().as_secs_f64() * 1e3
+    );
+    assert_eq!(reply.values.len(), asked.len());
+    let kp = names.iter().position(|n| n == "kp").expect("kp listed");
+    for i in (0..COPIES).map(|c| kp + c * names.len()) {
+        assert_eq!(reply.values[i].ptype, 3, "kp is a double");
+        assert_eq!(reply.values[i].double_value, 40.0, "kp of config/shoulder.yaml");
+    }
+    procs.assert_alive();
+}
