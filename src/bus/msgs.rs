@@ -811,4 +811,23 @@ mod tests {
         let mut de = cdr_encoding::CdrDeserializer::<LittleEndian>::new(&bytes);
         assert!(JointStateSeed { max: 2 }.deserialize(&mut de).is_err());
     }
+
+    /// An oversized message costs the reader only its first `max + 1` names: a JointState of 100 000 names (1.6
+    /// MB of CDR) cut to its first 2 KB is refused as too long, not as truncated, so the seed never reads past
+    /// those 2 KB (the rest is never touched, whatever its size).
+    #[test]
+    fn joint_state_seed_refuses_100000_names_from_their_first_2_kb() {
+        let mut big = js(0);
+        big.name = (0..100_000).map(|k| format!("j{k}")).collect();
+        big.effort = vec![0.0; 100_000];
+        let bytes = cdr_encoding::to_vec::<_, LittleEndian>(&big).unwrap();
+        assert!(bytes.len() > 1_000_000, "{}", bytes.len());
+        let mut de = cdr_encoding::CdrDeserializer::<LittleEndian>::new(&bytes[..2048]);
+        let e = JointStateSeed { max: 30 }.deserialize(&mut de).unwrap_err();
+        assert!(e.to_string().contains("longer than the 30"), "{e}");
+        // the same cut message under serde's derive: it needs the bytes that are not there
+        let mut de = cdr_encoding::CdrDeserializer::<LittleEndian>::new(&bytes[..2048]);
+        let e = JointState::deserialize(&mut de).unwrap_err();
+        assert!(!e.to_string().contains("longer than"), "{e}");
+    }
 }

@@ -1,10 +1,12 @@
 """Hostile input on every input topic of the whole graph (`continuum launch all`, the seven nodes in one container):
 rclpy publishes undecodable CDR (empty, random, truncated, huge sequence and string lengths, wrong encapsulation,
-bit flips of valid messages) and an oversized but valid JointState (100 000 names). Nothing crashes; the container's
-memory stays flat; every node keeps its loop rate (counted by the stamps of its own state messages); the samples are
-counted in `/diagnostics` (`inputs_undecodable` + `inputs_dropped`); the log gets at most one warning per
-subscription per 2 s, not one per sample; a bit-flipped message that happens to decode and pass validation is still
-finite and in range by construction, so no actuator ever sees a non-finite command."""
+bit flips of valid messages) and an oversized but valid JointState (100 000 names) on every JointState input.
+Nothing crashes; the container's memory stays flat; every node keeps its loop rate (its own cycle counter in
+`/diagnostics`; its `overruns` are reported); the samples are counted in
+`/diagnostics` (`inputs_undecodable` + `inputs_dropped`); every input topic's subscription warns, at least once and
+at most once per 2 s, not once per sample; a bit-flipped message that happens to decode and pass validation is
+still finite and in range by construction, so no actuator command (all three systems') is ever non-finite.
+`/clock` and the parameter services' request topics: `tests/hostile_services.rs` (rclpy cannot send garbage there)."""
 
 import math
 import os
@@ -119,13 +121,14 @@ def graph(node, tmp_path):
 
 
 def cycles(diags, since_seq):
-    """Per node: (header stamp s, cumulative `cycles`) of every diagnostics report since `since_seq`."""
+    """Per node: (header stamp s, cumulative `cycles`, cumulative `overruns`) of every diagnostics report since
+    `since_seq`."""
     out = {n: [] for n in NODES}
     for smp in diags.samples(after=since_seq):
         for n in NODES:
             d = diag_for(smp.msg, n)
             if d is not None:
-                out[n].append((stamp_s(smp.msg.header), int(float(d["cycles"]))))
+                out[n].append((stamp_s(smp.msg.header), int(float(d["cycles"])), int(float(d["overruns"]))))
     return out
 
 
@@ -135,6 +138,9 @@ def test_hostile_cdr_and_an_oversized_message_change_nothing(node, graph, probe,
     states = {t: probe(m, t) for t, m in (("/shoulder/controller_state", ShoulderControllerState),
                                            ("/rod/controller_state", RodControllerState),
                                            ("/snake/module_wrenches", ModuleWrenches))}
+    # what reaches the actuators: every value must stay finite
+    outputs = {t: probe(JointState, t) for t in ("/shoulder/actuator_commands", "/rod/actuator_commands",
+                                                 "/snake/actuator_commands")}
     wait_until(lambda: all(p.seq > 100 for p in states.values()), DISCOVERY_TIMEOUT, "the controllers' states")
     pid = container_pid(graph)
     assert pid, "the container process"
@@ -145,7 +151,7 @@ def test_hostile_cdr_and_an_oversized_message_change_nothing(node, graph, probe,
         pubs[t] = node.create_publisher(m, t, PRODUCT_QOS)
     for t, p in pubs.items():
         wait_until(lambda: p.get_subscription_count() > 0, DISCOVERY_TIMEOUT, f"our subscriber on {t}")
-    big = JointState()  # an oversized but valid JointState: 100 000 names, on the torques' state input
+    big = JointState()  # an oversized but valid JointState: 100 000 names, on every JointState input
     big.name = [f"j{k}" for k in range(100_000)]
     big.effort = [0.0] * 100_000
     sent = refused_by_rmw = 0
@@ -160,21 +166,24 @@ def test_hostile_cdr_and_an_oversized_message_change_nothing(node, graph, probe,
                 except Exception:  # Fast DDS refuses some payloads itself (e.g. an empty one): nothing went out
                     refused_by_rmw += 1
                 time.sleep(0.001)
-        for _ in range(3):
-            pubs["/snake/actuator_states"].publish(big)
-            time.sleep(0.05)
+        for t, (m, _) in INPUTS.items():
+            if m is JointState:
+                pubs[t].publish(big)
+                time.sleep(0.02)
 
     # the loops' own rate on this machine right now, without hostile input: the same counters over >= 3 s of
     # diagnostics just before the bursts (a shared VM's capacity moves between minutes; the bursts must not cost
     # cycles relative to it)
     seq_q = diags.seq
     t_q = time.time()
-    wait_until(lambda: all(any(t >= t_q + 3.0 for t, _ in v) for v in cycles(diags, seq_q).values()), 15.0,
+    wait_until(lambda: all(any(t >= t_q + 3.0 for t, _, _ in v) for v in cycles(diags, seq_q).values()), 15.0,
                "3 s of diagnostics of every node before the bursts")
     quiet = {}
+    quiet_overruns = {}
     for n, v in cycles(diags, seq_q).items():
-        (ta, ca), (tb, cb) = v[0], v[-1]
+        (ta, ca, oa), (tb, cb, ob) = v[0], v[-1]
         quiet[n] = (cb - ca) / (tb - ta) if tb > ta else float("nan")
+        quiet_overruns[n] = (ob - oa) / (tb - ta) if tb > ta else 0.0
     log_before = graph.log_tail(100000).count("\n")
     seq0 = diags.seq
     t_start = time.time()
@@ -199,17 +208,27 @@ def test_hostile_cdr_and_an_oversized_message_change_nothing(node, graph, probe,
         10.0, "every receiving node's inputs_undecodable + inputs_dropped to rise")
     graph.check_alive("after the hostile input")
     # the loops kept their rate through the bursts: their own cycle counts between the reports around them
-    wait_until(lambda: all(any(t > t_end for t, _ in v) for v in cycles(diags, seq0).values()), 10.0,
+    wait_until(lambda: all(any(t > t_end for t, _, _ in v) for v in cycles(diags, seq0).values()), 10.0,
                "a diagnostics report of every node after the bursts")
     rates = {}
+    overruns = {}
     for n, v in cycles(diags, seq0).items():
         before = [x for x in v if x[0] <= t_start + 0.5]
         later = [x for x in v if x[0] >= t_end]
-        (ta, ca), (tb, cb) = (before[-1] if before else v[0]), later[0]
+        (ta, ca, oa), (tb, cb, ob) = (before[-1] if before else v[0]), later[0]
         rates[n] = (cb - ca) / (tb - ta)
-    for t, p in states.items():
-        bad = [s.msg for s in p.samples() if hasattr(s.msg, "commanded_forces") and not all_finite(s.msg.commanded_forces)]
-        assert not bad, f"{t}: non-finite commands"
+        overruns[n] = (ob - oa, tb - ta)
+    # no actuator command the graph published during all this has a non-finite value. The probes also get this
+    # test's own hostile samples on the command topics (stamp 0, a single bit flip of which is a power of two
+    # seconds, never within a day of now): only the graph's, stamped with the system clock, are judged
+    now = time.time()
+    for t, p in outputs.items():
+        ours = [s.msg for s in p.samples() if abs(stamp_s(s.msg.header) - now) < 86400.0]
+        assert len(ours) > 100, f"{t}: only {len(ours)} messages of the graph received during the test"
+        bad = [m for m in ours if not (all_finite(m.position) and all_finite(m.velocity) and all_finite(m.effort))]
+        assert not bad, f"{t}: {len(bad)} messages with a non-finite value, e.g. {bad[0]}"
+    bad = [s.msg for s in states["/shoulder/controller_state"].samples() if not all_finite(s.msg.commanded_forces)]
+    assert not bad, "/shoulder/controller_state: non-finite commanded forces"
     # warnings: throttled to one per subscription per 2 s
     log = graph.log_tail(100000).splitlines()[log_before:]
     warn = [l for l in log if "WARN" in l and ("undecodable" in l or "dropped a message" in l)]
@@ -222,11 +241,18 @@ def test_hostile_cdr_and_an_oversized_message_change_nothing(node, graph, probe,
     metrics["hostile_loop_rate_hz_during"] = {n: round(r, 1) for n, r in rates.items()}
     metrics["hostile_warn_lines_per_topic"] = per_topic
     metrics["hostile_loop_rate_hz_before"] = {n: round(r, 1) for n, r in quiet.items()}
+    metrics["hostile_overruns_during_vs_quiet"] = {
+        n: f"{o} in {span:.0f} s ({quiet_overruns[n]:.2f}/s before)" for n, (o, span) in overruns.items()}
     for n, r in rates.items():
         # 1 kHz, or (on a VM that gives less than 950 cycles/s even without hostile input) at least 95 % of the
         # quiet rate measured just before
         assert r >= min(950.0, 0.95 * quiet[n]), (
             f"{n}: {r:.0f} cycles/s during the hostile bursts, {quiet[n]:.0f} just before without them")
     for t, n in per_topic.items():
-        assert n <= limit, f"{t}: {n} warning lines in {window:.1f} s (throttled: at most {limit})"
+        # every input topic got undecodable samples in every burst: its subscription warned, and throttled
+        assert 1 <= n <= limit, f"{t}: {n} warning lines in {window:.1f} s (throttled: at least 1, at most {limit})"
+    # overruns during the bursts are reported, not asserted: this process's own sending (3600 payloads and six
+    # 1.5 MB messages in 20 s, on a 2-core machine) takes CPU from the loops, so they count our load as much as
+    # any cost of the input. That an oversized JointState is refused after reading max + 1 names, whatever its
+    # size, is checked in `bus::msgs::tests::joint_state_seed_refuses_100000_names_from_their_first_2_kb`.
     assert rss_b - rss_a <= 1024, f"the container's RSS grew by {rss_b - rss_a} KiB over 3 more bursts ({rss})"
