@@ -6,7 +6,11 @@
 //!   bit-identical command streams (every effort compared by `f64::to_bits`, stamps equal), for the snake system
 //!   (three nodes, the torques waiting for the state and the setpoint of each step) and the shoulder;
 //! - the snake's paper 000 §4 comparison (continuum feed-forward vs PD alone, same gains) in lock-step, where no
-//!   sample is lost to a watchdog trip or a late setpoint.
+//!   sample is lost to a watchdog trip or a late setpoint;
+//! - a stale state while sim time runs on (the shoulder goes SAFE after its `state_timeout` of sim time);
+//! - a lock-step hardware SIGKILLed mid-run and started again (sim time restarts at 0 while the controllers go on):
+//!   every node that follows sim time starts over, and the new run's command stream equals the first run's bit for
+//!   bit — for the shoulder, the rod (boundary damper) and the snake (setpoints and torques), one implementation.
 //!
 //! The machine load changes how fast sim time runs (steps per wall second, printed), never what is computed.
 
@@ -21,6 +25,7 @@ const HW: &str = env!("CARGO_BIN_EXE_fake_hardware");
 const CTL: &str = env!("CARGO_BIN_EXE_shoulder_controller");
 const SETPOINTS: &str = env!("CARGO_BIN_EXE_backbone_setpoints");
 const TORQUES: &str = env!("CARGO_BIN_EXE_continuum_torques");
+const DAMPER: &str = env!("CARGO_BIN_EXE_boundary_damper");
 
 /// Runs of several processes each: one at a time (two lock-step graphs would load each other's cores too).
 static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
@@ -234,26 +239,8 @@ fn snake_args(node: &str, extra: &[&str]) -> Vec<String> {
 }
 
 fn snake_run(steps: u64, ctl_extra: &[&str]) -> Recording {
-    let sim = ["use_sim_time:=true"];
-    let mut t = sim.to_vec();
-    t.extend(ctl_extra);
-    record(
-        &[
-            (
-                "backbone_setpoints",
-                SETPOINTS,
-                snake_args("backbone_setpoints", &sim),
-            ),
-            (
-                "continuum_torques",
-                TORQUES,
-                snake_args("continuum_torques", &t),
-            ),
-        ],
-        snake_args("snake_hardware", &["lockstep:=true"]),
-        "/snake/actuator_commands",
-        steps,
-    )
+    let sys = snake_system(ctl_extra);
+    record(&sys.ctl, sys.hw, sys.commands, steps)
 }
 
 #[test]
@@ -269,31 +256,8 @@ fn snake_lockstep_commands_are_bit_identical_with_and_without_load() {
 }
 
 fn shoulder_run(steps: u64) -> Recording {
-    let cfg = config("shoulder.yaml");
-    record(
-        &[(
-            "shoulder_controller",
-            CTL,
-            s(&[
-                "--ros-args",
-                "--params-file",
-                &cfg,
-                "-p",
-                "use_sim_time:=true",
-            ]),
-        )],
-        s(&[
-            "--ros-args",
-            "-r",
-            "__node:=shoulder_hardware",
-            "--params-file",
-            &cfg,
-            "-p",
-            "lockstep:=true",
-        ]),
-        "/shoulder/actuator_commands",
-        steps,
-    )
+    let sys = shoulder_system();
+    record(&sys.ctl, sys.hw, sys.commands, steps)
 }
 
 #[test]
@@ -472,47 +436,123 @@ fn lockstep_controller_goes_safe_when_states_stop_while_sim_time_runs() {
     assert!(last_active < safe, "an active cycle after SAFE");
 }
 
-/// A lock-step hardware killed mid-run and started again begins sim time at 0 anew. Defined behaviour: a
-/// controller that sees sim time go back starts over (`NodeLogic::reset`: trajectory clock, blend, estimate — the
-/// state right after start-up), so the new run is the same function of the parameters as a fresh start: its
-/// command stream equals the first run's, bit for bit (and nothing is stuck waiting for the old sim time).
-#[test]
-fn lockstep_hardware_restart_starts_a_new_run_identical_to_the_first() {
-    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    const STEPS: u64 = 600;
+/// A lock-step system: its controllers (started first, in order), its lock-step hardware's arguments and the topic
+/// of the commands that answer the hardware's steps.
+struct LockstepSystem {
+    name: &'static str,
+    ctl: Vec<(&'static str, &'static str, Vec<String>)>,
+    hw: Vec<String>,
+    commands: &'static str,
+}
+
+fn shoulder_system() -> LockstepSystem {
     let cfg = config("shoulder.yaml");
-    let domain = private_domain();
-    let mut procs = Procs::new(domain);
-    let (ctx, mut node) = test_node_ctx(domain, "lockstep_restart");
-    let sub = subscribe_every::<JointState>(&mut node, "/shoulder/actuator_commands");
-    procs.spawn(
-        "shoulder_controller",
-        CTL,
-        &[
+    LockstepSystem {
+        name: "shoulder",
+        ctl: vec![(
+            "shoulder_controller",
+            CTL,
+            s(&[
+                "--ros-args",
+                "--params-file",
+                &cfg,
+                "-p",
+                "use_sim_time:=true",
+            ]),
+        )],
+        hw: s(&[
             "--ros-args",
+            "-r",
+            "__node:=shoulder_hardware",
             "--params-file",
             &cfg,
             "-p",
-            "use_sim_time:=true",
+            "lockstep:=true",
+        ]),
+        commands: "/shoulder/actuator_commands",
+    }
+}
+
+fn rod_system() -> LockstepSystem {
+    let cfg = config("rod.yaml");
+    LockstepSystem {
+        name: "rod",
+        ctl: vec![(
+            "boundary_damper",
+            DAMPER,
+            s(&[
+                "--ros-args",
+                "-r",
+                "__node:=boundary_damper",
+                "--params-file",
+                &cfg,
+                "-p",
+                "use_sim_time:=true",
+            ]),
+        )],
+        hw: s(&[
+            "--ros-args",
+            "-r",
+            "__node:=rod_hardware",
+            "--params-file",
+            &cfg,
+            "-p",
+            "lockstep:=true",
+        ]),
+        commands: "/rod/actuator_commands",
+    }
+}
+
+/// The snake: the setpoint source and the torques both follow sim time (the torques wait for the leg states and
+/// the setpoint of each step); `ctl_extra`: more `-p` parameters of the torques.
+fn snake_system(ctl_extra: &[&str]) -> LockstepSystem {
+    let sim = ["use_sim_time:=true"];
+    let mut t = sim.to_vec();
+    t.extend(ctl_extra);
+    LockstepSystem {
+        name: "snake",
+        ctl: vec![
+            (
+                "backbone_setpoints",
+                SETPOINTS,
+                snake_args("backbone_setpoints", &sim),
+            ),
+            (
+                "continuum_torques",
+                TORQUES,
+                snake_args("continuum_torques", &t),
+            ),
         ],
-    );
+        hw: snake_args("snake_hardware", &["lockstep:=true"]),
+        commands: "/snake/actuator_commands",
+    }
+}
+
+/// A lock-step hardware killed mid-run and started again begins sim time at 0 anew. Defined behaviour: every node
+/// that follows sim time and sees it go back starts over (`NodeLogic::reset`: trajectory clocks, blends, filters,
+/// estimates — the state right after start-up), so the new run is the same function of the parameters as a fresh
+/// start: its command stream equals the first run's, bit for bit (and nothing is stuck waiting for the old sim
+/// time). The controllers of `sys` run on through both runs; only the hardware is SIGKILLed and started again.
+fn assert_hardware_restart_starts_a_new_identical_run(sys: LockstepSystem, steps: u64) {
+    let what = sys.name;
+    let last = (steps - 1) * NS_PER_STEP;
+    let domain = private_domain();
+    let mut procs = Procs::new(domain);
+    let (ctx, mut node) = test_node_ctx(domain, "lockstep_restart");
+    let sub = subscribe_every::<JointState>(&mut node, sys.commands);
+    for (name, bin, args) in &sys.ctl {
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        procs.spawn(name, bin, &a);
+    }
     // the controller's command writer is known before the hardware starts stepping (so step 0 is recorded)
     assert!(
-        wait_for_writer(&ctx, "/shoulder/actuator_commands", Duration::from_secs(30)),
-        "the controller's command writer was never discovered"
+        wait_for_writer(&ctx, sys.commands, Duration::from_secs(30)),
+        "{what}: the controller's command writer was never discovered"
     );
-    let hw_args = [
-        "--ros-args",
-        "-r",
-        "__node:=shoulder_hardware",
-        "--params-file",
-        &cfg,
-        "-p",
-        "lockstep:=true",
-    ];
+    let hw: Vec<&str> = sys.hw.iter().map(String::as_str).collect();
     let mut runs: Vec<Vec<(u64, Vec<u64>)>> = vec![vec![], vec![]];
     for (run, cmds) in runs.iter_mut().enumerate() {
-        procs.spawn(&format!("hardware_{run}"), HW, &hw_args);
+        procs.spawn(&format!("hardware_{run}"), HW, &hw);
         let t0 = Instant::now();
         let mut started = run == 0;
         while t0.elapsed() < Duration::from_secs(120) {
@@ -521,7 +561,7 @@ fn lockstep_hardware_restart_starts_a_new_run_identical_to_the_first() {
                     let ns = m.header.stamp.as_nanos().expect("sim-time stamp");
                     // the second run begins where sim time goes back
                     if !started {
-                        started = ns < (STEPS - 1) * NS_PER_STEP;
+                        started = ns < last;
                         if !started {
                             continue;
                         }
@@ -531,7 +571,7 @@ fn lockstep_hardware_restart_starts_a_new_run_identical_to_the_first() {
                         continue; // a repeated command of a re-sent step
                     }
                     cmds.push((ns, bits));
-                    if ns >= (STEPS - 1) * NS_PER_STEP {
+                    if ns >= last {
                         break;
                     }
                 }
@@ -539,13 +579,12 @@ fn lockstep_hardware_restart_starts_a_new_run_identical_to_the_first() {
             }
         }
         assert!(
-            cmds.last()
-                .is_some_and(|c| c.0 >= (STEPS - 1) * NS_PER_STEP),
-            "run {run} stopped after {} commands",
+            cmds.last().is_some_and(|c| c.0 >= last),
+            "{what}: run {run} stopped after {} commands",
             cmds.len()
         );
         if run == 0 {
-            // SIGKILL: no orderly exit, the controller only sees the states stop, then a new sim time
+            // SIGKILL: no orderly exit, the controllers only see the steps stop, then a new sim time
             let i = procs
                 .children
                 .iter()
@@ -561,7 +600,7 @@ fn lockstep_hardware_restart_starts_a_new_run_identical_to_the_first() {
     let first = |r: &Vec<(u64, Vec<u64>)>| r[0].0;
     assert!(
         first(b) <= 100 * NS_PER_STEP,
-        "the new run was first recorded at {} ns",
+        "{what}: the new run was first recorded at {} ns",
         first(b)
     );
     let from = first(a).max(first(b));
@@ -569,17 +608,53 @@ fn lockstep_hardware_restart_starts_a_new_run_identical_to_the_first() {
         r.iter().filter(|c| c.0 >= from).cloned().collect()
     };
     let (ca, cb) = (pick(a), pick(b));
-    for w in cb.windows(2) {
-        assert_eq!(w[1].0 - w[0].0, NS_PER_STEP, "gap in the second run");
+    for (r, name) in [(&ca, "first"), (&cb, "second")] {
+        for w in r.windows(2) {
+            assert_eq!(
+                w[1].0 - w[0].0,
+                NS_PER_STEP,
+                "{what}: gap in the {name} run"
+            );
+        }
     }
-    assert_eq!(ca.len(), cb.len());
+    assert_eq!(ca.len(), cb.len(), "{what}: runs of different lengths");
     let differ = ca.iter().zip(&cb).filter(|(x, y)| x != y).count();
+    let first_diff = ca.iter().zip(&cb).position(|(x, y)| x != y);
     println!(
-        "lock-step restart: {} steps of the new run compared with the first (from {} ms): {differ} differ",
+        "lock-step restart, {what}: {} steps of the new run compared with the first (from {} ms): {differ} differ \
+         (first at {first_diff:?})",
         ca.len(),
         from / NS_PER_STEP
     );
-    assert_eq!(differ, 0, "the new run differs from the first");
-    assert!(ca.len() as u64 >= STEPS - 100);
-    assert!(ca.iter().any(|c| c.1 != ca[0].1), "constant command stream");
+    assert_eq!(differ, 0, "{what}: the new run differs from the first");
+    assert!(
+        ca.len() as u64 >= steps - 100,
+        "{what}: only {} steps",
+        ca.len()
+    );
+    assert!(
+        ca.iter().any(|c| c.1 != ca[0].1),
+        "{what}: constant command stream"
+    );
+}
+
+#[test]
+fn lockstep_hardware_restart_starts_a_new_run_identical_to_the_first() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    assert_hardware_restart_starts_a_new_identical_run(shoulder_system(), 600);
+}
+
+#[test]
+fn lockstep_rod_hardware_restart_starts_a_new_run_identical_to_the_first() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    assert_hardware_restart_starts_a_new_identical_run(rod_system(), 600);
+}
+
+#[test]
+fn lockstep_snake_hardware_restart_starts_a_new_run_identical_to_the_first() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    // the lead through the plant's 5 ms force lag (`snake.force_lag`) on: the torques then carry state from step to
+    // step (the previous feed-forward), which the restart must clear as well as the setpoint source's trajectory
+    // (in lock-step every step has its setpoint, so the lead's difference is not the jitter it is over real time)
+    assert_hardware_restart_starts_a_new_identical_run(snake_system(&["actuator_lag:=0.005"]), 600);
 }
