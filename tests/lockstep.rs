@@ -92,14 +92,19 @@ fn record(
 ) -> Recording {
     let domain = private_domain();
     let mut procs = Procs::new(domain);
-    let mut node = test_node(domain, "lockstep_test");
+    let (ctx, mut node) = test_node_ctx(domain, "lockstep_test");
     let sub = subscribe_every::<JointState>(&mut node, topic);
     let clock = subscribe::<Clock>(&mut node, "/clock");
     for (name, bin, args) in ctl {
         let a: Vec<&str> = args.iter().map(String::as_str).collect();
         procs.spawn(name, bin, &a);
     }
-    std::thread::sleep(Duration::from_millis(1500));
+    // a condition, not a clock: the controller's writer of `topic` is discovered (so matched to our reader)
+    // before the hardware takes its first step
+    assert!(
+        wait_for_writer(&ctx, topic, Duration::from_secs(30)),
+        "the controller's writer of {topic} was never discovered"
+    );
     let a: Vec<&str> = hw_args.iter().map(String::as_str).collect();
     procs.spawn("hardware", HW, &a);
     let mut commands: Vec<(u64, Vec<u64>)> = Vec::with_capacity(steps as usize);
@@ -347,7 +352,7 @@ fn lockstep_controller_goes_safe_when_states_stop_while_sim_time_runs() {
     let cfg = config("shoulder.yaml");
     let domain = private_domain();
     let mut procs = Procs::new(domain);
-    let mut node = test_node(domain, "lockstep_safe_test");
+    let (ctx, mut node) = test_node_ctx(domain, "lockstep_safe_test");
     let states = subscribe::<JointState>(&mut node, "/shoulder/actuator_states");
     let ctl_state = subscribe::<ShoulderControllerState>(&mut node, "/shoulder/controller_state");
     let clock_pub = publisher::<Clock>(&mut node, "/clock");
@@ -362,7 +367,10 @@ fn lockstep_controller_goes_safe_when_states_stop_while_sim_time_runs() {
             "use_sim_time:=true",
         ],
     );
-    std::thread::sleep(Duration::from_millis(1500));
+    assert!(
+        wait_for_writer(&ctx, "/shoulder/controller_state", Duration::from_secs(30)),
+        "the controller's state writer was never discovered"
+    );
     procs.spawn(
         "hardware",
         HW,
