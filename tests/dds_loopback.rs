@@ -500,7 +500,11 @@ fn a_service_reply_of_many_fragments_arrives() {
     procs.spawn(
         "shoulder_controller",
         env!("CARGO_BIN_EXE_shoulder_controller"),
-        &["--ros-args", "--params-file", &common::config("shoulder.yaml")],
+        &[
+            "--ros-args",
+            "--params-file",
+            &common::config("shoulder.yaml"),
+        ],
     );
     let (_, mut node) = participant(domain, "big_reply");
     let qos = ros2_client::ros2::QosProfile::publisher_default()
@@ -579,7 +583,10 @@ fn a_service_reply_of_many_fragments_arrives() {
     let kp = names.iter().position(|n| n == "kp").expect("kp listed");
     for i in (0..COPIES).map(|c| kp + c * names.len()) {
         assert_eq!(reply.values[i].ptype, 3, "kp is a double");
-        assert_eq!(reply.values[i].double_value, 40.0, "kp of config/shoulder.yaml");
+        assert_eq!(
+            reply.values[i].double_value, 40.0,
+            "kp of config/shoulder.yaml"
+        );
     }
     procs.assert_alive();
 }
