@@ -237,6 +237,12 @@ fn drain<M: Judge>(sub: &ros2_client::Subscription<M>) {
 }
 
 /// What the controller must show while the killed node is gone.
+/// How much later than the test saw the victim dead its last message may still arrive at the controller, which
+/// judges an input's age from its arrival: a datagram sent just before the SIGKILL waits in a socket until the
+/// controller's DDS thread runs, a few ms on a loaded 2-core machine, rarely more. 50 ms keeps a flake out and still
+/// judges the 0.6-0.8 s of every episode after it.
+const IN_FLIGHT: f64 = 0.05;
+
 #[derive(Clone, Copy)]
 enum Gone {
     /// The controller itself: nothing to judge until its restart is back in control.
@@ -261,7 +267,7 @@ fn plant_gone(file: &str, node: &str, safe: u8) -> Gone {
     Gone::Input {
         mode: safe,
         name: "SAFE",
-        grace: config_f64(file, node, "state_timeout"),
+        grace: config_f64(file, node, "state_timeout") + IN_FLIGHT,
         excused: 1,
     }
 }
@@ -377,7 +383,7 @@ fn kill_and_recover<M: Judge>(
             .find(|&&(t, m)| m == mode && t < t_back)
             .map(|s| s.0);
         meanwhile = format!(
-            ", {name} from {:.3} s to {:.3} s after the kill ({n} samples after the {:.0} ms timeout, {} of them \
+            ", {name} from {:.3} s to {:.3} s after the kill ({n} samples after the {:.0} ms timeout + in flight, {} of them \
              before the restarted process started {:.3} s after the kill{})",
             first_fault.map_or(f64::NAN, |t| t - t_kill),
             last_fault.map_or(f64::NAN, |t| t - t_kill),
@@ -451,11 +457,11 @@ fn sigkill_of_each_snake_node_recovers_within_2_s() {
     kill_and_recover(&l, &sub, "continuum_torques", Gone::Controller);
     // a lost setpoint source (the leg states fresh): the last pose held still with PD (HOLD), not SAFE, once the
     // setpoint is `setpoint_timeout` old (its freshness has no stall excuse: the last setpoint may still have been
-    // in flight when the test saw the source dead, so 5 ms more), then the torques follow the new source
+    // in flight when the test saw the source dead, IN_FLIGHT more), then the torques follow the new source
     let source = Gone::Input {
         mode: snake_mode::HOLD,
         name: "HOLD",
-        grace: config_f64("snake.yaml", "continuum_torques", "setpoint_timeout") + 0.005,
+        grace: config_f64("snake.yaml", "continuum_torques", "setpoint_timeout") + IN_FLIGHT,
         excused: 0,
     };
     kill_and_recover(&l, &sub, "backbone_setpoints", source);
