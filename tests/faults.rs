@@ -258,6 +258,10 @@ enum Gone {
         name: &'static str,
         grace: f64,
         excused: usize,
+        /// A stricter mode also accepted in the window (the snake's SAFE while its setpoint source is gone: a leg
+        /// state late past `state_timeout` on a loaded machine rightly gives SAFE, the static load without
+        /// feedback, instead of HOLD); never the law running.
+        also: Option<u8>,
     },
 }
 
@@ -269,6 +273,7 @@ fn plant_gone(file: &str, node: &str, safe: u8) -> Gone {
         name: "SAFE",
         grace: config_f64(file, node, "state_timeout") + IN_FLIGHT,
         excused: 1,
+        also: None,
     }
 }
 
@@ -337,6 +342,7 @@ fn kill_and_recover<M: Judge>(
         name,
         grace,
         excused,
+        also,
     } = gone
     {
         let from = t_kill + grace;
@@ -362,12 +368,17 @@ fn kill_and_recover<M: Judge>(
             .copied()
             .filter(|&(t, _)| t > from && t < t_back)
             .collect();
-        let before_restart = window.iter().filter(|&&(t, _)| t < start).count();
+        let before_restart = window
+            .iter()
+            .filter(|&&(t, m)| t < start && m == mode)
+            .count();
         let first = window.iter().position(|&(_, m)| m == mode);
         let wrong: Vec<(f64, u8)> = window
             .iter()
             .enumerate()
-            .filter(|&(i, &(_, m))| m != mode && !(m == M::ACTIVE && first.is_none_or(|f| i < f)))
+            .filter(|&(i, &(_, m))| {
+                m != mode && Some(m) != also && !(m == M::ACTIVE && first.is_none_or(|f| i < f))
+            })
             .map(|(_, &s)| s)
             .collect();
         let late_active = window
@@ -388,7 +399,7 @@ fn kill_and_recover<M: Judge>(
             first_fault.map_or(f64::NAN, |t| t - t_kill),
             last_fault.map_or(f64::NAN, |t| t - t_kill),
             grace * 1e3,
-            before_restart - late_active,
+            before_restart,
             start - t_kill,
             if late_active > 0 {
                 format!(", {late_active} in control after the timeout before it")
@@ -409,7 +420,7 @@ fn kill_and_recover<M: Judge>(
             "{victim}: {late_active} samples in control on an input older than its timeout{meanwhile}"
         );
         assert!(
-            before_restart > late_active,
+            before_restart > 0,
             "{victim}: no {name} sample before the restart{meanwhile}"
         );
     }
@@ -423,8 +434,13 @@ fn kill_and_recover<M: Judge>(
     dt
 }
 
+/// One launch at a time: five launches at once (one of them `launch all --record`) on a 2-core machine made the
+/// restarts themselves slow (the container's rod back only 2.04 s after the kill in CI) and the loops late.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 #[test]
 fn sigkill_of_each_shoulder_node_recovers_within_2_s() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let domain = private_domain();
     let l = Launch::start("shoulder", domain);
     let mut node = test_node(domain, "faults_shoulder");
@@ -436,6 +452,7 @@ fn sigkill_of_each_shoulder_node_recovers_within_2_s() {
 
 #[test]
 fn sigkill_of_each_rod_node_recovers_within_2_s() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let domain = private_domain();
     let l = Launch::start("rod", domain);
     let mut node = test_node(domain, "faults_rod");
@@ -447,6 +464,7 @@ fn sigkill_of_each_rod_node_recovers_within_2_s() {
 
 #[test]
 fn sigkill_of_each_snake_node_recovers_within_2_s() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let domain = private_domain();
     let l = Launch::start("snake", domain);
     let mut node = test_node(domain, "faults_snake");
@@ -455,7 +473,8 @@ fn sigkill_of_each_snake_node_recovers_within_2_s() {
     let plant = plant_gone("snake.yaml", "continuum_torques", snake_mode::SAFE);
     kill_and_recover(&l, &sub, "snake_hardware", plant);
     kill_and_recover(&l, &sub, "continuum_torques", Gone::Controller);
-    // a lost setpoint source (the leg states fresh): the last pose held still with PD (HOLD), not SAFE, once the
+    // a lost setpoint source (the leg states fresh): the last pose held still with PD (HOLD; SAFE only where a
+    // leg state came late, never the law on the stale setpoint), once the
     // setpoint is `setpoint_timeout` old (its freshness has no stall excuse: the last setpoint may still have been
     // in flight when the test saw the source dead, IN_FLIGHT more), then the torques follow the new source
     let source = Gone::Input {
@@ -463,12 +482,14 @@ fn sigkill_of_each_snake_node_recovers_within_2_s() {
         name: "HOLD",
         grace: config_f64("snake.yaml", "continuum_torques", "setpoint_timeout") + IN_FLIGHT,
         excused: 0,
+        also: Some(snake_mode::SAFE),
     };
     kill_and_recover(&l, &sub, "backbone_setpoints", source);
 }
 
 #[test]
 fn sigkill_of_the_container_restarts_all_seven_nodes_within_2_s() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let domain = private_domain();
     let l = Launch::start("all", domain);
     let mut node = test_node(domain, "faults_all");
@@ -525,6 +546,7 @@ fn sigkill_of_the_container_restarts_all_seven_nodes_within_2_s() {
 /// for 2 s of their own stamps after the kill is in control (not one SAFE — or HOLD, for the snake).
 #[test]
 fn sigkill_of_the_recorder_is_reported_and_control_goes_on() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let domain = private_domain();
     let dir = format!(
         "{}/faults_record_{}_{domain}",

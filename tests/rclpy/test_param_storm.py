@@ -13,6 +13,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from continuum_msgs.msg import ModuleWrenches, RodControllerState, ShoulderControllerState
 from harness import DISCOVERY_TIMEOUT, T_DIAGNOSTICS, ParamClient, diag_for, stamp_s, wait_future, wait_until
@@ -109,7 +110,12 @@ def test_parameter_storm_changes_only_what_is_valid_and_keeps_the_rate(node, sys
     names = sorted(pc.list())
     before = pc.get(*names)
     assert "kp" in before and before["kp"] not in good_kp, (before.get("kp"), good_kp)
-    c = AsyncParameterClient(node, ctl)
+    # the client's own reply reader keeps 1000 (rclpy's default for services keeps 10: a Python executor that falls
+    # a second behind the replies of a 100/s storm — CI, 2 cores — loses all but the newest 10, which is rclpy's
+    # limit, not the node's: 77 of 500 went missing so once)
+    c = AsyncParameterClient(node, ctl, qos_profile=QoSProfile(
+        depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+        history=HistoryPolicy.KEEP_LAST))
     assert c.wait_for_services(timeout_sec=DISCOVERY_TIMEOUT), "parameter services"
 
     # the loop's own rate on this machine right now without the storm (a shared VM's capacity moves between
