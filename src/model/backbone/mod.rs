@@ -10,6 +10,7 @@
 //!   analytic tip Jacobian and exact time derivatives (ẋ, ẍ) along a coefficient trajectory (a, ȧ, ä).
 //! * [`arc::Arc`], [`bessel::Bessel`], [`modal::Modal`]: the parametrizations, each with its IK.
 //! * [`spatial::SpatialModal`]: R(s) ∈ SO(3), R′ = R[ω]×, x′ = (1 + ε) R e1, order-4 Magnus on SE(3).
+//! * [`helix::Helix`]: the spatial arc, constant twist ((1 + ε) e1, ω), g(s) = exp(s ξ̂) in closed form.
 //! * [`fit`]: real modules fitted to the curve — planar variable-geometry truss legs (paper 000 §2.3.2) and the
 //!   n-link revolute chain (paper 001 Eq 26-30).
 //! * [`tunnel`]: tunnel slithering (paper 001 §3-4): the exterior segment that keeps the entrance fixed, the
@@ -19,6 +20,7 @@ pub mod arc;
 pub mod bessel;
 pub mod error;
 pub mod fit;
+pub mod helix;
 pub mod ik;
 pub mod jet;
 pub mod modal;

@@ -28,12 +28,15 @@
 //!   planar truss ([`truss`], Eq 31). None allocates.
 //! * [`spatial::SpatialDynamics`]: the 3-D form for [`SpatialModal`](crate::model::backbone::spatial::SpatialModal)
 //!   backbones and the Stewart-platform projection.
+//! * [`helix::HelixDynamics`]: the exact O(1)-per-cut form for the helix (the spatial arc) with one congruent
+//!   Stewart projection per cycle, and its 3-D point-mass plate-chain Newton–Euler reference.
 //! * [`pool::WorkerPool`]: a persistent worker pool for evaluating cuts in parallel (bitwise identical to serial).
 //!
 //! A 1 kHz node builds one [`PlanarDynamics`] at start-up and per cycle calls
 //! `let cuts = dynamics.compute_arc(&arc, &a, &ad, &add)?; let legs = dynamics.member_forces();`.
 
 pub mod arc;
+pub mod helix;
 pub mod newton_euler;
 pub use crate::model::pool;
 pub mod quadrature;
