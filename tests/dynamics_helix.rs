@@ -194,6 +194,29 @@ fn closed_form_equals_spatial_quadrature() {
             worst = [worst[0].max(ef), worst[1].max(em), worst[2].max(el)];
         }
     }
+    // a tightly wound helix (|ω| ≈ 21 rad, three turns) in one and two modules: the module moments' Gauss rule
+    // must split the module (bandwidth 2|ω|), the reference gets 64 panels per unit s
+    let wound = (
+        Vector4::new(12.0, -9.0, 15.0, 0.3),
+        Vector4::new(1.0, 2.0, -1.5, 0.1),
+        Vector4::new(-3.0, 0.5, 2.0, 0.2),
+    );
+    for n in [1usize, 2] {
+        let mut q = SpatialDynamics::<4>::new(SpatialDynamicsConfig {
+            modules: n,
+            mass: mass(g, 0.2, ext),
+            stewart: StewartConfig::default(),
+            quadrature: Quadrature::new(64, 8).unwrap(),
+            fd_step: 2e-3,
+        })
+        .unwrap();
+        let mut h = helix_ws(n, mass(g, 0.2, ext));
+        let (a, ad, add) = wound;
+        let cq = q.compute(&sp, &a, &ad, &add).unwrap().to_vec();
+        let ch = h.compute(&Helix, &a, &ad, &add).unwrap().to_vec();
+        let (ef, em) = dev(&ch, &cq);
+        worst = [worst[0].max(ef), worst[1].max(em), worst[2]];
+    }
     println!(
         "helix closed form vs spatial quadrature (relative): F {:.2e}, N {:.2e}, legs {:.2e}",
         worst[0], worst[1], worst[2]

@@ -330,8 +330,8 @@ fn rod_plant_step_does_not_allocate() {
 }
 
 /// The continuum dynamics workspace (issue 4 §1): closed form, quadrature and Newton–Euler with the truss
-/// projection, serial and on the persistent pool, and the spatial form with the Stewart projection, allocate
-/// nothing per cycle after construction.
+/// projection, serial and on the persistent pool, the spatial form with the Stewart projection, and the helix closed
+/// form with its plate-chain reference, allocate nothing per cycle after construction.
 #[test]
 fn dynamics_workspace_compute_does_not_allocate() {
     use continuum_control::model::backbone::arc::Arc as ArcCurve;
@@ -387,6 +387,30 @@ fn dynamics_workspace_compute_does_not_allocate() {
     assert_no_alloc(|| s.compute(&sp, &v(1.0), &v(0.5), &v(2.0)).map(|_| ()))
         .unwrap()
         .unwrap();
+    // the helix closed form and its plate-chain reference (after the reference's first call sized its buffer)
+    use continuum_control::model::backbone::helix::Helix;
+    use continuum_control::model::dynamics::helix::{HelixDynamics, HelixDynamicsConfig};
+    let mut h = HelixDynamics::new(HelixDynamicsConfig {
+        modules: 500,
+        mass: SpatialMassModel {
+            density: Density::uniform(1.0).unwrap(),
+            payload_mass: 0.1,
+            gravity: Vector3::new(0.0, 0.0, -9.81),
+            external_load: Vector3::zeros(),
+        },
+        stewart: StewartConfig::default(),
+    })
+    .unwrap();
+    h.compute_newton_euler(&Helix, &v(1.0), &v(0.5), &v(2.0))
+        .unwrap();
+    assert_no_alloc(|| {
+        for _ in 0..20 {
+            h.compute(&Helix, &v(1.0), &v(0.5), &v(2.0)).unwrap();
+            h.compute_newton_euler(&Helix, &v(1.0), &v(0.5), &v(2.0))
+                .unwrap();
+        }
+    })
+    .unwrap();
 }
 
 // ---------------------------------------------------------------------------------------------------------------
