@@ -1,9 +1,9 @@
 //! The helix: the spatial arc (paper 001 §2.2 with constant intrinsic twist; paper 002 §2.2), closed form.
 //!
 //! A constant body twist ξ = (v, w) = ((1 + ε) e1, ω) with coefficients a = (ω1, ω2, ω3, ε) (ω in rad per unit s,
-//! body frame; ε unitless stretch − 1). Then R′ = R[ω]×, x′ = (1 + ε) R e1 (DESIGN.md spatial conventions) integrate
+//! body frame; ε unitless stretch − 1). Then R′ = R\[ω\]×, x′ = (1 + ε) R e1 (DESIGN.md spatial conventions) integrate
 //! exactly to g(s) = exp(s ξ̂) = (R(s), x(s)) with base at the origin and home direction +x:
-//! R(s) = I + A W + B W², x(s) = (I + B W + C W²) s v, W = s[ω]×, A = sin θ/θ, B = (1 − cos θ)/θ², C = (θ − sin θ)/θ³,
+//! R(s) = I + A W + B W², x(s) = (I + B W + C W²) s v, W = s\[ω\]×, A = sin θ/θ, B = (1 − cos θ)/θ², C = (θ − sin θ)/θ³,
 //! θ = s|ω| ([`se3_exp`], series near θ = 0, so the straight backbone ω = 0 is exact).
 //!
 //! * With ω = (0, 0, a1) and 1 + ε = a2 this is exactly the planar arc (a1, a2) of [`super::arc`] (paper 000

@@ -9,7 +9,7 @@
 //! The helix's modules are congruent at every instant: g(σ_i + s) = g_i·h(s), h(s) = exp(s ξ̂), ξ = ξ(a(t)), so
 //! x(σ_i + s) = x_i + R_i y(s) with y = h's position, and (Leibniz)
 //! ẍ(σ_i + s) = ẍ_i + R̈_i y + 2Ṙ_i ẏ + R_i ÿ. Over module i + 1 (s ∈ [0, Δ], Δ = 1/n) the load about x_i is then,
-//! in the body frame of g_i (R_iᵀṘ_i = [ω]×, R_iᵀR̈_i = [α]× + [ω]×², a = R_iᵀẍ_i, b_i = R_iᵀb):
+//! in the body frame of g_i (R_iᵀṘ_i = \[ω\]×, R_iᵀR̈_i = \[α\]× + \[ω\]×², a = R_iᵀẍ_i, b_i = R_iᵀb):
 //!
 //! * f = ρ[Δ a + α × H + ω × (ω × H) + 2 ω × Ḣ + Ḧ] − Δ b_i,
 //! * m = ρ[H × a + J α + ω × Jω + 2 K ω + U] − H × b_i (Euler's equations for the module about its base point),
