@@ -15,10 +15,11 @@ at 10 % it degrades without SAFE storms; CPU per node across hosts within 1.5x o
 2-core VM) at 2 %: ~979 Hz, 0 SAFE, p99 ~3e-3 rad (3x margin), CPU ratio 0.9-1.25.
 
 A SAFE cycle is also what the VM gives when it stops a loop thread for more than the 20 ms state timeout (seen
-10-30 ms on this kind of machine, loss or not). Such a window is measured again (at most twice) when, and only
+10-30 ms on this kind of machine, loss or not). Such a window is measured again (at most 4 times) when, and only
 when, the loop threads' own counters show it — the hardware's loop overran or the controller's guard excused a
 late wake-up of its own (`two_hosts.host_stall`); what the network path does (lost, late or held-back states) never
-triggers a second measurement.
+triggers a second measurement. A window still stalled after that skips its rate/SAFE/error targets with the
+reason (the host, not the network path, failed), see `judge_or_skip_a_stalled_host`.
 
 Needs root (namespaces, nftables) and `ip` + `nft`: skipped with the reason otherwise; under CI=true (.ci/run runs
 as root and installs iproute2 and nftables) a missing tool is a failure, not a skip.
@@ -42,7 +43,7 @@ SPAN = float(os.environ.get("CONTINUUM_TWO_HOSTS_SPAN", "10"))  # seconds of sta
 LOSSES = (0, 2, 10)
 # the loopback baseline before and after the two hosts: CPU is compared with their mean (the machine's load drifts)
 LAYOUTS = ("loopback", "two_hosts", "loopback")
-MAX_REDO = 2  # extra measurements of a window the host stalled in
+MAX_REDO = 4  # extra measurements of a window the host stalled in
 
 # The issue's targets at 2 % loss each way
 MIN_RATE_HZ = 950.0
@@ -105,6 +106,17 @@ def window(result, name: str) -> dict:
     raise AssertionError(f"no window {name!r} in {[w['name'] for w in result['windows']]}")
 
 
+def judge_or_skip_a_stalled_host(w: dict) -> None:
+    """The network-path targets need a host that ran its loops: a window the host still stalled in after
+    1 + MAX_REDO measurements (the hardware's own loop, before any network, did not keep 1 kHz) cannot say anything
+    about loss or QoS, so its targets are skipped, with the reason, instead of failed. Seen once in CI: for ~8
+    minutes every window, loopback included, had its hardware loop held 10-30 ms (loopback at 610 Hz)."""
+    stall = th.host_stall(w)
+    if stall:
+        pytest.skip(f"{w['name']}: the host stalled in all {1 + MAX_REDO} measurements ({stall}); the targets "
+                    f"cannot be judged: {th.row_text(w)}")
+
+
 def describe(w: dict) -> str:
     stall = th.host_stall(w)
     return (f"{w['name']}: {th.row_text(w)}; observed {w['observed_samples']} samples, modes {w['modes']}, "
@@ -145,6 +157,7 @@ def _loss_measured(w: dict, lo: float, hi: float) -> None:
 def test_targets_at_low_loss(result, loss):
     """The issue's targets: controller_state >= 950 Hz, no SAFE, tracking error p99 <= 0.01 rad (at 2 % and 0 %)."""
     w = window(result, f"two hosts {loss} %")
+    judge_or_skip_a_stalled_host(w)
     if loss:
         # ~10 000 packets a window each way: the measured loss is within a few tenths of a percent of the set one
         _loss_measured(w, 0.5 * loss, 1.75 * loss)
@@ -161,6 +174,7 @@ def test_ten_percent_loss_degrades_without_safe_storms(result):
     """10 % each way: the rate falls with the lost states (on_state: one cycle per state), the loop stays in
     control and keeps tracking: a SAFE needs 20 consecutive states lost (1e-20 at 10 %), so there is none."""
     w = window(result, "two hosts 10 %")
+    judge_or_skip_a_stalled_host(w)
     _loss_measured(w, 6, 15)
     c, h = w["diag"][th.CONTROLLER], w["diag"][th.HARDWARE]
     assert c["cycles_hz"] >= 0.8 * h["states_hz"], f"controller rate collapsed at 10 % loss: {describe(w)}"
