@@ -10,6 +10,7 @@ pub mod damper;
 pub mod guard;
 pub mod shoulder;
 pub mod snake;
+pub mod spatial;
 
 /// Why a controller is asked for its safe command.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
