@@ -1,4 +1,5 @@
-//! Fake-hardware plants, same rules as `control/`: pure, deterministic given a seed.
+//! Fake-hardware plants (shoulder, rod, planar truss snake, spatial Stewart chain), same rules as `control/`:
+//! pure, deterministic given a seed.
 //!
 //! Every plant implements [`Plant`]: advance one period with the command held (zero-order hold), then read
 //! the sensors. The node runner gives it the period, the command (or the zero command when the command is stale)
@@ -7,6 +8,7 @@
 pub mod rod;
 pub mod shoulder;
 pub mod snake;
+pub mod spatial;
 
 /// A simulated plant (DESIGN.md: `update(t, dt, &input, &mut output)`).
 pub trait Plant {
@@ -73,6 +75,22 @@ impl Plant for rod::RodSim {
             tension: tip.tension,
         };
         r
+    }
+}
+
+impl Plant for spatial::SpatialPlant {
+    type Command = [f64];
+    type Measurement = spatial::SpatialReadout;
+    /// `dt` is split into ceil(dt / step) RK4 substeps; `cmd` holds 6n leg forces (N, compression > 0).
+    fn update(
+        &mut self,
+        _t: f64,
+        dt: f64,
+        cmd: Option<&[f64]>,
+        out: &mut spatial::SpatialReadout,
+    ) -> Result<(), PlantError> {
+        self.update_readout(dt, cmd, out)
+            .map_err(|e| PlantError(e.to_string()))
     }
 }
 
