@@ -500,6 +500,8 @@ fn every_msg_file_is_mirrored() {
         "RodControllerState",
         "BackboneSetpoint",
         "ModuleWrenches",
+        "SpatialSetpoint",
+        "SpatialModuleWrenches",
     ];
     let dir = format!("{}/msg/msg", env!("CARGO_MANIFEST_DIR"));
     for e in std::fs::read_dir(dir).unwrap() {
@@ -613,6 +615,71 @@ fn module_wrenches_match_msg() {
         assert!(
             text.contains(&format!("uint8 {n}={v}\n")),
             "{n} = {v} not in ModuleWrenches.msg"
+        );
+    }
+}
+
+#[test]
+fn spatial_setpoint_matches_msg() {
+    use continuum_control::control::spatial::{SPATIAL_PARAM_HELIX, SPATIAL_PARAM_MODAL};
+    use continuum_control::model::backbone::trajectory::source_code;
+    check(
+        &SpatialSetpoint {
+            header: header(),
+            coefficients: vec![1.0],
+            rates: vec![1.0],
+            accelerations: vec![1.0],
+            frames: vec![Pose::default()],
+            leg_lengths: vec![1.0],
+            ..Default::default()
+        },
+        "continuum_msgs/SpatialSetpoint",
+    );
+    let text = msg_text("continuum_msgs/SpatialSetpoint");
+    for (n, v) in [
+        ("PARAM_HELIX", spatial_param::HELIX),
+        ("PARAM_HELIX", SPATIAL_PARAM_HELIX),
+        ("PARAM_SPATIAL_MODAL", spatial_param::SPATIAL_MODAL),
+        ("PARAM_SPATIAL_MODAL", SPATIAL_PARAM_MODAL),
+        ("SOURCE_STATIC", source_code::STATIC),
+        ("SOURCE_TIP_PATH", source_code::TIP_PATH),
+        ("SOURCE_GOAL", source_code::GOAL),
+        ("STATUS_OK", backbone_status::OK),
+        ("STATUS_HOLDING", backbone_status::HOLDING),
+    ] {
+        assert!(
+            text.contains(&format!("uint8 {n}={v}\n")),
+            "{n} = {v} not in SpatialSetpoint.msg"
+        );
+    }
+}
+
+#[test]
+fn spatial_module_wrenches_match_msg() {
+    check(
+        &SpatialModuleWrenches {
+            header: header(),
+            force: vec![Vector3::default()],
+            moment: vec![Vector3::default()],
+            leg_forces: vec![1.0],
+            desired_lengths: vec![1.0],
+            desired_rates: vec![1.0],
+            cut_status: vec![1],
+            ..Default::default()
+        },
+        "continuum_msgs/SpatialModuleWrenches",
+    );
+    let text = msg_text("continuum_msgs/SpatialModuleWrenches");
+    for (n, v) in [
+        ("MODE_WAITING", snake_mode::WAITING),
+        ("MODE_ACTIVE", snake_mode::ACTIVE),
+        ("MODE_HOLD", snake_mode::HOLD),
+        ("MODE_SAFE", snake_mode::SAFE),
+        ("MODE_DISABLED", snake_mode::DISABLED),
+    ] {
+        assert!(
+            text.contains(&format!("uint8 {n}={v}\n")),
+            "{n} = {v} not in SpatialModuleWrenches.msg"
         );
     }
 }

@@ -502,6 +502,114 @@ pub mod snake_mode {
     pub const DISABLED: u8 = 4;
 }
 
+/// `continuum_msgs/msg/SpatialSetpoint` (msg/msg/SpatialSetpoint.msg): the helix setpoint of `spatial_setpoints` —
+/// coefficients with exact rates and accelerations, the tip jet, the module frames as poses, the 6n legs.
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct SpatialSetpoint {
+    /// Stamp.
+    pub header: Header,
+    /// [`spatial_param`].
+    pub parametrization: u8,
+    /// `helix`, `spatial_modal`.
+    pub parametrization_name: String,
+    /// a = (ω1, ω2, ω3, ε).
+    pub coefficients: Vec<f64>,
+    /// ȧ, 1/s.
+    pub rates: Vec<f64>,
+    /// ä, 1/s².
+    pub accelerations: Vec<f64>,
+    /// One of [`crate::model::backbone::trajectory::source_code`] (STATIC, TIP_PATH, GOAL).
+    pub source: u8,
+    /// Source as text.
+    pub source_name: String,
+    /// Time since the source started, s.
+    pub trajectory_time: f64,
+    /// [`backbone_status`].
+    pub status: u8,
+    /// Why the setpoint is held (empty when OK).
+    pub status_message: String,
+    /// Control periods spent holding since start.
+    pub holding_count: u64,
+    /// Tip goals accepted since start.
+    pub goals_accepted: u64,
+    /// Tip goals rejected since start.
+    pub goals_rejected: u64,
+    /// x(1), m.
+    pub tip: [f64; 3],
+    /// ẋ(1), m/s.
+    pub tip_velocity: [f64; 3],
+    /// ẍ(1), m/s².
+    pub tip_acceleration: [f64; 3],
+    /// n.
+    pub module_count: u32,
+    /// Stewart base joint radius r_b, m.
+    pub base_radius: f64,
+    /// Stewart top joint radius r_t, m.
+    pub top_radius: f64,
+    /// Half-angle β_b of a base joint pair, rad.
+    pub base_half_angle: f64,
+    /// Half-angle β_t of a top joint pair, rad.
+    pub top_half_angle: f64,
+    /// The n + 1 boundary frames g(i/n) (x axis = tangent).
+    pub frames: Vec<Pose>,
+    /// 6n leg lengths, m.
+    pub leg_lengths: Vec<f64>,
+}
+ros_message!(SpatialSetpoint, "continuum_msgs", "SpatialSetpoint");
+
+/// Constants of `SpatialSetpoint.parametrization`.
+pub mod spatial_param {
+    /// The helix (constant body twist).
+    pub const HELIX: u8 = 0;
+    /// The spatial modal backbone ([`crate::control::spatial`]'s 8 coefficients).
+    pub const SPATIAL_MODAL: u8 = 1;
+}
+
+/// `continuum_msgs/msg/SpatialModuleWrenches` (msg/msg/SpatialModuleWrenches.msg): the projected continuum torques
+/// of `spatial_torques` every control period (modes as [`snake_mode`]).
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct SpatialModuleWrenches {
+    /// Stamp.
+    pub header: Header,
+    /// One of [`snake_mode`].
+    pub mode: u8,
+    /// Mode as text.
+    pub mode_name: String,
+    /// n.
+    pub module_count: u32,
+    /// F_i, N (n).
+    pub force: Vec<Vector3>,
+    /// N_i about x(i/n), N·m (n).
+    pub moment: Vec<Vector3>,
+    /// 6n model leg forces, N.
+    pub leg_forces: Vec<f64>,
+    /// 6n desired leg lengths, m.
+    pub desired_lengths: Vec<f64>,
+    /// 6n desired leg rates, m/s.
+    pub desired_rates: Vec<f64>,
+    /// Per-cut flags: bit 0 singular, bit 1 saturated.
+    pub cut_status: Vec<u8>,
+    /// Cuts with a singular module.
+    pub singular_cuts: u32,
+    /// Cuts with a saturated leg force.
+    pub saturated_cuts: u32,
+    /// `continuum`, `newton_euler`.
+    pub model: String,
+    /// Feed-forward applied.
+    pub feedforward: bool,
+    /// RMS of l_d − l, m.
+    pub length_error_rms: f64,
+    /// max |l_d − l|, m.
+    pub length_error_max: f64,
+    /// Compute time this period, µs.
+    pub compute_time_us: f64,
+}
+ros_message!(
+    SpatialModuleWrenches,
+    "continuum_msgs",
+    "SpatialModuleWrenches"
+);
+
 /// `geometry_msgs/msg/PointStamped`.
 #[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
 pub struct PointStamped {
@@ -667,6 +775,8 @@ ros_message!(Marker, "visualization_msgs", "Marker");
 pub mod marker {
     /// A connected line through `points`.
     pub const LINE_STRIP: i32 = 4;
+    /// Independent segments: points 2k, 2k + 1.
+    pub const LINE_LIST: i32 = 5;
     /// Add or modify.
     pub const ADD: i32 = 0;
 }
@@ -678,6 +788,8 @@ has_header!(
     RodControllerState,
     BackboneSetpoint,
     ModuleWrenches,
+    SpatialSetpoint,
+    SpatialModuleWrenches,
     PointStamped,
     Marker,
     DiagnosticArray
@@ -764,6 +876,8 @@ refill_fields!(
     RodControllerState { header, tip_angle, tip_rate, setpoint, error, tension, motor_torque, kp, kd, kc, kp_eff, kd_eff, jeff, lyapunov_lumped, predicted_tip_angle, mode, mode_name, setpoint_source };
     BackboneSetpoint { header, parametrization, parametrization_name, coefficients, rates, accelerations, source, source_name, trajectory_time, status, status_message, holding_count, goals_accepted, goals_rejected, tip, tip_velocity, tip_acceleration, module_count, module_width, frame_x, frame_y, frame_theta, leg_lengths, tunnel_h, tunnel_segment_lengths, tunnel_segment_curvatures };
     ModuleWrenches { header, mode, mode_name, module_count, force_x, force_y, moment, leg_forces, desired_lengths, desired_rates, cut_status, singular_cuts, saturated_cuts, model, feedforward, length_error_rms, length_error_max, compute_time_us };
+    SpatialSetpoint { header, parametrization, parametrization_name, coefficients, rates, accelerations, source, source_name, trajectory_time, status, status_message, holding_count, goals_accepted, goals_rejected, tip, tip_velocity, tip_acceleration, module_count, base_radius, top_radius, base_half_angle, top_half_angle, frames, leg_lengths };
+    SpatialModuleWrenches { header, mode, mode_name, module_count, force, moment, leg_forces, desired_lengths, desired_rates, cut_status, singular_cuts, saturated_cuts, model, feedforward, length_error_rms, length_error_max, compute_time_us };
     PointStamped { header, point };
     CompressedImage { header, format, data };
     MeshFile { filename, data };

@@ -51,14 +51,14 @@
 //! ω² = 24 μ (k_p + k_s + F_max/l_min) + 12 F_max r / J_min (the second term the 3-D arm stiffness of the loaded
 //! joints, |∂(r × F)/∂θ| ≤ F r, absent in the plane); the roots of s² + λ_c s + ω² obey
 //! |s| ≤ (λ_c + √(λ_c² + 4ω²))/2 and the step must satisfy h·|s| ≤ 2.5.
-//! The defaults (m = 0.05 kg, J = (5.06e-5, 2.53e-5) kg·m², r = 0.04 m, c = 5 N·s/m, k_s = 5e3 N/m,
-//! c_s = 5 N·s/m, F_max = 1000 N, straight leg 54.1 mm, l_min = 27.1 mm) give μ = 83.2 1/kg, λ_c = 2.00e4 1/s,
-//! ω = 1.01e4 1/s, |s| ≤ 2.42e4 1/s, so h ≤ 103 µs; the default 0.1 ms (10 substeps, 40 force evaluations per
+//! The defaults (m = 0.05 kg, J = (1.81e-4, 9.03e-5) kg·m², r = 0.08 m, c = 5 N·s/m, k_s = 5e3 N/m,
+//! c_s = 5 N·s/m, F_max = 1000 N, straight leg 64.9 mm, l_min = 32.5 mm) give μ = 90.9 1/kg, λ_c = 2.18e4 1/s,
+//! ω = 9.4e3 1/s, |s| ≤ 2.53e4 1/s, so h ≤ 98.8 µs; the default 1/12 ms (12 substeps, 48 force evaluations per
 //! 1 ms period) is inside it. The bound is conservative (every leg at F_max, worst-case alignment of all 12 legs).
 //!
 //! Cost: O(n) per force evaluation (one pass over the plates, one over the modules' six independent legs),
-//! ≈ 21 ns per leg and evaluation, scalar. Measured at the defaults (n = 20, 120 legs, 10 substeps = 40
-//! evaluations): ≈ 100 µs per 1 ms period (test profile, opt-level 2, best of 5 × 1000 periods, this 2-core box
+//! ≈ 21 ns per leg and evaluation, scalar. Measured at n = 20 (120 legs) with a 0.1 ms step (10 substeps = 40
+//! evaluations; the default 12 cost ~20 % more): ≈ 100 µs per 1 ms period (test profile, opt-level 2, best of 5 × 1000 periods, this 2-core box
 //! with the other core busy; `cost_per_period`, run with `--ignored --nocapture`). That is twice the 50 µs aimed
 //! at: the step, not the kernel, sets it — the cost scales with 1/`step`, and the bound is damping-dominated
 //! (λ_c alone allows 125 µs) and conservative (every leg at F_max, all 12 legs of a plate aligned).
@@ -214,22 +214,23 @@ pub struct SpatialPlantConfig {
 }
 
 impl Default for SpatialPlantConfig {
-    /// n = 20 modules on the 1 m backbone (50 mm modules); 50 g plates, each a thin disc of radius 45 mm (it
-    /// carries the 40 mm joint circle): J_axial = m R²/2 = 5.06e-5, J_t = m R²/4 = 2.53e-5 kg·m²; Stewart r_b =
-    /// r_t = 40 mm, β_b = β_t = 15°, ±1000 N; gravity (0, 0, −9.81) (cantilevered along +x, z up); τ = 2 ms;
+    /// n = 20 modules on the 1 m backbone (50 mm modules); 50 g plates, each a thin disc of radius 85 mm (it
+    /// carries the 80 mm joint circle): J_axial = m R²/2 = 1.81e-4, J_t = m R²/4 = 9.03e-5 kg·m²; Stewart r_b =
+    /// r_t = 80 mm (with 40 mm circles the loaded cantilever under PD kp = 2000 N/m buckles: the compressed legs'
+    /// geometric softening f/l beats the PD stiffness of the chain's soft mode; leg forces ∝ 1/r, stiffness ∝ r²), β_b = β_t = 15°, ±1000 N; gravity (0, 0, −9.81) (cantilevered along +x, z up); τ = 2 ms;
     /// c = 5 N·s/m (the snake's 20 N·s/m per 0.2 kg plate scaled by mass: the same c/m = 100 1/s); no parallel
     /// spring; stroke 0.5..1.8 × straight; k_s = 5e3 N/m, c_s = 5 N·s/m (the snake's scaled by mass: the same stop
-    /// frequencies); σ = 1 µm / 0.1 mm/s / 0.01 N; seed 1; 0.1 ms RK4 substep (bound 103 µs, module docs);
+    /// frequencies); σ = 1 µm / 0.1 mm/s / 0.01 N; seed 1; 1/12 ms RK4 substep (bound 98.8 µs, module docs);
     /// straight initial pose.
     fn default() -> Self {
-        let (m, radius) = (0.05, 0.045);
+        let (m, radius) = (0.05, 0.085);
         Self {
             modules: 20,
             plate_mass: m,
             plate_inertia: [m * radius * radius / 2.0, m * radius * radius / 4.0],
             stewart: StewartConfig {
-                base_radius: 0.04,
-                top_radius: 0.04,
+                base_radius: 0.08,
+                top_radius: 0.08,
                 base_half_angle: 15f64.to_radians(),
                 top_half_angle: 15f64.to_radians(),
                 force_limit: 1000.0,
@@ -247,7 +248,7 @@ impl Default for SpatialPlantConfig {
             rate_noise: 1e-4,
             force_noise: 0.01,
             seed: 1,
-            step: 1e-4,
+            step: 1e-3 / 12.0,
             initial_coeffs: [0.0; 4],
         }
     }
@@ -1179,7 +1180,7 @@ mod tests {
         assert_eq!(p.legs(), 120);
         assert_eq!(p.plate_frames().len(), 21);
         // the straight pose: every leg at its straight length (module 1/n along x, chord 2 r sin(30°/2))
-        let chord = 2.0 * 0.04 * (15f64.to_radians()).sin();
+        let chord = 2.0 * 0.08 * (15f64.to_radians()).sin();
         let straight = (0.05f64 * 0.05 + chord * chord).sqrt();
         for &l in p.leg_lengths() {
             assert!((l - straight).abs() < 1e-15, "{l} vs {straight}");

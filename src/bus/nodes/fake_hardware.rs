@@ -3,7 +3,8 @@
 //! `--ros-args` alone, before any node exists) picks the plant node, which declares its own parameters:
 //! `shoulder` ([`shoulder_hardware`](crate::bus::nodes::shoulder_hardware), paper 004), `rod`
 //! ([`rod_hardware`](crate::bus::nodes::rod_hardware), paper 003) or `snake`
-//! ([`snake_hardware`](crate::bus::nodes::snake_hardware), paper 000).
+//! ([`snake_hardware`](crate::bus::nodes::snake_hardware), paper 000) or `spatial`
+//! ([`spatial_hardware`](crate::bus::nodes::spatial_hardware), the 6-DOF Stewart plate chain).
 //!
 //! Every plant runs in real time (one period per cycle of the wall clock) or, with `lockstep: true`, as the source
 //! of sim time: step k publishes `/clock` = t_k and the states stamped t_k, waits for the command stamped t_k, then
@@ -13,6 +14,7 @@
 use crate::bus::nodes::rod_hardware::RodHardwareNode;
 use crate::bus::nodes::shoulder_hardware::ShoulderHardwareNode;
 use crate::bus::nodes::snake_hardware::SnakeHardwareNode;
+use crate::bus::nodes::spatial_hardware::SpatialHardwareNode;
 use crate::bus::params::{load_param_file, ParamValue};
 use crate::bus::process::Process;
 use crate::bus::runner::{self, Running};
@@ -20,7 +22,7 @@ use anyhow::anyhow;
 use std::sync::Arc;
 
 /// The plants `fake_hardware` can simulate.
-pub const PLANTS: [&str; 3] = ["shoulder", "rod", "snake"];
+pub const PLANTS: [&str; 4] = ["shoulder", "rod", "snake", "spatial"];
 
 /// The `plant` parameter of this node as its `--ros-args` set it (params files, then `-p`), default `shoulder`;
 /// an error names a value that is not one of [`PLANTS`].
@@ -54,6 +56,7 @@ pub fn start(process: &Arc<Process>, argv: Vec<String>) -> anyhow::Result<Runnin
     match plant_of(&argv)?.as_str() {
         "rod" => runner::start::<RodHardwareNode>(process, argv),
         "snake" => runner::start::<SnakeHardwareNode>(process, argv),
+        "spatial" => runner::start::<SpatialHardwareNode>(process, argv),
         _ => runner::start::<ShoulderHardwareNode>(process, argv),
     }
 }
@@ -63,6 +66,7 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     match plant_of(&argv)?.as_str() {
         "rod" => runner::run_main::<RodHardwareNode>(argv),
         "snake" => runner::run_main::<SnakeHardwareNode>(argv),
+        "spatial" => runner::run_main::<SpatialHardwareNode>(argv),
         _ => runner::run_main::<ShoulderHardwareNode>(argv),
     }
 }

@@ -11,18 +11,24 @@ pub mod shoulder_common;
 pub mod shoulder_controller;
 pub mod shoulder_hardware;
 pub mod snake_hardware;
+pub mod spatial_common;
+pub mod spatial_hardware;
+pub mod spatial_setpoints;
+pub mod spatial_torques;
 
 use crate::bus::msgs::{ColorRGBA, JointState, Marker, Point, Vector3};
 use crate::bus::runner::{self, Starter};
 use crate::bus::topic::Pub;
 
 /// The executables a container can host, by name (as in launch files).
-pub const EXECUTABLES: [&str; 5] = [
+pub const EXECUTABLES: [&str; 7] = [
     "fake_hardware",
     "shoulder_controller",
     "boundary_damper",
     "backbone_setpoints",
     "continuum_torques",
+    "spatial_setpoints",
+    "spatial_torques",
 ];
 
 /// How a container starts the node of executable `exe`.
@@ -33,6 +39,8 @@ pub fn starter(exe: &str) -> Option<Starter> {
         "boundary_damper" => runner::start::<boundary_damper::BoundaryDamperNode>,
         "backbone_setpoints" => runner::start::<backbone_setpoints::BackboneSetpointsNode>,
         "continuum_torques" => runner::start::<continuum_torques::ContinuumTorquesNode>,
+        "spatial_setpoints" => runner::start::<spatial_setpoints::SpatialSetpointsNode>,
+        "spatial_torques" => runner::start::<spatial_torques::SpatialTorquesNode>,
         _ => return None,
     })
 }

@@ -154,6 +154,14 @@ pub const DEFS: &[MsgDef] = &[
         "ModuleWrenches",
         "RIHS01_ff24adb08347e8719333180f55c4a13448c6389afb8b864c530731c15c80ab0c"
     ),
+    our_def!(
+        "SpatialSetpoint",
+        "RIHS01_2946417b94524322f6e56e0213f9221df3af27a7dc414fbbdfd9a02891771376"
+    ),
+    our_def!(
+        "SpatialModuleWrenches",
+        "RIHS01_515dbd03a44f17788e656928a679111e6fffd74c55218781b0ebb34b515394c5"
+    ),
 ];
 
 /// `pkg/msg/Type` from `pkg/msg/Type` or `pkg/Type`.

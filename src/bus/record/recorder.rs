@@ -63,6 +63,20 @@ pub const DEFAULT_TOPICS: &[(&str, &str)] = &[
     ("snake/actuator_commands", "sensor_msgs/msg/JointState"),
     ("snake/module_wrenches", "continuum_msgs/msg/ModuleWrenches"),
     ("snake/shape_marker", "visualization_msgs/msg/Marker"),
+    (
+        "spatial/backbone_setpoint",
+        "continuum_msgs/msg/SpatialSetpoint",
+    ),
+    ("spatial/backbone_marker", "visualization_msgs/msg/Marker"),
+    ("spatial/tip_goal", "geometry_msgs/msg/PointStamped"),
+    ("spatial/actuator_states", "sensor_msgs/msg/JointState"),
+    ("spatial/actuator_commands", "sensor_msgs/msg/JointState"),
+    (
+        "spatial/module_wrenches",
+        "continuum_msgs/msg/SpatialModuleWrenches",
+    ),
+    ("spatial/shape_marker", "visualization_msgs/msg/Marker"),
+    ("spatial/legs_marker", "visualization_msgs/msg/Marker"),
     ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
     ("/clock", "rosgraph_msgs/msg/Clock"),
 ];

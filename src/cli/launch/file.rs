@@ -543,7 +543,8 @@ fn validate(file: &LaunchFile, path: &Path) -> Result<(), LaunchError> {
                     format!("containers[{i}].nodes[{j}]"),
                     format!("{m} (executable {})", n.executable),
                     "must run one of our node executables (fake_hardware, shoulder_controller, \
-                     boundary_damper, backbone_setpoints, continuum_torques)",
+                     boundary_damper, backbone_setpoints, continuum_torques, spatial_setpoints, \
+                     spatial_torques)",
                 ));
             }
             if file.containers[..i].iter().any(|d| d.nodes.contains(m)) || c.nodes[..j].contains(m)

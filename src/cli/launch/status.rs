@@ -53,8 +53,8 @@ pub struct SystemSpec {
     pub error_unit: &'static str,
 }
 
-/// The three systems.
-pub const SYSTEMS: [SystemSpec; 3] = [
+/// The four systems.
+pub const SYSTEMS: [SystemSpec; 4] = [
     SystemSpec {
         name: "shoulder",
         controller: "shoulder_controller",
@@ -72,6 +72,12 @@ pub const SYSTEMS: [SystemSpec; 3] = [
         controller: "boundary_damper",
         nodes: &["rod_hardware", "boundary_damper"],
         error_unit: "rad",
+    },
+    SystemSpec {
+        name: "spatial",
+        controller: "spatial_torques",
+        nodes: &["spatial_setpoints", "spatial_hardware", "spatial_torques"],
+        error_unit: "m",
     },
 ];
 

@@ -21,6 +21,7 @@ pub mod bessel;
 pub mod error;
 pub mod fit;
 pub mod helix;
+pub mod helix_path;
 pub mod ik;
 pub mod jet;
 pub mod modal;
