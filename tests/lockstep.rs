@@ -16,7 +16,9 @@
 
 mod common;
 use common::*;
-use continuum_control::bus::msgs::{snake_mode, Clock, JointState, ModuleWrenches};
+use continuum_control::bus::msgs::{
+    snake_mode, Clock, JointState, ModuleWrenches, SpatialModuleWrenches,
+};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -26,6 +28,8 @@ const CTL: &str = env!("CARGO_BIN_EXE_shoulder_controller");
 const SETPOINTS: &str = env!("CARGO_BIN_EXE_backbone_setpoints");
 const TORQUES: &str = env!("CARGO_BIN_EXE_continuum_torques");
 const DAMPER: &str = env!("CARGO_BIN_EXE_boundary_damper");
+const SPATIAL_SETPOINTS: &str = env!("CARGO_BIN_EXE_spatial_setpoints");
+const SPATIAL_TORQUES: &str = env!("CARGO_BIN_EXE_spatial_torques");
 
 /// Runs of several processes each: one at a time (two lock-step graphs would load each other's cores too).
 static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
@@ -665,4 +669,107 @@ fn lockstep_snake_hardware_restart_starts_a_new_run_identical_to_the_first() {
     // step (the previous feed-forward), which the restart must clear as well as the setpoint source's trajectory
     // (in lock-step every step has its setpoint, so the lead's difference is not the jitter it is over real time)
     assert_hardware_restart_starts_a_new_identical_run(snake_system(&["actuator_lag:=0.005"]), 600);
+}
+
+fn spatial_args(node: &str, extra: &[&str]) -> Vec<String> {
+    let cfg = config("spatial.yaml");
+    let mut a = s(&[
+        "--ros-args",
+        "-r",
+        &format!("__node:={node}"),
+        "--params-file",
+        &cfg,
+    ]);
+    a.extend(extra.iter().flat_map(|p| ["-p".to_string(), p.to_string()]));
+    a
+}
+
+/// The spatial snake: setpoints and torques follow sim time; `ctl_extra`: more `-p` parameters of the torques.
+fn spatial_system(ctl_extra: &[&str]) -> LockstepSystem {
+    let sim = ["use_sim_time:=true"];
+    let mut t = sim.to_vec();
+    t.extend(ctl_extra);
+    LockstepSystem {
+        name: "spatial",
+        ctl: vec![
+            (
+                "spatial_setpoints",
+                SPATIAL_SETPOINTS,
+                spatial_args("spatial_setpoints", &sim),
+            ),
+            (
+                "spatial_torques",
+                SPATIAL_TORQUES,
+                spatial_args("spatial_torques", &t),
+            ),
+        ],
+        hw: spatial_args("spatial_hardware", &["lockstep:=true"]),
+        commands: "/spatial/actuator_commands",
+    }
+}
+
+/// Leg-length tracking of the spatial snake in lock-step (the torque node's `length_error_rms`, measured lengths)
+/// over sim time [from, to) s: (RMS, active samples, samples in other modes).
+fn spatial_tracking(feedforward: bool, from: f64, to: f64) -> (f64, usize, usize) {
+    let domain = private_domain();
+    let mut procs = Procs::new(domain);
+    let sys = spatial_system(&[&format!("feedforward:={feedforward}")]);
+    let mut node = test_node(domain, "spatial_tracking");
+    let sub = subscribe::<SpatialModuleWrenches>(&mut node, "/spatial/module_wrenches");
+    for (name, bin, args) in &sys.ctl {
+        let v: Vec<&str> = args.iter().map(String::as_str).collect();
+        procs.spawn(name, bin, &v);
+    }
+    let v: Vec<&str> = sys.hw.iter().map(String::as_str).collect();
+    procs.spawn("spatial_hardware", HW, &v);
+    let (mut sq, mut n, mut other) = (0.0, 0usize, 0usize);
+    let done = take_until(&sub, Duration::from_secs(180), |m| {
+        let t = m.header.stamp.as_secs_f64();
+        if t >= from && t < to {
+            if m.mode == snake_mode::ACTIVE {
+                sq += m.length_error_rms * m.length_error_rms;
+                n += 1;
+            } else {
+                other += 1;
+            }
+        }
+        t >= to
+    });
+    procs.assert_alive();
+    assert!(done, "the spatial lock-step run did not reach t = {to} s");
+    ((sq / n as f64).sqrt(), n, other)
+}
+
+/// Issue 13's closed-loop oracle over the real nodes: a 3-D tip circle under gravity (config/spatial.yaml: r 0.25 m
+/// about the +x axis, 2 s period, gravity −z), continuum feed-forward + PD vs PD alone with the same gains, in
+/// lock-step (one period of transport delay, as in `tests/spatial_closed_loop.rs`): leg-length RMS ≥ 3× better.
+#[test]
+fn spatial_feedforward_beats_pd_alone_in_lockstep() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let (ff, ff_n, ff_other) = spatial_tracking(true, 1.5, 4.0);
+    let (pd, pd_n, pd_other) = spatial_tracking(false, 1.5, 4.0);
+    println!(
+        "spatial lock-step: leg-length RMS continuum FF {ff:.3e} m vs PD alone {pd:.3e} m ({:.1}×); active samples \
+         {ff_n} / {pd_n}, other modes {ff_other} / {pd_other}",
+        pd / ff
+    );
+    assert_eq!(
+        (ff_other, pd_other),
+        (0, 0),
+        "a lock-step run left MODE_ACTIVE"
+    );
+    assert!(
+        ff_n >= 2400 && pd_n >= 2400,
+        "samples {ff_n}, {pd_n} of 2500"
+    );
+    assert!(
+        pd > 3.0 * ff,
+        "PD alone {pd:.3e} m vs feed-forward {ff:.3e} m"
+    );
+}
+
+#[test]
+fn lockstep_spatial_hardware_restart_starts_a_new_run_identical_to_the_first() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    assert_hardware_restart_starts_a_new_identical_run(spatial_system(&[]), 600);
 }

@@ -288,9 +288,16 @@ impl NodeLogic for SpatialTorquesNode {
         for (s, st) in mw.cut_status.iter_mut().zip(ctl.cut_status()) {
             *s = u8::from(st.singular) | (u8::from(st.saturated) << 1);
         }
-        mw.leg_forces.copy_from_slice(ctl.feedforward_forces());
-        mw.desired_lengths.copy_from_slice(ctl.desired_lengths());
-        mw.desired_rates.copy_from_slice(ctl.desired_rates());
+        // (empty before the model's first evaluation: the message keeps its zeros)
+        for (dst, src) in [
+            (&mut mw.leg_forces, ctl.feedforward_forces()),
+            (&mut mw.desired_lengths, ctl.desired_lengths()),
+            (&mut mw.desired_rates, ctl.desired_rates()),
+        ] {
+            if src.len() == dst.len() {
+                dst.copy_from_slice(src);
+            }
+        }
         mw.singular_cuts = info.singular_cuts;
         mw.saturated_cuts = info.saturated_cuts;
         set_text(&mut mw.model, self.p.model.name());
