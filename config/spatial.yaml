@@ -50,7 +50,7 @@ spatial_hardware:
     spatial.plate_inertia: [0.000180625, 0.0000903125]  # kg·m² [axial, transverse]: an 85 mm disc
     spatial.gravity: [0.0, 0.0, -9.81]
     spatial.force_lag: 0.002          # s, actuator force-loop time constant
-    spatial.leg_damping: 5.0          # N·s/m, passive damping of each leg
+    spatial.leg_damping: 15.0         # N·s/m, passive (delay-free) damping of each leg
     spatial.leg_stiffness: 0.0        # N/m, passive parallel spring (none)
     spatial.stroke_min: 0.5           # × straight leg length
     spatial.stroke_max: 1.8
@@ -61,7 +61,7 @@ spatial_hardware:
     spatial.rate_noise: 0.0001        # m/s
     spatial.force_noise: 0.01         # N
     spatial.seed: 1
-    spatial.step: 0.00008333333333333333  # RK4 substep, s (12 per period; stability bound 98.8 µs)
+    spatial.step: 0.00005             # RK4 substep, s (20 per period; stability bound 54.9 µs)
     spatial.initial_coeffs: [0.0, 0.0, -0.541893700677366, -0.05439549231901167]  # helix [ω1, ω2, ω3 rad, ε]: where the default circle starts
     spatial.brake_until_command: true
     command_timeout: 0.05
@@ -81,7 +81,7 @@ spatial_torques:
     feedforward: true
     model: continuum
     kp: 2000.0
-    kd: 5.0
+    kd: 15.0
     state_timeout: 0.02
     setpoint_timeout: 0.1
     use_sim_time: false               # true: one cycle per step, on the leg states and setpoint of that step

@@ -15,7 +15,7 @@ use continuum_control::model::backbone::trajectory::GoalTiming;
 use continuum_control::sim::spatial::{SpatialPlant, SpatialPlantConfig};
 
 const KP: f64 = 2000.0;
-const KD: f64 = 5.0;
+const KD: f64 = 15.0;
 
 /// The default circle of config/spatial.yaml: the tip circles the +x axis at 0.25 m, one turn per `period` s.
 fn circle(period: f64) -> Source3 {
@@ -38,6 +38,18 @@ fn run(
     secs: f64,
     from: f64,
 ) -> (f64, u32) {
+    let (rms, flags, _) = run_tip(source, feedforward, model, secs, from);
+    (rms, flags)
+}
+
+/// [`run`] and the largest distance of the last plate's centre from the setpoint tip over t ≥ `from` (m).
+fn run_tip(
+    source: Source3,
+    feedforward: bool,
+    model: FeedforwardModel,
+    secs: f64,
+    from: f64,
+) -> (f64, u32, f64) {
     let mut gen = HelixGenerator::new(0.0, [-0.3, 0.3], source, GoalTiming::default()).unwrap();
     let a0 = gen.current().a;
     let pc = SpatialPlantConfig {
@@ -65,7 +77,7 @@ fn run(
     let dt = 1e-3;
     let mut cmd = vec![0.0; 6 * n];
     let mut applied = vec![0.0; 6 * n];
-    let (mut sq, mut cnt, mut flags) = (0.0, 0usize, 0u32);
+    let (mut sq, mut cnt, mut flags, mut tip) = (0.0, 0usize, 0u32, 0.0f64);
     let steps = (secs / dt).round() as usize;
     for k in 0..steps {
         let j = *gen.step(if k == 0 { 0.0 } else { dt });
@@ -81,19 +93,25 @@ fn run(
         if k as f64 * dt >= from {
             sq += info.length_error_rms * info.length_error_rms;
             cnt += 1;
+            let want = continuum_control::model::backbone::helix::Helix.tip(&j.a);
+            tip = tip.max((plant.plate_frames()[n].position - want).norm());
         }
         // one period of transport delay: this step runs on the previous command
         plant.step(dt, &applied).unwrap();
         applied.copy_from_slice(&cmd);
     }
-    ((sq / cnt as f64).sqrt(), flags)
+    ((sq / cnt as f64).sqrt(), flags, tip)
 }
 
 #[test]
 fn feedforward_beats_pd_alone_on_a_3d_circle_under_gravity() {
-    let (ff, f1) = run(circle(2.0), true, FeedforwardModel::Continuum, 4.0, 1.5);
-    let (ne, _) = run(circle(2.0), true, FeedforwardModel::NewtonEuler, 4.0, 1.5);
-    let (pd, f2) = run(circle(2.0), false, FeedforwardModel::Continuum, 4.0, 1.5);
+    let (ff, f1, ff_tip) = run_tip(circle(2.0), true, FeedforwardModel::Continuum, 4.0, 1.5);
+    let (ne, _, ne_tip) = run_tip(circle(2.0), true, FeedforwardModel::NewtonEuler, 4.0, 1.5);
+    let (pd, f2, pd_tip) = run_tip(circle(2.0), false, FeedforwardModel::Continuum, 4.0, 1.5);
+    println!(
+        "spatial closed loop: largest tip error continuum FF {ff_tip:.3e} m, Newton–Euler FF {ne_tip:.3e} m, PD alone \
+         {pd_tip:.3e} m"
+    );
     println!(
         "spatial closed loop (3-D tip circle r 0.25 m, 2 s period, gravity −z, kp {KP} kd {KD}): leg-length RMS \
          continuum FF {ff:.3e} m, Newton–Euler FF {ne:.3e} m, PD alone {pd:.3e} m ({:.1}× better with the continuum FF)",

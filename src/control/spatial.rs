@@ -314,6 +314,10 @@ pub struct SpatialController {
     source: Source,
     desired: Vec<f64>,
     desired_rate: Vec<f64>,
+    /// Leg-space hand-over ([`SpatialController::start_blend`]): the lengths at entry, time into it, duration.
+    blend_from: Vec<f64>,
+    blend_t: f64,
+    blend_duration: f64,
 }
 
 impl std::fmt::Debug for SpatialController {
@@ -449,12 +453,42 @@ impl SpatialController {
             source: Source::None,
             desired: vec![0.0; 6 * n],
             desired_rate: vec![0.0; 6 * n],
+            blend_from: vec![0.0; 6 * n],
+            blend_t: f64::INFINITY,
+            blend_duration: 0.0,
         })
     }
 
     /// The configuration.
     pub fn config(&self) -> &SpatialControllerConfig {
         &self.cfg
+    }
+
+    /// Starts a hand-over in leg space (as [`crate::control::blend`] does for the shoulder's angles): for
+    /// `duration` s the PD tracks l_b = l_0 + w(τ)(l_d − l_0), l̇_b = ẇ(τ)/T·(l_d − l_0) + w(τ) l̇_d from the measured
+    /// `lengths` l_0, τ = t/T, w = 10τ³ − 15τ⁴ + 6τ⁵ — so entering control (start-up, after SAFE) never steps the
+    /// PD by the distance the setpoint moved meanwhile (a 20-module chain that jumps can fold into the mirrored
+    /// assembly of its Stewart modules). The feed-forward is the setpoint's throughout. `duration` ≤ 0: none.
+    pub fn start_blend(&mut self, lengths: &[f64], duration: f64) {
+        if duration > 0.0 && lengths.len() == self.blend_from.len() {
+            self.blend_from.copy_from_slice(lengths);
+            self.blend_t = 0.0;
+            self.blend_duration = duration;
+        } else {
+            self.blend_t = f64::INFINITY;
+        }
+    }
+
+    /// Advances the hand-over by `dt` s (after the cycle that used it).
+    pub fn advance_blend(&mut self, dt: f64) {
+        if self.blend_t.is_finite() && dt.is_finite() && dt > 0.0 {
+            self.blend_t += dt;
+        }
+    }
+
+    /// Whether a hand-over is in progress.
+    pub fn blending(&self) -> bool {
+        self.blend_t < self.blend_duration
     }
 
     /// Switches the feed-forward, its model and the PD gains at run time (sizes, masses fixed); non-finite or
@@ -626,11 +660,27 @@ impl SpatialController {
         let ff_on = if self.cfg.feedforward { 1.0 } else { 0.0 };
         let m = 6 * self.cfg.modules;
         let (mut sq, mut mx) = (0.0f64, 0.0f64);
+        let (w, wd) = if self.blending() {
+            let tau = self.blend_t / self.blend_duration;
+            let (w, wd, _) = crate::model::backbone::trajectory::quintic_blend(tau);
+            (w, wd / self.blend_duration)
+        } else {
+            (1.0, 0.0)
+        };
         {
             let ff = self.feedforward_forces();
             for k in 0..m {
-                let e = self.desired[k] - length[k];
-                let ed = self.desired_rate[k] - rate[k];
+                let (ld, lrd) = if w < 1.0 || wd != 0.0 {
+                    let d = self.desired[k] - self.blend_from[k];
+                    (
+                        self.blend_from[k] + w * d,
+                        wd * d + w * self.desired_rate[k],
+                    )
+                } else {
+                    (self.desired[k], self.desired_rate[k])
+                };
+                let e = ld - length[k];
+                let ed = lrd - rate[k];
                 sq += e * e;
                 mx = mx.max(e.abs());
                 out[k] = (ff_on * ff[k] + kp * e + kd * ed).clamp(-lim, lim);
@@ -737,7 +787,12 @@ impl SpatialLoopOutput {
 pub struct SpatialLoop {
     ctl: SpatialController,
     last_good: Option<SpatialSetpoint>,
+    /// The previous period ran the law (ACTIVE or HOLD): entering it again starts the hand-over.
+    in_control: bool,
 }
+
+/// Duration of the leg-space hand-over when the loop enters control ([`SpatialController::start_blend`]), s.
+pub const SPATIAL_BLEND_TIME: f64 = 0.5;
 
 impl SpatialLoop {
     /// Validates `cfg` and sizes every buffer for `cfg.modules`.
@@ -745,6 +800,7 @@ impl SpatialLoop {
         Ok(SpatialLoop {
             ctl: SpatialController::new(cfg)?,
             last_good: None,
+            in_control: false,
         })
     }
     /// The controller (model forces, wrenches, desired legs of the last evaluation).
@@ -851,7 +907,7 @@ impl crate::control::Controller for SpatialLoop {
     fn update(
         &mut self,
         _t: f64,
-        _dt: f64,
+        dt: f64,
         input: &SpatialLoopInput,
         out: &mut SpatialLoopOutput,
     ) -> SpatialLoopMode {
@@ -860,7 +916,13 @@ impl crate::control::Controller for SpatialLoop {
         } else {
             SpatialLoopMode::Hold
         };
-        self.run(input, out, Some(law))
+        if !self.in_control && input.have_state {
+            self.ctl.start_blend(&input.lengths, SPATIAL_BLEND_TIME);
+        }
+        let m = self.run(input, out, Some(law));
+        self.in_control = matches!(m, SpatialLoopMode::Active | SpatialLoopMode::Hold);
+        self.ctl.advance_blend(dt);
+        m
     }
 
     fn safe(
@@ -869,6 +931,7 @@ impl crate::control::Controller for SpatialLoop {
         out: &mut SpatialLoopOutput,
         reason: crate::control::SafeReason,
     ) -> SpatialLoopMode {
+        self.in_control = false;
         let m = match input {
             Some(i) => self.run(i, out, None),
             None => SpatialLoopMode::Waiting,
@@ -1329,11 +1392,22 @@ mod tests {
             input.rates[k] = delta(k).1;
         }
         input.setpoint = Some(sp);
+        // entering control: the hand-over starts at the measured legs (no length error on its first cycle) ...
+        assert_eq!(
+            lp.update(0.0, 1.0, &input, &mut out),
+            SpatialLoopMode::Active
+        );
+        assert!(out.refused.is_none());
+        assert!(
+            out.info.length_error_max < 1e-15,
+            "{}",
+            out.info.length_error_max
+        );
+        // ... and is over after SPATIAL_BLEND_TIME (the previous call advanced it by 1 s): the setpoint's legs
         assert_eq!(
             lp.update(0.0, 1e-3, &input, &mut out),
             SpatialLoopMode::Active
         );
-        assert!(out.refused.is_none());
         assert!((out.info.length_error_max - 1e-3).abs() < 2e-4);
         // stale setpoint: hold its pose still
         input.setpoint_fresh = false;
@@ -1463,11 +1537,42 @@ mod tests {
         ));
         assert!(max_dev(&out.forces, &static_a) < 1e-9 * max_abs(&static_a));
         input.setpoint_fresh = false;
+        // (back in control after SAFE: a new hand-over, passed over by a long first period)
+        assert_eq!(lp.update(0.0, 1.0, &input, &mut out), SpatialLoopMode::Hold);
         assert_eq!(
             lp.update(0.0, 1e-3, &input, &mut out),
             SpatialLoopMode::Hold
         );
         assert!(max_dev(&out.forces, &hold) < 1e-9 * max_abs(&hold), "hold");
+    }
+
+    /// The hand-over's legs and rates are the quintic blend's (static setpoint, PD only).
+    #[test]
+    fn the_hand_over_blends_from_the_measured_legs_with_exact_rates() {
+        // l_b(t) = l0 + w(t/T)(l_d − l0) for a static setpoint: at t = T/2, w = 1/2 and ẇ = 1.875/T
+        let a = HelixCoeffs::new(0.1, -0.3, 0.5, 0.02);
+        let z = HelixCoeffs::zeros();
+        let sp = SpatialSetpoint::helix(&a, &z, &z);
+        let mut c = SpatialController::new(cfg_for(FeedforwardModel::Continuum, false)).unwrap();
+        c.evaluate(&sp).unwrap();
+        let ld = c.desired_lengths().to_vec();
+        let l0: Vec<f64> = ld.iter().map(|l| l - 2e-3).collect();
+        c.start_blend(&l0, 0.5);
+        c.advance_blend(0.25);
+        let (kp, kd) = (c.config().kp, c.config().kd);
+        let mut out = vec![0.0; ld.len()];
+        let r = vec![0.0; ld.len()];
+        c.update(&sp, &l0, &r, &mut out).unwrap();
+        for f in &out {
+            let want = kp * 0.5 * 2e-3 + kd * (1.875 / 0.5) * 2e-3;
+            assert!((f - want).abs() < 1e-9 * want.abs(), "{f} vs {want}");
+        }
+        c.advance_blend(0.25);
+        assert!(!c.blending());
+        c.update(&sp, &l0, &r, &mut out).unwrap();
+        for f in &out {
+            assert!((f - kp * 2e-3).abs() < 1e-9);
+        }
     }
 
     /// Every bad configuration value is refused with its field name.

@@ -51,14 +51,14 @@
 //! ω² = 24 μ (k_p + k_s + F_max/l_min) + 12 F_max r / J_min (the second term the 3-D arm stiffness of the loaded
 //! joints, |∂(r × F)/∂θ| ≤ F r, absent in the plane); the roots of s² + λ_c s + ω² obey
 //! |s| ≤ (λ_c + √(λ_c² + 4ω²))/2 and the step must satisfy h·|s| ≤ 2.5.
-//! The defaults (m = 0.05 kg, J = (1.81e-4, 9.03e-5) kg·m², r = 0.08 m, c = 5 N·s/m, k_s = 5e3 N/m,
-//! c_s = 5 N·s/m, F_max = 1000 N, straight leg 64.9 mm, l_min = 32.5 mm) give μ = 90.9 1/kg, λ_c = 2.18e4 1/s,
-//! ω = 9.4e3 1/s, |s| ≤ 2.53e4 1/s, so h ≤ 98.8 µs; the default 1/12 ms (12 substeps, 48 force evaluations per
+//! The defaults (m = 0.05 kg, J = (1.81e-4, 9.03e-5) kg·m², r = 0.08 m, c = 15 N·s/m, k_s = 5e3 N/m,
+//! c_s = 5 N·s/m, F_max = 1000 N, straight leg 64.9 mm, l_min = 32.5 mm) give μ = 90.9 1/kg, λ_c = 4.36e4 1/s,
+//! ω = 9.4e3 1/s, |s| ≤ 4.56e4 1/s, so h ≤ 54.9 µs; the default 50 µs (20 substeps, 80 force evaluations per
 //! 1 ms period) is inside it. The bound is conservative (every leg at F_max, worst-case alignment of all 12 legs).
 //!
 //! Cost: O(n) per force evaluation (one pass over the plates, one over the modules' six independent legs),
 //! ≈ 21 ns per leg and evaluation, scalar. Measured at n = 20 (120 legs) with a 0.1 ms step (10 substeps = 40
-//! evaluations; the default 12 cost ~20 % more): ≈ 100 µs per 1 ms period (test profile, opt-level 2, best of 5 × 1000 periods, this 2-core box
+//! evaluations; the default 20 cost twice that): ≈ 100 µs per 1 ms period (test profile, opt-level 2, best of 5 × 1000 periods, this 2-core box
 //! with the other core busy; `cost_per_period`, run with `--ignored --nocapture`). That is twice the 50 µs aimed
 //! at: the step, not the kernel, sets it — the cost scales with 1/`step`, and the bound is damping-dominated
 //! (λ_c alone allows 125 µs) and conservative (every leg at F_max, all 12 legs of a plate aligned).
@@ -218,9 +218,10 @@ impl Default for SpatialPlantConfig {
     /// carries the 80 mm joint circle): J_axial = m R²/2 = 1.81e-4, J_t = m R²/4 = 9.03e-5 kg·m²; Stewart r_b =
     /// r_t = 80 mm (with 40 mm circles the loaded cantilever under PD kp = 2000 N/m buckles: the compressed legs'
     /// geometric softening f/l beats the PD stiffness of the chain's soft mode; leg forces ∝ 1/r, stiffness ∝ r²), β_b = β_t = 15°, ±1000 N; gravity (0, 0, −9.81) (cantilevered along +x, z up); τ = 2 ms;
-    /// c = 5 N·s/m (the snake's 20 N·s/m per 0.2 kg plate scaled by mass: the same c/m = 100 1/s); no parallel
+    /// c = 15 N·s/m (delay-free damping: with 5 N·s/m — the snake's c/m — the loop under PD kp 2000, kd 5 lost
+    /// control with 4 periods of transport delay; with 15 and kd 15 it keeps its tracking up to 6); no parallel
     /// spring; stroke 0.5..1.8 × straight; k_s = 5e3 N/m, c_s = 5 N·s/m (the snake's scaled by mass: the same stop
-    /// frequencies); σ = 1 µm / 0.1 mm/s / 0.01 N; seed 1; 1/12 ms RK4 substep (bound 98.8 µs, module docs);
+    /// frequencies); σ = 1 µm / 0.1 mm/s / 0.01 N; seed 1; 1/20 ms RK4 substep (bound 54.9 µs, module docs);
     /// straight initial pose.
     fn default() -> Self {
         let (m, radius) = (0.05, 0.085);
@@ -238,7 +239,7 @@ impl Default for SpatialPlantConfig {
             },
             gravity: [0.0, 0.0, -9.81],
             force_time_constant: 2e-3,
-            leg_damping: 5.0,
+            leg_damping: 15.0,
             leg_stiffness: 0.0,
             stroke_min: 0.5,
             stroke_max: 1.8,
@@ -248,7 +249,7 @@ impl Default for SpatialPlantConfig {
             rate_noise: 1e-4,
             force_noise: 0.01,
             seed: 1,
-            step: 1e-3 / 12.0,
+            step: 5e-5,
             initial_coeffs: [0.0; 4],
         }
     }
@@ -911,7 +912,7 @@ impl SpatialPlant {
     /// compression; zero-order hold, saturated to ±`stewart.force_limit`, non-finite entries keep the previous
     /// command) in ceil(period/step) equal RK4 substeps. No allocation.
     ///
-    /// Cost at the defaults (n = 20, 120 legs, 10 substeps = 40 force evaluations per 1 ms period): ≈ 100 µs
+    /// Cost at n = 20 with 10 substeps (40 force evaluations per 1 ms period): ≈ 100 µs (the default 20 substeps: twice that)
     /// (module docs).
     pub fn step(&mut self, period: f64, commanded_forces: &[f64]) -> Result<(), SpatialPlantError> {
         check_range("period", period, 1e-9, 10.0)?;

@@ -180,6 +180,13 @@ SYSTEMS = {
         ("/snake/backbone_setpoint", "/snake/actuator_states", "/snake/actuator_commands", "/snake/module_wrenches"),
         ("backbone_setpoints", "fake_hardware", "continuum_torques"),
     ),
+    "spatial": (
+        ("spatial_setpoints", "spatial_hardware", "spatial_torques"),
+        # (not the 1 kHz setpoint and wrenches: rclpy takes ~1.2 ms to deserialize one, and the readiness probe
+        # subscribes every listed topic at once)
+        ("/spatial/actuator_commands", "/spatial/backbone_marker", "/spatial/legs_marker"),
+        ("spatial_setpoints", "fake_hardware", "spatial_torques"),
+    ),
     # the whole graph in one container process (config/launch/all.yaml)
     "all": (
         ("shoulder_hardware", "shoulder_controller", "backbone_setpoints", "snake_hardware", "continuum_torques",

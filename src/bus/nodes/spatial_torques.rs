@@ -55,7 +55,7 @@ declare_params! {
         feedforward: bool = true, "continuum feed-forward on (false = PD alone, for comparison)";
         model: FfModel = FfModel::Continuum, "feed-forward model: continuum (closed form for helix), quadrature, newton_euler (point-mass plates)";
         kp: f64 [0.0, 1e7] = 2000.0, "leg-length stiffness, N/m";
-        kd: f64 [0.0, 1e6] = 5.0, "leg-rate damping, N·s/m";
+        kd: f64 [0.0, 1e6] = 15.0, "leg-rate damping, N·s/m";
         setpoint_timeout: f64 [0.001, 10.0] = 0.1, "age of the setpoint after which its last pose is held still, s";
     }
     groups { stewart: StewartParams }

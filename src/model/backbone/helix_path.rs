@@ -28,6 +28,8 @@ use nalgebra::Matrix3;
 
 /// Newton iterations of the tip IK (a warm start converges in 1-3).
 const IK_ITERATIONS: usize = 60;
+/// Longest stretch of path time (s) the IK is continued over in one go ([`HelixGenerator::step`]).
+const MAX_IK_STEP: f64 = 2e-3;
 /// Tip residual (m) at which the IK has converged.
 const IK_TOLERANCE: f64 = 1e-12;
 
@@ -477,8 +479,25 @@ impl HelixGenerator {
             self.holding_ticks += 1;
             return &self.current;
         }
+        // continuation: after a long period (a stalled host, skipped deadlines) the IK is warm-started along the
+        // path every MAX_IK_STEP s, so Newton never leaps to another branch of the tip map
+        let t0 = self.t;
         self.t += dt;
-        match self.evaluate(self.t, &self.current.a) {
+        let sub = ((dt / MAX_IK_STEP).ceil() as usize).clamp(1, 100_000);
+        let mut r = Ok(self.current);
+        for k in 1..=sub {
+            let guess = match &r {
+                Ok(j) => j.a,
+                Err(_) => break,
+            };
+            let t = if k == sub {
+                self.t
+            } else {
+                t0 + dt * k as f64 / sub as f64
+            };
+            r = self.evaluate(t, &guess);
+        }
+        match r {
             Ok(j) => self.current = j,
             Err(e) => {
                 self.current.ad = HelixCoeffs::zeros();
@@ -716,6 +735,31 @@ mod tests {
                 assert_eq!((c.ad[0], c.add[0]), (0.0, 0.0));
             }
         }
+    }
+
+    /// One long period (a stalled host) lands on the same branch as many short ones.
+    #[test]
+    fn a_long_period_stays_on_the_branch() {
+        let mk = || {
+            HelixGenerator::new(
+                0.0,
+                [-0.3, 0.3],
+                Source3::Tip(circle(Vec3::x())),
+                GoalTiming::default(),
+            )
+            .unwrap()
+        };
+        let (mut a, mut b) = (mk(), mk());
+        for _ in 0..700 {
+            a.step(1e-3);
+        }
+        b.step(0.7);
+        assert!(
+            (a.current().a - b.current().a).norm() < 1e-9,
+            "{:?} vs {:?}",
+            a.current(),
+            b.current()
+        );
     }
 
     /// A goal transition starts at the current tip jet (continuous p, ṗ, p̈), ends at rest on the goal; an
