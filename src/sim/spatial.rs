@@ -59,7 +59,7 @@
 //! Cost: O(n) per force evaluation (one pass over the plates, one over the modules' six independent legs),
 //! ≈ 21 ns per leg and evaluation, scalar. Measured at n = 20 (120 legs) with a 0.1 ms step (10 substeps = 40
 //! evaluations; the default 20 cost twice that): ≈ 100 µs per 1 ms period (test profile, opt-level 2, best of 5 × 1000 periods, this 2-core box
-//! with the other core busy; `cost_per_period`, run with `--ignored --nocapture`). That is twice the 50 µs aimed
+//! with the other core busy; `cargo bench --bench spatial_sim`). That is twice the 50 µs aimed
 //! at: the step, not the kernel, sets it — the cost scales with 1/`step`, and the bound is damping-dominated
 //! (λ_c alone allows 125 µs) and conservative (every leg at F_max, all 12 legs of a plate aligned).
 //!
@@ -1559,33 +1559,5 @@ mod tests {
             .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
         assert!(noise > 0.0 && noise < 10.0 * cfg.length_noise);
         assert!((a.time() - 3e-3).abs() < 1e-15);
-    }
-
-    /// Cost per 1 ms period at the defaults (n = 20): `cargo test --lib sim::spatial::tests::cost_per_period
-    /// -- --ignored --nocapture` (a timing, printed, never asserted).
-    #[test]
-    #[ignore]
-    fn cost_per_period() {
-        let cfg = SpatialPlantConfig::default();
-        let mut p = SpatialPlant::new(cfg).unwrap();
-        let hold = holding_forces(&cfg, cfg.initial_coeffs);
-        p.set_actuator_forces(&hold).unwrap();
-        for _ in 0..200 {
-            p.step(1e-3, &hold).unwrap();
-        }
-        let mut best = f64::INFINITY;
-        for _ in 0..5 {
-            let t = std::time::Instant::now();
-            for _ in 0..1000 {
-                p.step(1e-3, &hold).unwrap();
-            }
-            best = best.min(t.elapsed().as_secs_f64() / 1000.0);
-        }
-        println!(
-            "spatial plant n = {}: {:.1} us per 1 ms period (best of 5 x 1000), bound step {:.1} us",
-            cfg.modules,
-            best * 1e6,
-            cfg.max_stable_step() * 1e6
-        );
     }
 }

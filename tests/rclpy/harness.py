@@ -383,6 +383,16 @@ def _kill_leftover_groups() -> None:
             pass
 
 
+def _die_with_parent() -> None:
+    """In the forked child before exec: PR_SET_PDEATHSIG = SIGTERM (Linux)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+    except Exception:  # noqa: BLE001 — best effort: other platforms keep the atexit cleanup only
+        pass
+
+
 class SystemUnderTest:
     """`continuum launch <system>` in its own process group (so teardown reaches every node it starts)."""
 
@@ -398,6 +408,10 @@ class SystemUnderTest:
             stderr=subprocess.STDOUT,
             env=env if env is not None else os.environ.copy(),
             start_new_session=True,  # own session and process group
+            # if this Python process dies without its teardown (pytest-timeout on a hung C call, SIGKILL), the
+            # launcher gets SIGTERM and stops its nodes (they have PR_SET_PDEATHSIG on the launcher): a leaked
+            # `continuum launch` loads every later test — seen: two systems left running for an hour
+            preexec_fn=_die_with_parent,
         )
         self.pgid = self.proc.pid
         _LIVE_GROUPS.add(self.pgid)

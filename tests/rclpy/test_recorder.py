@@ -133,7 +133,7 @@ def test_recorded_bag_equals_what_was_sent_and_decodes_with_rosbags(tmp_path, me
                           tmp_path / "recorder.log", env=env)
     sut = None
     try:
-        _wait_log(rec, ["recording 18 topics"], 20.0, "recorder")
+        _wait_log(rec, ["recording 26 topics"], 20.0, "recorder")  # every DEFAULT_TOPICS entry (spatial ones included)
         time.sleep(1.0)  # let the recorder's participant be discovered before the nodes create their writers
         sut = _launch_all(tmp_path, "rec", env)
         time.sleep(DURATION)

@@ -78,7 +78,10 @@ def test_spatial_setpoint_markers_and_loop(node, probe, spatial, metrics):
     # rclpy deserializes a SpatialSetpoint (21 geometry_msgs/Pose) in ~1.2 ms: a Python subscriber sees a few hundred
     # of the 1000 per second, so each 1 kHz topic is probed alone, and rates are judged by publication sequence
     sp = probe(SpatialSetpoint, "/spatial/backbone_setpoint", keep=2000)
-    got = sp.wait_count(300, timeout=30.0)
+    # the ramp of the circle (1 s) and some of it at full speed
+    first = sp.wait_for(lambda x: x.trajectory_time > 1.1, timeout=30.0, what="past the ramp")
+    got = [x for x in sp.samples(after=max(first.seq - 150, 0)) if x.seq <= first.seq]
+    got += sp.wait_count(300, timeout=30.0, after=first.seq)
     sp.destroy()
     msgs = [s.msg for s in got]
     m = msgs[-1]
