@@ -33,7 +33,8 @@ fn holding(cfg: &SpatialPlantConfig) -> Vec<f64> {
 
 fn step(c: &mut Criterion) {
     let mut g = c.benchmark_group("spatial_step_1ms");
-    for n in [20usize] {
+    {
+        let n = 20usize;
         let cfg = SpatialPlantConfig {
             modules: n,
             initial_coeffs: [0.0, 0.2, -0.4, 0.0],
