@@ -185,7 +185,38 @@ impl TipPath3 {
                     a: map(j.a),
                 }
             }
-            _ => {
+            TipPath3::Waypoints {
+                points,
+                times,
+                repeat,
+            } => {
+                // directly in 3-D (the planar conversion would copy the points every cycle: no allocation here)
+                let (t0, tn) = (times[0], times[times.len() - 1]);
+                let mut t = t;
+                if *repeat && t > tn {
+                    t = t0 + (t - t0).rem_euclid(tn - t0);
+                }
+                let still = |p: Vec3| TipJet3 {
+                    p,
+                    ..TipJet3::default()
+                };
+                if t <= t0 {
+                    return still(points[0]);
+                }
+                if t >= tn {
+                    return still(points[points.len() - 1]);
+                }
+                let i = times.partition_point(|&ti| ti <= t) - 1;
+                let dt = times[i + 1] - times[i];
+                let (s, ds, dds) = super::trajectory::quintic_blend((t - times[i]) / dt);
+                let d = points[i + 1] - points[i];
+                TipJet3 {
+                    p: points[i] + d * s,
+                    v: d * (ds / dt),
+                    a: d * (dds / (dt * dt)),
+                }
+            }
+            TipPath3::Line { .. } => {
                 let (a, b) = (planar(self, false).eval(t), planar(self, true).eval(t));
                 let v3 = |p: Vec2, z: Vec2| Vec3::new(p.x, p.y, z.x);
                 TipJet3 {
