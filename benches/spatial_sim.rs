@@ -1,7 +1,9 @@
 //! Spatial plant step time (`sim::spatial`): one 1 ms control period of the default spatial snake (n = 20 Stewart
-//! modules, 120 legs, the default 50 µs RK4 substep: 20 substeps, 80 force evaluations), holding the static load of
-//! its initial pose (the plate chain's exact holding forces, `HelixDynamics::compute_newton_euler`), single core;
-//! `step+measure` adds the noisy sensor sample.
+//! modules, 120 legs, the default 200 µs RK4 substep checked against the linearised chain: 5 substeps, 20 force
+//! evaluations), holding the static load of its initial pose (the plate chain's exact holding forces,
+//! `HelixDynamics::compute_newton_euler`), single core; `step+measure` adds the noisy sensor sample;
+//! `step_gershgorin` is the same period at the configuration-independent bound's 50 µs step (the previous default,
+//! 20 substeps), for the ratio in one run.
 
 use continuum_control::math::Vec3;
 use continuum_control::model::backbone::helix::{Helix, HelixCoeffs};
@@ -45,6 +47,15 @@ fn step(c: &mut Criterion) {
         p.set_actuator_forces(&cmd).unwrap();
         g.bench_with_input(BenchmarkId::new("step", n), &n, |b, _| {
             b.iter(|| p.step(1e-3, black_box(&cmd)).unwrap())
+        });
+        let mut slow = SpatialPlant::new(SpatialPlantConfig {
+            step: cfg.conservative_stable_step().min(5e-5),
+            ..cfg
+        })
+        .unwrap();
+        slow.set_actuator_forces(&cmd).unwrap();
+        g.bench_with_input(BenchmarkId::new("step_gershgorin", n), &n, |b, _| {
+            b.iter(|| slow.step(1e-3, black_box(&cmd)).unwrap())
         });
         g.bench_with_input(BenchmarkId::new("step+measure", n), &n, |b, _| {
             b.iter(|| {

@@ -61,7 +61,7 @@ spatial_hardware:
     spatial.rate_noise: 0.0001        # m/s
     spatial.force_noise: 0.01         # N
     spatial.seed: 1
-    spatial.step: 0.00005             # RK4 substep, s (20 per period; stability bound 54.9 µs)
+    spatial.step: 0.0002              # RK4 substep, s (5 per period; start-up check: <= 210 µs)
     spatial.initial_coeffs: [0.0, 0.0, -0.541893700677366, -0.05439549231901167]  # helix [ω1, ω2, ω3 rad, ε]: where the default circle starts
     spatial.brake_until_command: true
     command_timeout: 0.05

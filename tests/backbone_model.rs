@@ -906,6 +906,48 @@ fn spatial_frame_jets_match_finite_differences() {
     );
 }
 
+/// The position-only transport the quadrature nodes use (`transport_position`, `transport_position_jet`: the last
+/// Magnus step through `se3_exp_position`, cross products instead of the rotation) is the full transport's position
+/// and jets to rounding — one step and several steps, both branches of B(q), C(q) (|w| below and above 1) — and the
+/// jet's value is bitwise the plain position-only transport.
+#[test]
+fn position_only_transport_equals_the_full_transport() {
+    use continuum_control::model::backbone::spatial::{se3_exp, se3_exp_position};
+    let sp = SpatialModal::<9>::new(ModeFamily::Legendre, 2, ModeFamily::Legendre, 16).unwrap();
+    let mut rng = Lcg(5);
+    let mut worst = [0.0f64; 4];
+    for _ in 0..6 {
+        let a = rng.vec::<9>(3.0) * 0.4;
+        let ad = rng.vec::<9>(1.5);
+        let add = rng.vec::<9>(3.0);
+        // the base frame jet of a module at s = 0.2, then nodes 0.01 (one step) and 0.31 (five steps) further
+        let g = sp.frame_jet(0.2, &a, &ad, &add);
+        for s1 in [0.21, 0.51, 0.95] {
+            let full = sp.transport_jet(&g, 0.2, s1, &a, &ad, &add).position;
+            let pos = sp.transport_position_jet(&g, 0.2, s1, &a, &ad, &add);
+            let plain = sp.transport_position(&g.frame(), 0.2, s1, &a);
+            assert_eq!(pos.v, plain, "value bits at s1 = {s1}");
+            let rel = |x: Vector3<f64>, y: Vector3<f64>| (x - y).norm() / y.norm().max(1.0);
+            for (w, e) in worst.iter_mut().zip([
+                rel(plain, sp.transport(&g.frame(), 0.2, s1, &a).position),
+                rel(pos.v, full.v),
+                rel(pos.d, full.d),
+                rel(pos.dd, full.dd),
+            ]) {
+                *w = w.max(e);
+            }
+        }
+    }
+    // the two exponentials' translations for small and large rotation angles
+    for w in [Vector3::new(1e-4, -2e-4, 3e-4), Vector3::new(0.5, -0.3, 0.6), Vector3::new(1.4, 2.1, -0.7)] {
+        let v = Vector3::new(0.9, 0.2, -0.1);
+        let e = (se3_exp_position(&v, &w) - se3_exp(&v, &w).position).norm();
+        assert!(e < 1e-15, "|w| = {}: {e:e}", w.norm());
+    }
+    println!("position-only vs full transport (relative): x {:.1e} (jet {:.1e}), ẋ {:.1e}, ẍ {:.1e}", worst[0], worst[1], worst[2], worst[3]);
+    assert!(worst.iter().all(|&e| e < 1e-13), "{worst:?}");
+}
+
 fn vee(m: &nalgebra::Matrix3<f64>) -> Vector3<f64> {
     Vector3::new(
         0.5 * (m[(2, 1)] - m[(1, 2)]),

@@ -620,8 +620,10 @@ impl SpatialController {
                 moment: mom,
             };
         }
+        let joints = self.stewart.joints();
         for i in 0..n {
-            let (l, st) = self.stewart.project(
+            let (l, st) = self.stewart.project_with(
+                &joints,
                 &self.jets[i].frame(),
                 &self.jets[i + 1].frame(),
                 &self.cuts[i],

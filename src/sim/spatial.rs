@@ -44,24 +44,29 @@
 //! the step halves). Why RK4: as for the snake, the fast parts are linear-ish (damping, stops, geometric
 //! stiffness), and RK4's stability region holds the left half-disc of radius 2.5 ([`RK4_STABLE_RADIUS`]).
 //!
-//! [`SpatialPlantConfig::stability_bound`] bounds the fastest eigenvalue of the linearised chain (Gershgorin on
+//! The step is checked at start-up ([`SpatialPlant::new`]) against the spectral radius of the chain linearised at
+//! the initial pose, worst case over the forces: every end stop engaged (k_s, c_s added to every leg) and every leg
+//! at ±`force_limit` ([`SpatialPlant::spectral_radius`]: central differences of the integrator's own right-hand
+//! side, the eigenvalues of the 12n × 12n matrix), with a margin [`STEP_MARGIN`] = 1.25 for other poses:
+//! `step ≤ 2.5 / (1.25 ρ)`. The defaults give ρ = 9.54e3 1/s at the straight pose (the largest of the poses tried:
+//! there the 12 legs of a plate are most nearly parallel; 9.18e3 on the circle's start helix; without the stops
+//! 7.02e3, all eigenvalues real to rounding — the leg damping dominates), so step ≤ 210 µs; the default 200 µs
+//! (5 substeps, 20 force evaluations per 1 ms period) is inside it. `tests::the_linearised_radius_is_rk4s_stability_boundary`
+//! checks the radius against the integrator: stable at 0.9×, unstable at 1.15× RK4's real-axis limit 2.785/ρ.
+//!
+//! [`SpatialPlantConfig::stability_bound`] is the configuration-independent alternative (Gershgorin on
 //! the Gram matrix of the mass-normalised leg Jacobians): with the joint mobility μ = 1/m + r²/J_min
 //! (r = max(r_b, r_t), J_min = min(J_axial, J_t)) and 12 legs on a plate (six per neighbouring module), a leg's row
 //! sum is ≤ 2·12·μ, so the damping gives λ_c = 24 μ (c + c_s) and the stiffness
-//! ω² = 24 μ (k_p + k_s + F_max/l_min) + 12 F_max r / J_min (the second term the 3-D arm stiffness of the loaded
-//! joints, |∂(r × F)/∂θ| ≤ F r, absent in the plane); the roots of s² + λ_c s + ω² obey
-//! |s| ≤ (λ_c + √(λ_c² + 4ω²))/2 and the step must satisfy h·|s| ≤ 2.5.
-//! The defaults (m = 0.05 kg, J = (1.81e-4, 9.03e-5) kg·m², r = 0.08 m, c = 15 N·s/m, k_s = 5e3 N/m,
-//! c_s = 5 N·s/m, F_max = 1000 N, straight leg 64.9 mm, l_min = 32.5 mm) give μ = 90.9 1/kg, λ_c = 4.36e4 1/s,
-//! ω = 9.4e3 1/s, |s| ≤ 4.56e4 1/s, so h ≤ 54.9 µs; the default 50 µs (20 substeps, 80 force evaluations per
-//! 1 ms period) is inside it. The bound is conservative (every leg at F_max, worst-case alignment of all 12 legs).
+//! ω² = 24 μ (k_p + k_s + F_max/l_min) + 12 F_max r / J_min; the roots of s² + λ_c s + ω² obey
+//! |s| ≤ (λ_c + √(λ_c² + 4ω²))/2 = 4.56e4 1/s for the defaults (h ≤ 54.9 µs): 4.8× the linearisation's
+//! radius, because it aligns all 12 legs of a plate in every direction at once. It is the check beyond
+//! [`LINEARISED_CHECK_MAX_MODULES`] modules.
 //!
 //! Cost: O(n) per force evaluation (one pass over the plates, one over the modules' six independent legs),
-//! ≈ 21 ns per leg and evaluation, scalar. Measured at n = 20 (120 legs) with a 0.1 ms step (10 substeps = 40
-//! evaluations; the default 20 cost twice that): ≈ 100 µs per 1 ms period (test profile, opt-level 2, best of 5 × 1000 periods, this 2-core box
-//! with the other core busy; `cargo bench --bench spatial_sim`). That is twice the 50 µs aimed
-//! at: the step, not the kernel, sets it — the cost scales with 1/`step`, and the bound is damping-dominated
-//! (λ_c alone allows 125 µs) and conservative (every leg at F_max, all 12 legs of a plate aligned).
+//! ≈ 36 ns per leg and evaluation, scalar: at n = 20 (120 legs) the 50 µs step of the Gershgorin bound (80
+//! evaluations per 1 ms period) cost 344 µs per period (`cargo bench --bench spatial_sim`), the default 200 µs
+//! step a quarter of that.
 //!
 //! # Outputs
 //! Leg lengths (m), rates (m/s) and actuator forces (N) — the true values ([`SpatialPlant::leg_lengths`],
@@ -86,6 +91,13 @@ use thiserror::Error;
 
 /// Legs per module.
 pub const LEGS_PER_MODULE: usize = 6;
+
+/// Margin of the start-up step check over the linearised spectral radius at the initial pose
+/// ([`SpatialPlant::max_stable_step`]): other poses change the legs' directions, hence the chain's eigenvalues.
+pub const STEP_MARGIN: f64 = 1.25;
+
+/// Largest n whose start-up step check linearises the chain (beyond: the Gershgorin bound).
+pub const LINEARISED_CHECK_MAX_MODULES: usize = 64;
 
 /// Legs acting on one moving plate (its proximal and distal modules), in the stability bound.
 pub const LEGS_PER_PLATE: usize = 2 * LEGS_PER_MODULE;
@@ -118,8 +130,10 @@ pub enum SpatialPlantError {
     /// The integration step is outside RK4's stability region for these parameters.
     #[error(
         "`spatial.step` = {step} s is outside [1e-7, {max}] s: RK4 needs step·|s| ≤ {radius} and the fastest \
-         eigenvalue of the plate chain is bounded by |s| ≤ {bound:.4e} 1/s (from plate_mass, plate_inertia, \
-         stewart radii and force_limit, leg_damping, leg_stiffness, stop_stiffness, stop_damping, stroke_min)"
+         eigenvalue of the plate chain is |s| ≈ {bound:.4e} 1/s (spectral radius of the linearised chain at the \
+         initial pose with every end stop engaged and every leg at ±force_limit, × 1.25 for other poses; from \
+         plate_mass, plate_inertia, stewart radii and force_limit, leg_damping, leg_stiffness, stop_stiffness, \
+         stop_damping)"
     )]
     UnstableStep {
         /// The configured step (s).
@@ -221,7 +235,7 @@ impl Default for SpatialPlantConfig {
     /// c = 15 N·s/m (delay-free damping: with 5 N·s/m — the snake's c/m — the loop under PD kp 2000, kd 5 lost
     /// control with 4 periods of transport delay; with 15 and kd 15 it keeps its tracking up to 6); no parallel
     /// spring; stroke 0.5..1.8 × straight; k_s = 5e3 N/m, c_s = 5 N·s/m (the snake's scaled by mass: the same stop
-    /// frequencies); σ = 1 µm / 0.1 mm/s / 0.01 N; seed 1; 1/20 ms RK4 substep (bound 54.9 µs, module docs);
+    /// frequencies); σ = 1 µm / 0.1 mm/s / 0.01 N; seed 1; 0.2 ms RK4 substep (start-up check: ≤ 210 µs, module docs);
     /// straight initial pose.
     fn default() -> Self {
         let (m, radius) = (0.05, 0.085);
@@ -249,7 +263,7 @@ impl Default for SpatialPlantConfig {
             rate_noise: 1e-4,
             force_noise: 0.01,
             seed: 1,
-            step: 5e-5,
+            step: 2e-4,
             initial_coeffs: [0.0; 4],
         }
     }
@@ -280,8 +294,10 @@ impl SpatialPlantConfig {
             .norm()
     }
 
-    /// The bound on the fastest eigenvalue |s| (1/s) of the linearised plate chain (module docs): RK4 is stable
-    /// for `step ≤ RK4_STABLE_RADIUS / stability_bound()`.
+    /// A configuration-independent bound on the fastest eigenvalue |s| (1/s) of the linearised plate chain
+    /// (Gershgorin, module docs): RK4 is stable for `step ≤ RK4_STABLE_RADIUS / stability_bound()` in every pose
+    /// and at every force — and 4.8× more conservative than the linearisation the start-up check uses
+    /// ([`SpatialPlant::spectral_radius`]).
     pub fn stability_bound(&self) -> f64 {
         let r = self.stewart.base_radius.max(self.stewart.top_radius);
         let j_min = self.plate_inertia[0].min(self.plate_inertia[1]);
@@ -295,8 +311,8 @@ impl SpatialPlantConfig {
         0.5 * (lc + (lc * lc + 4.0 * w2).sqrt())
     }
 
-    /// The largest stable RK4 step (s) for these parameters.
-    pub fn max_stable_step(&self) -> f64 {
+    /// The step every pose and force is stable at, `RK4_STABLE_RADIUS / stability_bound()` (s).
+    pub fn conservative_stable_step(&self) -> f64 {
         RK4_STABLE_RADIUS / self.stability_bound()
     }
 
@@ -385,12 +401,12 @@ impl SpatialPlantConfig {
             -0.9,
             9.0,
         )?;
-        let max = self.max_stable_step();
-        if !(self.step.is_finite() && self.step >= 1e-7 && self.step <= max) {
+        // (the step's stability needs the geometry: checked by `SpatialPlant::new`)
+        if !(self.step.is_finite() && self.step >= 1e-7 && self.step <= 1e-2) {
             return Err(SpatialPlantError::UnstableStep {
                 step: self.step,
-                max,
-                bound: self.stability_bound(),
+                max: 1e-2,
+                bound: f64::NAN,
                 radius: RK4_STABLE_RADIUS,
             });
         }
@@ -767,6 +783,15 @@ impl SpatialPlant {
         };
         p.update_outputs();
         p.rest.copy_from_slice(&p.lengths);
+        let max = p.max_stable_step();
+        if cfg.step > max {
+            return Err(SpatialPlantError::UnstableStep {
+                step: cfg.step,
+                max,
+                bound: RK4_STABLE_RADIUS / max,
+                radius: RK4_STABLE_RADIUS,
+            });
+        }
         for (k, &l) in p.lengths.iter().enumerate() {
             let (lo, hi) = p.limits(k);
             if !(lo..=hi).contains(&l) {
@@ -785,6 +810,91 @@ impl SpatialPlant {
     /// The configuration.
     pub fn config(&self) -> &SpatialPlantConfig {
         &self.cfg
+    }
+
+    /// The spectral radius (1/s) of the plate chain linearised at the current state, worst case over the
+    /// forces: every end stop engaged (k_s, c_s added to every leg's spring and damper) and every leg at
+    /// +`force_limit` and at −`force_limit` (the larger radius; the legs' geometric stiffness f/l and the arms'
+    /// f·r). Central differences (δ = 1e-7) of the integrator's own right-hand side in (δx, δθ, δv, δω) of every
+    /// moving plate, then the eigenvalues of the 12n × 12n matrix. Allocates: a start-up check, not for a loop.
+    pub fn spectral_radius(&self) -> f64 {
+        let mut p = self.clone();
+        p.model.law.damping += p.model.law.stop_c;
+        p.model.law.spring += p.model.law.stop_k;
+        p.lag.iter_mut().for_each(|l| *l = 0.0);
+        let lim = p.cfg.stewart.force_limit;
+        [lim, -lim]
+            .into_iter()
+            .map(|f| {
+                p.cmd.iter_mut().for_each(|c| *c = f);
+                p.linearisation()
+                    .complex_eigenvalues()
+                    .iter()
+                    .map(|z| z.norm())
+                    .fold(0.0, f64::max)
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// The largest RK4 substep (s) the start-up check accepts:
+    /// `RK4_STABLE_RADIUS / (STEP_MARGIN · spectral_radius())` at the current state.
+    /// Beyond [`LINEARISED_CHECK_MAX_MODULES`] modules (a dense 12n × 12n eigenproblem) it is the
+    /// configuration-independent [`SpatialPlantConfig::conservative_stable_step`].
+    pub fn max_stable_step(&self) -> f64 {
+        if self.n > LINEARISED_CHECK_MAX_MODULES {
+            return self.cfg.conservative_stable_step();
+        }
+        RK4_STABLE_RADIUS / (STEP_MARGIN * self.spectral_radius())
+    }
+
+    /// ∂(ẋ, θ̇, v̇, ω̇)/∂(x, θ, v, ω) of the moving plates at the current state and held forces (θ a body-frame
+    /// rotation vector: q ← q ⊗ exp(θ/2)), by central differences of [`Model::derivatives`].
+    fn linearisation(&mut self) -> nalgebra::DMatrix<f64> {
+        let n = self.n;
+        let dim = 12 * n;
+        let mut a = nalgebra::DMatrix::<f64>::zeros(dim, dim);
+        let mut out = [vec![Body::zero(); n + 1], vec![Body::zero(); n + 1]];
+        let y0 = self.y.clone();
+        let h = 1e-7;
+        for col in 0..dim {
+            let (plate, comp) = (col / 12 + 1, col % 12);
+            for (side, sgn) in [1.0, -1.0].into_iter().enumerate() {
+                let mut y = y0.clone();
+                let (b, d) = (&mut y[plate], sgn * h);
+                match comp {
+                    0..=2 => b.x[comp] += d,
+                    3..=5 => {
+                        let mut e = Vec3::zeros();
+                        e[comp - 3] = d;
+                        b.q *= UnitQuaternion::from_scaled_axis(e).into_inner();
+                    }
+                    6..=8 => b.v[comp - 6] += d,
+                    _ => b.w[comp - 9] += d,
+                }
+                self.model.derivatives(
+                    &y,
+                    &self.cmd,
+                    &self.lag,
+                    1.0,
+                    &self.rest,
+                    &mut self.scratch,
+                    &mut out[side],
+                );
+            }
+            if comp >= 6 {
+                // ẋ = v, θ̇ = ω (body)
+                a[(12 * (plate - 1) + comp - 6, col)] = 1.0;
+            }
+            for row in 1..=n {
+                let (fp, fm) = (&out[0][row], &out[1][row]);
+                let r0 = 12 * (row - 1);
+                for j in 0..3 {
+                    a[(r0 + 6 + j, col)] = (fp.v[j] - fm.v[j]) / (2.0 * h);
+                    a[(r0 + 9 + j, col)] = (fp.w[j] - fm.w[j]) / (2.0 * h);
+                }
+            }
+        }
+        a
     }
     /// Number of modules n.
     pub fn modules(&self) -> usize {
@@ -912,8 +1022,7 @@ impl SpatialPlant {
     /// compression; zero-order hold, saturated to ±`stewart.force_limit`, non-finite entries keep the previous
     /// command) in ceil(period/step) equal RK4 substeps. No allocation.
     ///
-    /// Cost at n = 20 with 10 substeps (40 force evaluations per 1 ms period): ≈ 100 µs (the default 20 substeps: twice that)
-    /// (module docs).
+    /// Cost at n = 20 with the default 5 substeps (20 force evaluations per 1 ms period): module docs.
     pub fn step(&mut self, period: f64, commanded_forces: &[f64]) -> Result<(), SpatialPlantError> {
         check_range("period", period, 1e-9, 10.0)?;
         self.hold_commands(commanded_forces)?;
@@ -1176,8 +1285,12 @@ mod tests {
     fn default_config_is_valid_and_its_step_is_inside_the_bound() {
         let cfg = SpatialPlantConfig::default();
         cfg.validate().unwrap();
-        assert!(cfg.step <= cfg.max_stable_step());
         let p = SpatialPlant::new(cfg).unwrap();
+        assert!(cfg.step <= p.max_stable_step());
+        // the linearisation is inside the configuration-independent bound (two independent computations)
+        let rho = p.spectral_radius();
+        println!("spectral radius {rho:.4e} 1/s, Gershgorin bound {:.4e}", cfg.stability_bound());
+        assert!(rho > 0.1 * cfg.stability_bound() && rho < cfg.stability_bound(), "{rho}");
         assert_eq!(p.legs(), 120);
         assert_eq!(p.plate_frames().len(), 21);
         // the straight pose: every leg at its straight length (module 1/n along x, chord 2 r sin(30°/2))
@@ -1186,6 +1299,37 @@ mod tests {
         for &l in p.leg_lengths() {
             assert!((l - straight).abs() < 1e-15, "{l} vs {straight}");
         }
+    }
+
+    /// The linearised spectral radius the start-up check uses is the integrator's true stability boundary: the
+    /// free plate chain (zero commands, gravity) integrated with RK4 substeps h = k·2.785/ρ (2.785: RK4's real-axis
+    /// limit; the chain's fastest eigenvalues are real, damping-dominated) stays bounded for k = 0.9 and blows up
+    /// for k = 1.15. Here ρ is the radius at the actual forces and without stops (none is engaged).
+    #[test]
+    fn the_linearised_radius_is_rk4s_stability_boundary() {
+        let cfg = SpatialPlantConfig::default();
+        let p0 = SpatialPlant::new(cfg).unwrap();
+        let mut lin = p0.clone();
+        let ev = lin.linearisation().complex_eigenvalues();
+        let rho = ev.iter().map(|z| z.norm()).fold(0.0, f64::max);
+        let fastest = ev.iter().fold(ev[0], |m, z| if z.norm() > m.norm() { *z } else { m });
+        println!("free chain: spectral radius {rho:.4e} 1/s, fastest eigenvalue {fastest:.4e}");
+        assert!(fastest.re < 0.0 && fastest.im.abs() < 1e-6 * rho, "{fastest}");
+        let run = |k: f64| {
+            let mut p = p0.clone();
+            let h = k * 2.785 / rho;
+            let mut worst = 0.0f64;
+            for _ in 0..400 {
+                p.rk4(h, 0.0, 0.0);
+                worst = p.y[1..].iter().map(|b| b.w.norm()).fold(worst, f64::max);
+            }
+            (worst, p.guard_trips())
+        };
+        let (stable, trips_s) = run(0.9);
+        let (unstable, trips_u) = run(1.15);
+        println!("max |ω| over 400 substeps: {stable:.3e} rad/s at 0.9×, {unstable:.3e} at 1.15× (guard trips {trips_u})");
+        assert!(stable < 10.0 && trips_s == 0, "{stable} {trips_s}");
+        assert!(unstable > 1e6 || trips_u > 0, "{unstable} {trips_u}");
     }
 
     /// Test 1: the plate chain held by the leg forces of the independent Newton–Euler reference is in static
@@ -1396,20 +1540,26 @@ mod tests {
         assert_eq!(p.guard_trips(), 0);
     }
 
-    /// Test 4: `validate` names the field for a too-large step and for bad values.
+    /// Test 4: `validate` and the start-up check name the field for a too-large step and for bad values.
     #[test]
     fn validate_names_the_field_value_and_range() {
         let d = SpatialPlantConfig::default();
         let step = SpatialPlantConfig { step: 1e-3, ..d };
-        match step.validate().unwrap_err() {
+        step.validate().unwrap(); // in range; its stability needs the geometry (the plant's start-up check)
+        match SpatialPlant::new(step).unwrap_err() {
             SpatialPlantError::UnstableStep { step, max, .. } => {
                 assert_eq!(step, 1e-3);
-                assert!(max > 0.0 && max < 1e-3);
+                assert!(max > 1.5e-4 && max < 2.5e-4, "{max}");
             }
             e => panic!("{e}"),
         }
-        let msg = step.validate().unwrap_err().to_string();
+        let msg = SpatialPlant::new(step).unwrap_err().to_string();
         assert!(msg.contains("`spatial.step` = 0.001"), "{msg}");
+        let msg = SpatialPlantConfig { step: 0.5, ..d }
+            .validate()
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("`spatial.step` = 0.5"), "{msg}");
         let mass = SpatialPlantConfig {
             plate_mass: -1.0,
             ..d
@@ -1561,3 +1711,4 @@ mod tests {
         assert!((a.time() - 3e-3).abs() < 1e-15);
     }
 }
+

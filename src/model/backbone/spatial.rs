@@ -105,6 +105,22 @@ pub fn se3_exp(v: &Vec3, w: &Vec3) -> SpatialFrame {
     }
 }
 
+/// The translation part of [`se3_exp`] alone, p = v + B w × v + C w × (w × v) (cross products, no matrices).
+#[inline]
+pub fn se3_exp_position(v: &Vec3, w: &Vec3) -> Vec3 {
+    let t2 = w.norm_squared();
+    let [b, c] = if t2 < 1.0 {
+        let m = series_terms(t2);
+        let horner = |c: &[f64; EXP_TERMS]| c[..m].iter().rev().fold(0.0, |p, &ck| p * t2 + ck);
+        [horner(&EXP_CB), horner(&EXP_CC)]
+    } else {
+        let t = t2.sqrt();
+        [2.0 * (0.5 * t).sin().powi(2) / t2, (t - t.sin()) / (t2 * t)]
+    };
+    let wv = w.cross(v);
+    v + wv * b + w.cross(&wv) * c
+}
+
 /// Spatial modal backbone with K = 3·m + e coefficients: a = (ωx modes 0..m, ωy modes, ωz modes, ε modes 0..e).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SpatialModal<const K: usize> {
@@ -152,8 +168,8 @@ impl<const K: usize> SpatialModal<K> {
 
     /// ω(s; a) (rad per unit s, body frame) and l(s; a) = 1 + ε (unitless).
     pub fn twist(&self, s: f64, a: &SVector<f64, K>) -> (Vec3, f64) {
-        let mut phi = [0.0; MAX_SPATIAL_MODES];
-        let mut psi = [0.0; MAX_SPATIAL_MODES];
+        let mut phi = [0.0; K];
+        let mut psi = [0.0; K];
         let m = self.m;
         self.omega.values(s, &mut phi[..m]);
         let e = self.n_ext();
@@ -171,7 +187,9 @@ impl<const K: usize> SpatialModal<K> {
         (w, l)
     }
 
-    fn step(&self, g: &SpatialFrame, s: f64, h: f64, a: &SVector<f64, K>) -> SpatialFrame {
+    /// The order-4 Magnus twist (v, w) of the step [s, s + h] (module docs).
+    #[inline]
+    fn magnus_twist(&self, s: f64, h: f64, a: &SVector<f64, K>) -> (Vec3, Vec3) {
         const C: f64 = 0.288_675_134_594_812_9; // √3/6
         let (w1, l1) = self.twist(s + (0.5 - C) * h, a);
         let (w2, l2) = self.twist(s + (0.5 + C) * h, a);
@@ -180,6 +198,11 @@ impl<const K: usize> SpatialModal<K> {
         let k = 0.5 * C * h * h; // √3/12 h²
         let v = (v1 + v2) * (0.5 * h) + (w1.cross(&v2) - w2.cross(&v1)) * k;
         let w = (w1 + w2) * (0.5 * h) + w1.cross(&w2) * k;
+        (v, w)
+    }
+
+    fn step(&self, g: &SpatialFrame, s: f64, h: f64, a: &SVector<f64, K>) -> SpatialFrame {
+        let (v, w) = self.magnus_twist(s, h, a);
         g.compose(&se3_exp(&v, &w))
     }
 
@@ -202,6 +225,26 @@ impl<const K: usize> SpatialModal<K> {
             g = self.step(&g, s0 + i as f64 * h, h, a);
         }
         g
+    }
+
+    /// x(s1) from g(s0) = `g` on the grid of [`transport`](Self::transport), the last step position-only
+    /// ([`se3_exp_position`]: no rotation is formed): what the quadrature nodes need. Equal to
+    /// `transport(..).position` to rounding.
+    pub fn transport_position(
+        &self,
+        g: &SpatialFrame,
+        s0: f64,
+        s1: f64,
+        a: &SVector<f64, K>,
+    ) -> Vec3 {
+        let n = self.n_steps(s1 - s0);
+        let h = (s1 - s0) / n as f64;
+        let mut g = *g;
+        for i in 0..n - 1 {
+            g = self.step(&g, s0 + i as f64 * h, h, a);
+        }
+        let (v, w) = self.magnus_twist(s0 + (n - 1) as f64 * h, h, a);
+        g.position + g.rotation * se3_exp_position(&v, &w)
     }
 
     /// g(s), s ∈ [0, 1].
@@ -507,10 +550,24 @@ const EXP_CA: [f64; EXP_TERMS] = exp_coeffs(1);
 const EXP_CB: [f64; EXP_TERMS] = exp_coeffs(2);
 const EXP_CC: [f64; EXP_TERMS] = exp_coeffs(3);
 
+/// Horner terms the series needs for |q| ≤ 1: the first neglected term of the second q-derivative,
+/// m(m − 1) q^(m−2)/(2m + 1)!, below 1e-20 of the kept ones — 6 terms for q ≤ 1e-4, 8 for q ≤ 1e-2 (a Magnus step
+/// of a finely divided backbone), else 12.
+#[inline]
+fn series_terms(q: f64) -> usize {
+    if q <= 1e-4 {
+        6
+    } else if q <= 1e-2 {
+        8
+    } else {
+        EXP_TERMS
+    }
+}
+
 #[inline]
 fn series_q(c: &[f64; EXP_TERMS], q: f64) -> [f64; 3] {
     let (mut p, mut p1, mut p2) = (0.0, 0.0, 0.0);
-    for &ck in c.iter().rev() {
+    for &ck in c[..series_terms(q)].iter().rev() {
         p2 = p2 * q + 2.0 * p1;
         p1 = p1 * q + p;
         p = p * q + ck;
@@ -574,6 +631,21 @@ pub fn se3_exp_jet(v: &TimeJet<Vec3>, w: &TimeJet<Vec3>) -> SpatialFrameJet {
     }
 }
 
+/// [`se3_exp_position`] of a jet-valued twist with exact time jets (values bitwise those of
+/// `se3_exp_position`): B, C of q = |w|² through the chain rule, the cross products by the Leibniz rule.
+pub fn se3_exp_position_jet(v: &TimeJet<Vec3>, w: &TimeJet<Vec3>) -> TimeJet<Vec3> {
+    let q = w.bilinear(w, |a, b| a.dot(b));
+    let [_, fb, fc] = exp_coefficient_derivatives(q.v);
+    let (jb, jc) = (scalar_jet(&q, fb), scalar_jet(&q, fc));
+    let cross = |x: &Vec3, y: &Vec3| x.cross(y);
+    let wv = w.bilinear(v, cross);
+    let wwv = w.bilinear(&wv, cross);
+    let scale = |x: &Vec3, k: &f64| x * *k;
+    let mut p = *v + wv.bilinear(&jb, scale) + wwv.bilinear(&jc, scale);
+    p.v = se3_exp_position(&v.v, &w.v);
+    p
+}
+
 impl<const K: usize> SpatialModal<K> {
     /// (ω, l) at s along a(t) with ȧ, ä: ω and l are linear in a, so their jets are exact sums over the modes
     /// (values accumulated exactly as in [`twist`](Self::twist)).
@@ -584,8 +656,8 @@ impl<const K: usize> SpatialModal<K> {
         ad: &SVector<f64, K>,
         add: &SVector<f64, K>,
     ) -> (TimeJet<Vec3>, TimeJet<f64>) {
-        let mut phi = [0.0; MAX_SPATIAL_MODES];
-        let mut psi = [0.0; MAX_SPATIAL_MODES];
+        let mut phi = [0.0; K];
+        let mut psi = [0.0; K];
         let m = self.m;
         self.omega.values(s, &mut phi[..m]);
         let e = self.n_ext();
@@ -617,6 +689,20 @@ impl<const K: usize> SpatialModal<K> {
         ad: &SVector<f64, K>,
         add: &SVector<f64, K>,
     ) -> SpatialFrameJet {
+        let (v, w) = self.magnus_twist_jet(s, h, a, ad, add);
+        g.compose(&se3_exp_jet(&v, &w))
+    }
+
+    /// [`magnus_twist`](Self::magnus_twist) with exact jets (bilinear in the node twists: Leibniz).
+    #[inline]
+    fn magnus_twist_jet(
+        &self,
+        s: f64,
+        h: f64,
+        a: &SVector<f64, K>,
+        ad: &SVector<f64, K>,
+        add: &SVector<f64, K>,
+    ) -> (TimeJet<Vec3>, TimeJet<Vec3>) {
         const C: f64 = 0.288_675_134_594_812_9; // √3/6
         let (w1, l1) = self.twist_jet(s + (0.5 - C) * h, a, ad, add);
         let (w2, l2) = self.twist_jet(s + (0.5 + C) * h, a, ad, add);
@@ -627,7 +713,35 @@ impl<const K: usize> SpatialModal<K> {
         let v = (v1 + v2).map(|x| x * (0.5 * h))
             + (w1.bilinear(&v2, cross) - w2.bilinear(&v1, cross)).map(|x| x * k);
         let w = (w1 + w2).map(|x| x * (0.5 * h)) + w1.bilinear(&w2, cross).map(|x| x * k);
-        g.compose(&se3_exp_jet(&v, &w))
+        (v, w)
+    }
+
+    /// [`transport_position`](Self::transport_position) with exact time jets: x, ẋ, ẍ at s1 (values bitwise
+    /// those of `transport_position`), the last step through [`se3_exp_position_jet`] — the cheap path for the
+    /// quadrature nodes, which need no rotation.
+    pub fn transport_position_jet(
+        &self,
+        g: &SpatialFrameJet,
+        s0: f64,
+        s1: f64,
+        a: &SVector<f64, K>,
+        ad: &SVector<f64, K>,
+        add: &SVector<f64, K>,
+    ) -> TimeJet<Vec3> {
+        let n = self.n_steps(s1 - s0);
+        let h = (s1 - s0) / n as f64;
+        let mut g = *g;
+        for i in 0..n - 1 {
+            g = self.step_jet(&g, s0 + i as f64 * h, h, a, ad, add);
+        }
+        let (v, w) = self.magnus_twist_jet(s0 + (n - 1) as f64 * h, h, a, ad, add);
+        let p = se3_exp_position_jet(&v, &w);
+        let rp = g.rotation.bilinear(&p, |m, x| m * x);
+        TimeJet::new(
+            g.position.v + g.rotation.v * p.v,
+            g.position.d + rp.d,
+            g.position.dd + rp.dd,
+        )
     }
 
     /// [`transport`](Self::transport) with exact time jets along a(t) (ȧ, ä at this instant): the same grid and

@@ -421,11 +421,14 @@ impl HelixDynamics {
         for (fr, j) in self.frames.iter_mut().zip(&self.jets) {
             *fr = j.frame();
         }
+        let joints = self.cfg.stewart.joints();
         for i in 0..n {
-            let (l, st) =
-                self.cfg
-                    .stewart
-                    .project(&self.frames[i], &self.frames[i + 1], &self.cuts[i]);
+            let (l, st) = self.cfg.stewart.project_with(
+                &joints,
+                &self.frames[i],
+                &self.frames[i + 1],
+                &self.cuts[i],
+            );
             self.legs[6 * i..6 * i + 6].copy_from_slice(&l);
             self.status[i] = st;
         }

@@ -11,7 +11,9 @@
 //! twist bilinear in the node twists, and the SE(3) exponential is differentiated through its Rodrigues
 //! coefficients, so ẍ is the exact second time derivative of the integrator's x(s; a(t)) (the same O(h⁴)
 //! discretisation of the curve as the positions). One jet pass per call, O(n·q). Positions and accelerations at the
-//! quadrature nodes are transported node to node from the module frame jets by the same integrator.
+//! quadrature nodes are transported from their module's base frame jet by the same integrator, the last Magnus step
+//! position-only ([`SpatialModal::transport_position_jet`]: the nodes need x and ẍ, not R — about a quarter of a
+//! full jet step).
 //! [`SpatialDynamics::compute_finite_difference`] keeps the previous central-difference ẍ as a reference. The sweep is the same as [`super::quadrature`] (parallel-axis shifts from the tip down).
 //!
 //! # Stewart module
@@ -130,13 +132,38 @@ impl StewartConfig {
         )
     }
 
+    /// The joints' unit body directions (0, cos φ_k, sin φ_k) and (0, cos ψ_k, sin ψ_k), computed once: a
+    /// per-cut projection then needs no trigonometry ([`legs_with`](Self::legs_with)).
+    pub fn joints(&self) -> StewartJoints {
+        let mut j = StewartJoints {
+            base: [Vec3::zeros(); 6],
+            top: [Vec3::zeros(); 6],
+        };
+        for k in 0..6 {
+            let (phi, psi) = self.angles(k);
+            j.base[k] = Vec3::new(0.0, phi.cos(), phi.sin());
+            j.top[k] = Vec3::new(0.0, psi.cos(), psi.sin());
+        }
+        j
+    }
+
     /// The leg vectors t_k − b_k and base joints b_k − x(σ) of the module between `base` and `top`.
     pub fn legs(&self, base: &SpatialFrame, top: &SpatialFrame) -> [(Vec3, Vec3); 6] {
+        self.legs_with(&self.joints(), base, top)
+    }
+
+    /// [`legs`](Self::legs) with the joint directions of [`joints`](Self::joints) (the same bits).
+    #[inline]
+    pub fn legs_with(
+        &self,
+        joints: &StewartJoints,
+        base: &SpatialFrame,
+        top: &SpatialFrame,
+    ) -> [(Vec3, Vec3); 6] {
         let mut out = [(Vec3::zeros(), Vec3::zeros()); 6];
         for (k, o) in out.iter_mut().enumerate() {
-            let (phi, psi) = self.angles(k);
-            let bl = base.rotation * Vec3::new(0.0, phi.cos(), phi.sin()) * self.base_radius;
-            let tl = top.rotation * Vec3::new(0.0, psi.cos(), psi.sin()) * self.top_radius;
+            let bl = base.rotation * joints.base[k] * self.base_radius;
+            let tl = top.rotation * joints.top[k] * self.top_radius;
             *o = (top.position + tl - base.position - bl, bl);
         }
         out
@@ -149,9 +176,20 @@ impl StewartConfig {
         top: &SpatialFrame,
         cut: &SpatialCutWrench,
     ) -> ([f64; 6], CutStatus) {
+        self.project_with(&self.joints(), base, top, cut)
+    }
+
+    /// [`project`](Self::project) with the joint directions of [`joints`](Self::joints) (the same bits).
+    pub fn project_with(
+        &self,
+        joints: &StewartJoints,
+        base: &SpatialFrame,
+        top: &SpatialFrame,
+        cut: &SpatialCutWrench,
+    ) -> ([f64; 6], CutStatus) {
         let r = self.base_radius;
         let mut a = Matrix6::<f64>::zeros();
-        for (k, (v, arm)) in self.legs(base, top).iter().enumerate() {
+        for (k, (v, arm)) in self.legs_with(joints, base, top).iter().enumerate() {
             let len = v.norm();
             let e = if len > 0.0 { v / len } else { Vec3::zeros() };
             let m = (arm / r).cross(&e);
@@ -202,6 +240,16 @@ impl StewartConfig {
             },
         )
     }
+}
+
+/// Unit body directions of a Stewart module's joints ([`StewartConfig::joints`]): base joint k at
+/// x + R·`base[k]`·r_b, top joint k at x + R·`top[k]`·r_t.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StewartJoints {
+    /// (0, cos φ_k, sin φ_k).
+    pub base: [Vec3; 6],
+    /// (0, cos ψ_k, sin ψ_k).
+    pub top: [Vec3; 6],
 }
 
 /// Configuration of a [`SpatialDynamics`] workspace.
@@ -356,7 +404,7 @@ impl<const K: usize> SpatialDynamics<K> {
 
     /// Cut wrenches and Stewart leg forces along (a, ȧ, ä) with the exact ẍ (see the module docs): one Magnus
     /// pass with second-order time jets ([`SpatialModal::module_frame_jets`]), node positions and accelerations
-    /// transported node to node from the module frame jets. No allocation.
+    /// transported from each module's base frame jet (position-only last step). No allocation.
     #[allow(clippy::needless_range_loop)] // jets[i], node_start[i..=i+1] and the node buffers together
     pub fn compute(
         &mut self,
@@ -377,13 +425,10 @@ impl<const K: usize> SpatialDynamics<K> {
                 let out = unsafe { xa.slice(starts[lo], starts[hi]) };
                 let base = starts[lo];
                 for i in lo..hi {
-                    let mut g = jets[i];
-                    let mut prev = i as f64 / n as f64;
+                    let (g, s0) = (&jets[i], i as f64 / n as f64);
                     for idx in starts[i]..starts[i + 1] {
-                        let s = nodes[idx].0;
-                        g = backbone.transport_jet(&g, prev, s, a, ad, add);
-                        prev = s;
-                        out[idx - base] = (g.position.v, g.position.dd);
+                        let x = backbone.transport_position_jet(g, s0, nodes[idx].0, a, ad, add);
+                        out[idx - base] = (x.v, x.dd);
                     }
                 }
             };
@@ -436,13 +481,9 @@ impl<const K: usize> SpatialDynamics<K> {
             let frames = &fd.frames[j];
             let xs = &mut fd.node_x[j];
             for i in 0..n {
-                let mut g = frames[i];
-                let mut prev = i as f64 / n as f64;
+                let (g, s0) = (&frames[i], i as f64 / n as f64);
                 for idx in self.node_start[i]..self.node_start[i + 1] {
-                    let s = self.nodes[idx].0;
-                    g = backbone.transport(&g, prev, s, &aj);
-                    prev = s;
-                    xs[idx] = g.position;
+                    xs[idx] = backbone.transport_position(g, s0, self.nodes[idx].0, &aj);
                 }
             }
         }
@@ -470,6 +511,7 @@ impl<const K: usize> SpatialDynamics<K> {
         let fr = &self.frames;
         let m = &self.cfg.mass;
         let (nodes, starts, stewart) = (&self.nodes, &self.node_start, &self.cfg.stewart);
+        let joints = stewart.joints();
         // per module, its own nodes (parallel)
         {
             let loads = pool::SharedMut::new(&mut self.loads);
@@ -520,7 +562,7 @@ impl<const K: usize> SpatialDynamics<K> {
                 // SAFETY: disjoint module ranges.
                 let (l, st) = unsafe { (legs.slice(6 * lo, 6 * hi), status.slice(lo, hi)) };
                 for i in lo..hi {
-                    let (f, s) = stewart.project(&fr[i], &fr[i + 1], &cuts[i]);
+                    let (f, s) = stewart.project_with(&joints, &fr[i], &fr[i + 1], &cuts[i]);
                     l[6 * (i - lo)..6 * (i - lo) + 6].copy_from_slice(&f);
                     st[i - lo] = s;
                 }
