@@ -1,7 +1,7 @@
 """ROS 2 launch file for the whole graph, for users with a ROS 2 install who prefer `ros2 launch`.
 
 The same nodes, executables, node names and parameter files as `continuum launch all`
-(config/launch/all.yaml): the shoulder, snake and rod systems with their fake hardware, on one domain.
+(config/launch/all.yaml): the shoulder, snake, rod and spatial systems with their fake hardware, on one domain.
 
     ros2 launch launch_scripts/continuum_all.launch.py
     ros2 launch launch_scripts/continuum_all.launch.py bin_dir:=/opt/continuum/bin config_dir:=/opt/continuum/config
@@ -35,6 +35,9 @@ NODES = [
     ("continuum_torques", "continuum_torques", "snake.yaml"),
     ("rod_hardware", "fake_hardware", "rod.yaml"),
     ("boundary_damper", "boundary_damper", "rod.yaml"),
+    ("spatial_setpoints", "spatial_setpoints", "spatial.yaml"),
+    ("spatial_hardware", "fake_hardware", "spatial.yaml"),
+    ("spatial_torques", "spatial_torques", "spatial.yaml"),
 ]
 
 

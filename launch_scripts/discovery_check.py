@@ -60,6 +60,9 @@ TOPICS_1KHZ = {
     "/rod/actuator_states": "sensor_msgs/JointState",
     "/rod/actuator_commands": "sensor_msgs/JointState",
     "/rod/controller_state": "continuum_msgs/RodControllerState",
+    # the spatial snake's lightest 1 kHz topic (120-leg JointState; its setpoint and wrenches take rclpy ~1.2 ms
+    # each to deserialize, more than a 1 kHz subscription in one Python process can afford beside the others)
+    "/spatial/actuator_commands": "sensor_msgs/JointState",
 }
 
 

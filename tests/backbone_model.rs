@@ -939,12 +939,19 @@ fn position_only_transport_equals_the_full_transport() {
         }
     }
     // the two exponentials' translations for small and large rotation angles
-    for w in [Vector3::new(1e-4, -2e-4, 3e-4), Vector3::new(0.5, -0.3, 0.6), Vector3::new(1.4, 2.1, -0.7)] {
+    for w in [
+        Vector3::new(1e-4, -2e-4, 3e-4),
+        Vector3::new(0.5, -0.3, 0.6),
+        Vector3::new(1.4, 2.1, -0.7),
+    ] {
         let v = Vector3::new(0.9, 0.2, -0.1);
         let e = (se3_exp_position(&v, &w) - se3_exp(&v, &w).position).norm();
         assert!(e < 1e-15, "|w| = {}: {e:e}", w.norm());
     }
-    println!("position-only vs full transport (relative): x {:.1e} (jet {:.1e}), ẋ {:.1e}, ẍ {:.1e}", worst[0], worst[1], worst[2], worst[3]);
+    println!(
+        "position-only vs full transport (relative): x {:.1e} (jet {:.1e}), ẋ {:.1e}, ẍ {:.1e}",
+        worst[0], worst[1], worst[2], worst[3]
+    );
     assert!(worst.iter().all(|&e| e < 1e-13), "{worst:?}");
 }
 

@@ -6,7 +6,7 @@
 //! the kill until it is back in control after the restarted process started (`/proc` start time): SAFE while a
 //! plant is gone (its state is stale), HOLD while the snake's setpoint source is gone (its setpoint is stale, the
 //! leg states fresh). (The ~0.2 s from the restarted process's start to its first output is not told apart: a
-//! sample in control there is taken as the recovery.) The container of `launch all` is killed as a whole (its seven
+//! sample in control there is taken as the recovery.) The container of `launch all` is killed as a whole (its ten
 //! nodes restart together). The recorder of `launch all --record` is not restarted by design
 //! (`cli::launch::add_recorder`): its crash is reported and control goes on, untouched.
 
@@ -488,7 +488,7 @@ fn sigkill_of_each_snake_node_recovers_within_2_s() {
 }
 
 #[test]
-fn sigkill_of_the_container_restarts_all_seven_nodes_within_2_s() {
+fn sigkill_of_the_container_restarts_all_its_nodes_within_2_s() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let domain = private_domain();
     let l = Launch::start("all", domain);

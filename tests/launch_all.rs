@@ -1,4 +1,4 @@
-//! `continuum launch all`: the whole graph (shoulder, snake and rod systems with their fake hardware) on one
+//! `continuum launch all`: the whole graph (shoulder, snake, rod and spatial systems with their fake hardware) on one
 //! private DDS domain, its plain status lines read from the non-terminal stdout, then Ctrl-C.
 
 mod common;
@@ -13,13 +13,14 @@ use std::time::{Duration, Instant};
 const BIN: &str = env!("CARGO_BIN_EXE_continuum");
 
 /// (system, modes that mean "controlling") as the status shows them.
-const SYSTEMS: [(&str, &[&str]); 3] = [
+const SYSTEMS: [(&str, &[&str]); 4] = [
     ("shoulder", &["computed_torque", "pd"]),
     ("snake", &["active"]),
     ("rod", &["active"]),
+    ("spatial", &["active"]),
 ];
 
-const ALL_NODES: [&str; 7] = [
+const ALL_NODES: [&str; 10] = [
     "shoulder_hardware",
     "shoulder_controller",
     "backbone_setpoints",
@@ -27,6 +28,9 @@ const ALL_NODES: [&str; 7] = [
     "continuum_torques",
     "rod_hardware",
     "boundary_damper",
+    "spatial_setpoints",
+    "spatial_hardware",
+    "spatial_torques",
 ];
 
 /// `[status] <system> key=value ...` → (system, fields).
@@ -179,11 +183,14 @@ fn launch_all_reports_every_system_at_1khz_and_stops_cleanly_on_ctrl_c() {
         eprintln!("{}", g.as_deref().unwrap_or_default());
     }
     // Each line counts the system's nodes: all of them reported fresh diagnostics.
-    for (g, want) in good.iter().zip(["nodes=2/2", "nodes=3/3", "nodes=2/2"]) {
+    for (g, want) in good
+        .iter()
+        .zip(["nodes=2/2", "nodes=3/3", "nodes=2/2", "nodes=3/3"])
+    {
         assert!(g.as_deref().unwrap().contains(want), "{g:?}");
     }
 
-    // all.yaml groups the seven nodes into one container: one child process hosting them all
+    // all.yaml groups the ten nodes into one container: one child process hosting them all
     let kids = children_of(pid);
     assert_eq!(kids.len(), 1, "one container process: {kids:?}");
 
@@ -267,9 +274,9 @@ fn read_launch(system: &str) -> Vec<NodeEntry> {
 }
 
 #[test]
-fn all_yaml_is_the_union_of_the_three_systems_with_distinct_node_names() {
+fn all_yaml_is_the_union_of_the_four_systems_with_distinct_node_names() {
     let all = read_launch("all");
-    let union: Vec<NodeEntry> = ["shoulder", "snake", "rod"]
+    let union: Vec<NodeEntry> = ["shoulder", "snake", "rod", "spatial"]
         .iter()
         .flat_map(|s| read_launch(s))
         .collect();
@@ -282,7 +289,7 @@ fn all_yaml_is_the_union_of_the_three_systems_with_distinct_node_names() {
         .iter()
         .filter(|n| n.executable == "fake_hardware")
         .collect();
-    assert_eq!(hw.len(), 3);
+    assert_eq!(hw.len(), 4);
     // the container hosts exactly these nodes, each once
     let c = read_file("all").containers;
     assert_eq!(c.len(), 1);
@@ -290,7 +297,7 @@ fn all_yaml_is_the_union_of_the_three_systems_with_distinct_node_names() {
     hosted.sort();
     assert_eq!(hosted, names, "the container hosts every node of all.yaml");
     for n in &all {
-        // Every node is remapped to its launch-file name, so the three fake_hardware get distinct ROS names.
+        // Every node is remapped to its launch-file name, so the four fake_hardware get distinct ROS names.
         assert!(
             n.args.contains(&format!("__node:={}", n.name)),
             "{}: {:?}",

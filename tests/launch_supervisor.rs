@@ -751,7 +751,7 @@ fn dry_run_of_launch_all_with_record() {
         serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}\n{out}\n{err}"));
     let nodes = plan["nodes"].as_array().unwrap();
     let names: Vec<&str> = nodes.iter().map(|n| n["name"].as_str().unwrap()).collect();
-    // all.yaml runs its seven nodes in one container process
+    // all.yaml runs its ten nodes in one container process
     assert_eq!(names, ["recorder", "container"]);
     let hosted: Vec<&str> = nodes[1]["hosts"]
         .as_array()
@@ -768,7 +768,10 @@ fn dry_run_of_launch_all_with_record() {
             "snake_hardware",
             "continuum_torques",
             "rod_hardware",
-            "boundary_damper"
+            "boundary_damper",
+            "spatial_setpoints",
+            "spatial_hardware",
+            "spatial_torques"
         ]
     );
     // the container's command line: `--node EXE ARGS...` per hosted node, each with its own node name
@@ -778,7 +781,7 @@ fn dry_run_of_launch_all_with_record() {
         .iter()
         .map(|a| a.as_str().unwrap())
         .collect();
-    assert_eq!(args.iter().filter(|a| **a == "--node").count(), 7);
+    assert_eq!(args.iter().filter(|a| **a == "--node").count(), 10);
     for n in &hosted {
         assert!(
             args.contains(&format!("__node:={n}").as_str()),

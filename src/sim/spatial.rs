@@ -885,9 +885,8 @@ impl SpatialPlant {
                 // ẋ = v, θ̇ = ω (body)
                 a[(12 * (plate - 1) + comp - 6, col)] = 1.0;
             }
-            for row in 1..=n {
-                let (fp, fm) = (&out[0][row], &out[1][row]);
-                let r0 = 12 * (row - 1);
+            for (row, (fp, fm)) in out[0][1..].iter().zip(&out[1][1..]).enumerate() {
+                let r0 = 12 * row;
                 for j in 0..3 {
                     a[(r0 + 6 + j, col)] = (fp.v[j] - fm.v[j]) / (2.0 * h);
                     a[(r0 + 9 + j, col)] = (fp.w[j] - fm.w[j]) / (2.0 * h);
@@ -1289,8 +1288,14 @@ mod tests {
         assert!(cfg.step <= p.max_stable_step());
         // the linearisation is inside the configuration-independent bound (two independent computations)
         let rho = p.spectral_radius();
-        println!("spectral radius {rho:.4e} 1/s, Gershgorin bound {:.4e}", cfg.stability_bound());
-        assert!(rho > 0.1 * cfg.stability_bound() && rho < cfg.stability_bound(), "{rho}");
+        println!(
+            "spectral radius {rho:.4e} 1/s, Gershgorin bound {:.4e}",
+            cfg.stability_bound()
+        );
+        assert!(
+            rho > 0.1 * cfg.stability_bound() && rho < cfg.stability_bound(),
+            "{rho}"
+        );
         assert_eq!(p.legs(), 120);
         assert_eq!(p.plate_frames().len(), 21);
         // the straight pose: every leg at its straight length (module 1/n along x, chord 2 r sin(30°/2))
@@ -1312,9 +1317,14 @@ mod tests {
         let mut lin = p0.clone();
         let ev = lin.linearisation().complex_eigenvalues();
         let rho = ev.iter().map(|z| z.norm()).fold(0.0, f64::max);
-        let fastest = ev.iter().fold(ev[0], |m, z| if z.norm() > m.norm() { *z } else { m });
+        let fastest = ev
+            .iter()
+            .fold(ev[0], |m, z| if z.norm() > m.norm() { *z } else { m });
         println!("free chain: spectral radius {rho:.4e} 1/s, fastest eigenvalue {fastest:.4e}");
-        assert!(fastest.re < 0.0 && fastest.im.abs() < 1e-6 * rho, "{fastest}");
+        assert!(
+            fastest.re < 0.0 && fastest.im.abs() < 1e-6 * rho,
+            "{fastest}"
+        );
         let run = |k: f64| {
             let mut p = p0.clone();
             let h = k * 2.785 / rho;
@@ -1711,4 +1721,3 @@ mod tests {
         assert!((a.time() - 3e-3).abs() < 1e-15);
     }
 }
-

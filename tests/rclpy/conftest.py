@@ -190,9 +190,10 @@ SYSTEMS = {
     # the whole graph in one container process (config/launch/all.yaml)
     "all": (
         ("shoulder_hardware", "shoulder_controller", "backbone_setpoints", "snake_hardware", "continuum_torques",
-         "rod_hardware", "boundary_damper"),
+         "rod_hardware", "boundary_damper", "spatial_setpoints", "spatial_hardware", "spatial_torques"),
         ("/shoulder/controller_state", "/rod/controller_state", "/snake/module_wrenches",
-         "/shoulder/actuator_states", "/rod/actuator_states", "/snake/actuator_states"),
+         "/shoulder/actuator_states", "/rod/actuator_states", "/snake/actuator_states",
+         "/spatial/actuator_commands"),
         ("continuum_container",),
     ),
 }

@@ -1,4 +1,5 @@
-"""The recorder, proven with tools no one here wrote: run the whole graph (shoulder, snake, rod: 7 nodes at 1 kHz)
+"""The recorder, proven with tools no one here wrote: run the whole graph (shoulder, snake, rod, spatial: 10 nodes
+at 1 kHz)
 with our `recorder`, then read the bag with the `rosbags` library, its types built only from the definitions
 embedded in the bag, and decode every message of every topic. The recorded count per topic must equal the count
 the publishers report having sent (their exit report, `CONTINUUM_SENT_COUNTS`), and header stamps must be
@@ -27,7 +28,8 @@ from harness import REPO, SystemUnderTest, env_float
 DURATION = env_float("CONTINUUM_RECORD_TEST_SECS", 60.0)
 LINGER = env_float("CONTINUUM_RECORD_TEST_LINGER", 12.0)
 NODES = ("shoulder_hardware", "shoulder_controller", "backbone_setpoints", "snake_hardware",
-         "continuum_torques", "rod_hardware", "boundary_damper")
+         "continuum_torques", "rod_hardware", "boundary_damper", "spatial_setpoints", "spatial_hardware",
+         "spatial_torques")
 CONTROLLERS = ("/shoulder_controller", "/continuum_torques", "/boundary_damper", "/backbone_setpoints")
 # topics the graph publishes by itself (the README tables minus the user inputs /rod/setpoint, /snake/tip_goal;
 # /shoulder/setpoint is the controller's internal trajectory)
@@ -46,6 +48,13 @@ EXPECTED = {
     "/snake/actuator_commands": "sensor_msgs/msg/JointState",
     "/snake/module_wrenches": "continuum_msgs/msg/ModuleWrenches",
     "/snake/shape_marker": "visualization_msgs/msg/Marker",
+    "/spatial/backbone_setpoint": "continuum_msgs/msg/SpatialSetpoint",
+    "/spatial/backbone_marker": "visualization_msgs/msg/Marker",
+    "/spatial/actuator_states": "sensor_msgs/msg/JointState",
+    "/spatial/actuator_commands": "sensor_msgs/msg/JointState",
+    "/spatial/module_wrenches": "continuum_msgs/msg/SpatialModuleWrenches",
+    "/spatial/shape_marker": "visualization_msgs/msg/Marker",
+    "/spatial/legs_marker": "visualization_msgs/msg/Marker",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }
 SEPARATOR = "=" * 80
