@@ -10,8 +10,9 @@ over the measured window:
     the window, the sensor -> actuator latency p99 at the hardware (the largest p99 line).
 
 Variants (each a temporary copy of config/launch/all.yaml, nothing in the repository changes):
-  --layout container   the seven nodes in one process (all.yaml as shipped)
+  --layout container   the ten nodes in one process (all.yaml as shipped)
   --layout processes   one process per node (all.yaml without its `containers:` section)
+  --container-loop per_node   in the container, a loop thread per node instead of the shared one
   --trigger on_state|timer   the controllers' `trigger` parameter (default: the config's, on_state)
   --record DIR         also record a rosbag2 bag (`launch all --record`)
 
@@ -112,6 +113,9 @@ def main():
     ap.add_argument("--warmup", type=float, default=10.0, help="seconds before the window starts")
     ap.add_argument("--layout", choices=["container", "processes"], default="container")
     ap.add_argument("--trigger", choices=["on_state", "timer"], default=None)
+    ap.add_argument("--container-loop", choices=["shared", "per_node"], default="shared",
+                    help="the container's nodes on one shared loop thread (default, as shipped) or a loop thread "
+                         "each (CONTINUUM_CONTAINER_LOOP=per_node)")
     ap.add_argument("--record", metavar="DIR", default=None)
     ap.add_argument("--bin-dir", default=os.path.join(os.environ.get("CARGO_TARGET_DIR", os.path.join(REPO, "target")),
                                                        "release"))
@@ -127,6 +131,7 @@ def main():
     lf = launch_file(a.layout, a.trigger)
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(a.domain if a.domain is not None else 110 + os.getpid() % 20)
+    env["CONTINUUM_CONTAINER_LOOP"] = a.container_loop
     cmd = [os.path.join(a.bin_dir, "continuum"), "launch", lf, "--status-interval", "1"]
     if a.record:
         cmd += ["--record", a.record]
@@ -227,6 +232,7 @@ def main():
 def idle_node(a):
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(a.domain if a.domain is not None else 110 + os.getpid() % 20)
+    env["CONTINUUM_CONTAINER_LOOP"] = a.container_loop
     cmd = [os.path.join(a.bin_dir, "shoulder_controller"), "--ros-args", "--params-file",
            os.path.join(REPO, "config", "shoulder.yaml"), "-p", "trigger:=timer"]
     proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,

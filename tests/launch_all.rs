@@ -193,6 +193,33 @@ fn launch_all_reports_every_system_at_1khz_and_stops_cleanly_on_ctrl_c() {
     // all.yaml groups the ten nodes into one container: one child process hosting them all
     let kids = children_of(pid);
     assert_eq!(kids.len(), 1, "one container process: {kids:?}");
+    // ... and one loop thread for its ten wall-clock nodes (`runner::container`): the per-node loop threads
+    // (named after their node kinds, e.g. `shoulder_hw`, `spatial_tq`) do not exist
+    let threads: Vec<String> = std::fs::read_dir(format!("/proc/{}/task", kids[0]))
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .filter_map(|e| std::fs::read_to_string(e.path().join("comm")).ok())
+                .map(|c| c.trim().to_string())
+                .collect()
+        })
+        .unwrap_or_default();
+    assert_eq!(
+        threads.iter().filter(|t| *t == "shared_loop").count(),
+        1,
+        "{threads:?}"
+    );
+    for per_node in [
+        "shoulder_hw",
+        "shoulder_ctl",
+        "spatial_hw",
+        "spatial_tq",
+        "rod_hw",
+    ] {
+        assert!(
+            !threads.iter().any(|t| t == per_node),
+            "{per_node}: {threads:?}"
+        );
+    }
 
     // Ctrl-C (SIGINT to continuum's process group; the nodes have their own groups).
     let t_int = Instant::now();

@@ -354,6 +354,17 @@ impl LoopStats {
         self.skipped.fetch_add(skipped, Ordering::Relaxed);
     }
 
+    /// Adds `overruns` overruns and `skipped` skipped deadlines (a shared loop's, forwarded to its members).
+    pub fn add_overruns(&self, overruns: u64, skipped: u64) {
+        self.overruns.fetch_add(overruns, Ordering::Relaxed);
+        self.skipped.fetch_add(skipped, Ordering::Relaxed);
+    }
+
+    /// Skipped deadlines so far.
+    pub fn skipped(&self) -> u64 {
+        self.skipped.load(Ordering::Relaxed)
+    }
+
     /// Nominal period.
     pub fn period(&self) -> Duration {
         Duration::from_nanos(self.period_ns)

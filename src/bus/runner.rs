@@ -1095,12 +1095,56 @@ impl Drop for Running {
 /// POLL of a waiting sim-time runner for its stop flags.
 const POLL: Duration = Duration::from_millis(20);
 
-/// Starts node `L` in `process` with `argv` (its `--ros-args`): parameters, topics, diagnostics, loop thread.
+thread_local! {
+    /// Set by [`container`] while it starts its nodes: the wall-clock nodes of its period join its shared loop
+    /// ([`Member`]) instead of getting a loop thread each.
+    static SHARED_LOOP: std::cell::RefCell<Option<SharedLoop>> = const { std::cell::RefCell::new(None) };
+}
+
+/// The members a container's shared loop thread will run, in start order, and their common period.
+struct SharedLoop {
+    period: Option<Duration>,
+    members: Vec<Box<dyn Member>>,
+}
+
+/// Starts node `L` in `process` with `argv` (its `--ros-args`): parameters, topics, diagnostics, loop thread (or,
+/// in a container with a shared loop, a place in that loop: [`container`]).
 pub fn start<L: NodeLogic>(process: &Arc<Process>, argv: Vec<String>) -> anyhow::Result<Running> {
     let b = build::<L>(process, argv)?;
     let name = b.core.name().to_string();
     let stop_node = b.core.stop_flag().clone();
     let (looper, clocking, period) = (b.looper, b.clocking, b.period);
+    let wall = matches!(clocking, Clocking::Timer | Clocking::OnState(_));
+    let (looper, clocking) = match SHARED_LOOP.with(|s| {
+        let mut s = s.borrow_mut();
+        match s.as_mut() {
+            Some(sl) if wall && sl.period.is_none_or(|p| p == period) => {
+                sl.period = Some(period);
+                sl.members.push(Box::new(Shared {
+                    lp: looper,
+                    wake: match clocking {
+                        Clocking::OnState(w) => Some(w),
+                        _ => None,
+                    },
+                    stop_node: stop_node.clone(),
+                    start: Instant::now(),
+                    period_ns: period.as_nanos() as u64,
+                    clock_ns: None,
+                    done: false,
+                }));
+                Ok(())
+            }
+            _ => Err((looper, clocking)),
+        }
+    }) {
+        Ok(()) => {
+            return Ok(Running {
+                thread: None,
+                core: Some(b.core),
+            })
+        }
+        Err(lc) => lc,
+    };
     let thread = std::thread::Builder::new()
         .name(L::THREAD.into())
         .spawn(move || thread_main(looper, clocking, period, stop_node))
@@ -1475,6 +1519,145 @@ impl<L: NodeLogic> Looper<L> {
     }
 }
 
+/// A node's loop as one member of a container's shared loop thread ([`container`]).
+trait Member: Send {
+    /// Runs the node's cycle of this tick if one is due — a timer node: every tick; an `on_state` node: a fresh
+    /// state is waiting, or its latest state is stale (or none came yet), as its own loop thread would; true once
+    /// it has stopped (its last, inactive cycle ran, or the node was dropped).
+    fn poll(&mut self, tick: &Tick) -> bool;
+    /// An `on_state` node with a fresh state waiting (published by a member later in this pass).
+    fn pending(&self) -> bool;
+    fn done(&self) -> bool;
+    fn set_flags(&self, flags: (bool, bool));
+    /// The shared loop overran: every member's cycle was late.
+    fn add_overruns(&self, overruns: u64, skipped: u64);
+}
+
+struct Shared<L: NodeLogic> {
+    lp: Looper<L>,
+    /// `Some` for an `on_state` node.
+    wake: Option<Arc<Wake>>,
+    stop_node: Arc<AtomicBool>,
+    start: Instant,
+    period_ns: u64,
+    /// The plant's clock of an `on_state` node (as in `thread_main`).
+    clock_ns: Option<u64>,
+    done: bool,
+}
+
+impl<L: NodeLogic> Member for Shared<L> {
+    fn poll(&mut self, tick: &Tick) -> bool {
+        if self.done || self.stop_node.load(Ordering::Acquire) {
+            self.done = true;
+            return true;
+        }
+        let Some(wake) = &self.wake else {
+            self.done = self.lp.step(*tick);
+            return self.done;
+        };
+        let fresh = wake.pending.swap(false, Ordering::AcqRel);
+        let now = Instant::now();
+        if !fresh && !self.lp.shutdown.load(Ordering::Acquire) {
+            // no new state: a cycle only once the latest one is stale (the guard's safe command), never a second
+            // on a state that is still fresh (`thread_main`'s rule, checked once per shared tick)
+            let stale_at = wake
+                .last_arrival()
+                .map(|a| a + self.lp.state_timeout() + Duration::from_micros(50));
+            if stale_at.is_some_and(|s| now < s) {
+                return false;
+            }
+        }
+        if fresh {
+            self.clock_ns = match (wake.last_stamp(), self.clock_ns) {
+                (Some(s), Some(c)) if s > c => Some(s),
+                (Some(s), None) => Some(s),
+                (_, Some(c)) => Some(c + self.period_ns),
+                (None, None) => None,
+            };
+        }
+        let k = ((now - self.start).as_nanos() as u64) / self.period_ns.max(1);
+        let dt = self.period_ns as f64 * 1e-9;
+        let late = if fresh { Duration::ZERO } else { tick.late };
+        self.done = self.lp.step(wall_tick(k, dt, now, late, self.clock_ns));
+        self.done
+    }
+    fn pending(&self) -> bool {
+        !self.done
+            && self
+                .wake
+                .as_ref()
+                .is_some_and(|w| w.pending.load(Ordering::Acquire))
+    }
+    fn done(&self) -> bool {
+        self.done
+    }
+    fn set_flags(&self, flags: (bool, bool)) {
+        self.lp.stats.set_flags(flags);
+    }
+    fn add_overruns(&self, overruns: u64, skipped: u64) {
+        self.lp.stats.add_overruns(overruns, skipped);
+    }
+}
+
+/// Ends the process (the launcher restarts it) if the shared loop thread unwinds: no node of the container
+/// would cycle any more.
+struct ShutdownOnPanic(Arc<Process>);
+
+impl Drop for ShutdownOnPanic {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            log::error!("the container's shared loop thread panicked: stopping the container");
+            self.0.request_shutdown();
+        }
+    }
+}
+
+/// A container's shared loop thread: one wake-up per period for all its wall-clock nodes, each node's cycle run
+/// in start order (a plant before its controller: the controller's `on_state` cycle runs in the same pass, on
+/// the state just handed over in process), then the `on_state` nodes whose state arrived later in the pass.
+fn shared_loop_main(mut members: Vec<Box<dyn Member>>, period: Duration, process: Arc<Process>) {
+    let _guard = ShutdownOnPanic(process);
+    let opts = LoopOptions::default();
+    let flags = crate::bus::rt::setup_loop_thread(&opts);
+    for m in &members {
+        m.set_flags(flags);
+    }
+    let stats = LoopStats::new(SHARED_LOOP_THREAD, period);
+    let never = AtomicBool::new(false);
+    let (mut overruns, mut skipped) = (0u64, 0u64);
+    crate::bus::rt::timer_loop(period, opts.spin, &never, &stats, |t| {
+        let (o, s) = (stats.overruns(), stats.skipped());
+        if o > overruns {
+            for m in &members {
+                m.add_overruns(o - overruns, s - skipped);
+            }
+            (overruns, skipped) = (o, s);
+        }
+        for m in members.iter_mut() {
+            m.poll(t);
+        }
+        // a state handed over later in the pass (a plant started after its controller): at most two more passes
+        for _ in 0..2 {
+            let mut ran = false;
+            for m in members.iter_mut().filter(|m| m.pending()) {
+                m.poll(t);
+                ran = true;
+            }
+            if !ran {
+                break;
+            }
+        }
+        members.iter().all(|m| m.done())
+    });
+}
+
+/// Name of a container's shared loop thread.
+pub const SHARED_LOOP_THREAD: &str = "shared_loop";
+
+/// Environment variable: `per_node` gives every node of a container its own loop thread (default: one shared
+/// loop thread for the container's wall-clock nodes, [`container`]).
+pub const CONTAINER_LOOP_ENV: &str = "CONTINUUM_CONTAINER_LOOP";
+
 fn wall_tick(k: u64, dt: f64, now: Instant, late: Duration, clock_ns: Option<u64>) -> Tick {
     Tick {
         index: k,
@@ -1641,19 +1824,55 @@ pub type Starter = fn(&Arc<Process>, Vec<String>) -> anyhow::Result<Running>;
 /// Runs several nodes in one process (a container): `nodes` = (starter, argv) per node. They start in order;
 /// if one cannot start, the ones started are stopped and the error names it. Until SIGINT/SIGTERM; then every
 /// node writes its safe command and leaves.
+///
+/// The nodes on the wall clock (`trigger: timer` or `on_state`, not sim time) of one period share **one loop
+/// thread** ([`SHARED_LOOP_THREAD`]): each period it wakes once and runs their cycles in start order, a plant's
+/// `on_state` controller right after the plant's state was handed over in process. On this 2-core VM every 1 kHz
+/// loop thread costs ~0.01-0.02 core in wake-ups alone (`--idle-node`: a thread that only sleeps to 1 ms
+/// deadlines costs 0.024 core), so ten nodes on one thread save most of that. `CONTINUUM_CONTAINER_LOOP=per_node`
+/// gives every node its own loop thread instead (the behaviour before 2026-12-24).
 pub fn container(nodes: Vec<(Starter, Vec<String>)>) -> anyhow::Result<()> {
     let process = Process::start_control()?;
+    let shared = std::env::var(CONTAINER_LOOP_ENV).map_or(true, |v| v.trim() != "per_node");
+    if shared {
+        SHARED_LOOP.with(|s| {
+            *s.borrow_mut() = Some(SharedLoop {
+                period: None,
+                members: Vec::new(),
+            })
+        });
+    }
+    let take_shared = || SHARED_LOOP.with(|s| s.borrow_mut().take());
     let mut running = Vec::new();
     for (start, argv) in nodes {
         match start(&process, argv) {
             Ok(r) => running.push(r),
             Err(e) => {
                 process.request_shutdown();
+                drop(take_shared()); // (their loops never ran: their nodes leave with `running`)
                 drop(running);
                 return Err(e);
             }
         }
     }
+    let group = match take_shared() {
+        Some(SharedLoop {
+            period: Some(period),
+            members,
+        }) if !members.is_empty() => {
+            let n = members.len();
+            let t = std::thread::Builder::new()
+                .name(SHARED_LOOP_THREAD.into())
+                .spawn({
+                    let process = process.clone();
+                    move || shared_loop_main(members, period, process)
+                })
+                .map_err(|e| anyhow!("container: shared loop thread: {e}"))?;
+            log::info!("container: {n} nodes on one shared loop thread");
+            Some(t)
+        }
+        _ => None,
+    };
     log::info!(
         "container: {} nodes in one process ({})",
         running.len(),
@@ -1665,6 +1884,11 @@ pub fn container(nodes: Vec<(Starter, Vec<String>)>) -> anyhow::Result<()> {
     );
     process.wait_for_shutdown();
     let mut failed = None;
+    if let Some(t) = group {
+        if t.join().is_err() {
+            failed = Some(anyhow!("the container's shared loop thread panicked"));
+        }
+    }
     for r in running.iter_mut() {
         if let Err(e) = r.join() {
             failed = Some(e);

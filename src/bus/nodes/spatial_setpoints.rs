@@ -186,8 +186,9 @@ pub fn pose_of(f: &SpatialFrame) -> Pose {
 
 /// The 6n leg lengths of the modules between consecutive `frames` into `out`.
 pub fn stewart_leg_lengths(st: &StewartConfig, frames: &[SpatialFrame], out: &mut [f64]) {
+    let joints = st.joints(); // (the joint directions once per call, not 12 sines and cosines per module)
     for (i, w) in frames.windows(2).enumerate() {
-        for (k, (v, _)) in st.legs(&w[0], &w[1]).iter().enumerate() {
+        for (k, (v, _)) in st.legs_with(&joints, &w[0], &w[1]).iter().enumerate() {
             out[6 * i + k] = v.norm();
         }
     }
