@@ -1115,35 +1115,35 @@ pub fn start<L: NodeLogic>(process: &Arc<Process>, argv: Vec<String>) -> anyhow:
     let stop_node = b.core.stop_flag().clone();
     let (looper, clocking, period) = (b.looper, b.clocking, b.period);
     let wall = matches!(clocking, Clocking::Timer | Clocking::OnState(_));
-    let (looper, clocking) = match SHARED_LOOP.with(|s| {
+    let mut own = Some((looper, clocking));
+    SHARED_LOOP.with(|s| {
         let mut s = s.borrow_mut();
-        match s.as_mut() {
-            Some(sl) if wall && sl.period.is_none_or(|p| p == period) => {
-                sl.period = Some(period);
-                sl.members.push(Box::new(Shared {
-                    lp: looper,
-                    wake: match clocking {
-                        Clocking::OnState(w) => Some(w),
-                        _ => None,
-                    },
-                    stop_node: stop_node.clone(),
-                    start: Instant::now(),
-                    period_ns: period.as_nanos() as u64,
-                    clock_ns: None,
-                    done: false,
-                }));
-                Ok(())
-            }
-            _ => Err((looper, clocking)),
+        if let Some(sl) = s
+            .as_mut()
+            .filter(|sl| wall && sl.period.is_none_or(|p| p == period))
+        {
+            let (lp, clocking) = own.take().expect("set above");
+            sl.period = Some(period);
+            sl.members.push(Box::new(Shared {
+                lp,
+                wake: match clocking {
+                    Clocking::OnState(w) => Some(w),
+                    _ => None,
+                },
+                stop_node: stop_node.clone(),
+                start: Instant::now(),
+                period_ns: period.as_nanos() as u64,
+                clock_ns: None,
+                done: false,
+            }));
         }
-    }) {
-        Ok(()) => {
-            return Ok(Running {
-                thread: None,
-                core: Some(b.core),
-            })
-        }
-        Err(lc) => lc,
+    });
+    let Some((looper, clocking)) = own else {
+        // a member of the container's shared loop ([`container`])
+        return Ok(Running {
+            thread: None,
+            core: Some(b.core),
+        });
     };
     let thread = std::thread::Builder::new()
         .name(L::THREAD.into())
