@@ -598,7 +598,7 @@ fn paper_figure() {
 fn general_tunnel_from_yaml_config() {
     // straight 0.1, quarter circle of radius 0.1 turning left (κ = +10, length π/20), straight 0.1
     let yaml = "h: 0.5\nsegments:\n  - {length: 0.1, curvature: 0.0}\n  - {length: 0.15707963267948966, curvature: 10.0}\n  - {length: 0.1, curvature: 0.0}\n";
-    let cfg: TunnelConfig = serde_yaml::from_str(yaml).unwrap();
+    let cfg: TunnelConfig = yaml_serde::from_str(yaml).unwrap();
     let tunnel = Tunnel::new(&cfg).unwrap();
     let by_hand = [
         (0.05, Vector2::new(0.55, 0.0), 0.0),

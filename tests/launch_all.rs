@@ -293,7 +293,7 @@ struct ContainerEntry {
 fn read_file(system: &str) -> File {
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("config/launch/{system}.yaml"));
     let text = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-    serde_yaml::from_str(&text).unwrap()
+    yaml_serde::from_str(&text).unwrap()
 }
 
 fn read_launch(system: &str) -> Vec<NodeEntry> {

@@ -149,8 +149,8 @@ fn bag_round_trip_through_the_mcap_reader() {
     assert!(schema_names.contains(&"diagnostic_msgs/msg/DiagnosticArray".to_string()));
 
     // metadata.yaml
-    let y: serde_yaml::Value =
-        serde_yaml::from_str(&std::fs::read_to_string(dir.join("metadata.yaml")).unwrap()).unwrap();
+    let y: yaml_serde::Value =
+        yaml_serde::from_str(&std::fs::read_to_string(dir.join("metadata.yaml")).unwrap()).unwrap();
     let info = &y["rosbag2_bagfile_information"];
     assert_eq!(info["version"].as_u64(), Some(8));
     assert_eq!(info["storage_identifier"].as_str(), Some("mcap"));
@@ -192,7 +192,7 @@ fn bag_round_trip_through_the_mcap_reader() {
         t["topic_metadata"]["type_description_hash"].as_str(),
         Some(defs::find("sensor_msgs/msg/JointState").unwrap().type_hash)
     );
-    let qos: serde_yaml::Value = serde_yaml::from_str(
+    let qos: yaml_serde::Value = yaml_serde::from_str(
         t["topic_metadata"]["offered_qos_profiles"]
             .as_str()
             .unwrap(),

@@ -67,7 +67,7 @@ impl ParamValue {
     /// integer, `1.0` a double, `true` a bool, `[1.0, 2.0]` a double array, `[1, 2]` an integer array, and anything
     /// else (including text YAML would read as a map or null) is a string.
     pub fn parse_ros(text: &str) -> ParamValue {
-        match serde_yaml::from_str::<serde_yaml::Value>(text) {
+        match yaml_serde::from_str::<yaml_serde::Value>(text) {
             Ok(v) => ParamValue::from_yaml(&v).unwrap_or_else(|| ParamValue::Str(text.to_string())),
             Err(_) => ParamValue::Str(text.to_string()),
         }
@@ -76,8 +76,8 @@ impl ParamValue {
     /// Converts a YAML scalar or sequence to a value; `None` for maps, nulls, nested or mixed-type sequences.
     /// A sequence mixing integers and floats is a double array; an empty sequence is an empty string array (it is
     /// accepted for any array-typed parameter by [`ParamSpec::validate`]).
-    pub fn from_yaml(v: &serde_yaml::Value) -> Option<ParamValue> {
-        use serde_yaml::Value as Y;
+    pub fn from_yaml(v: &yaml_serde::Value) -> Option<ParamValue> {
+        use yaml_serde::Value as Y;
         match v {
             Y::Bool(b) => Some(ParamValue::Bool(*b)),
             Y::Number(n) => {
@@ -444,7 +444,7 @@ pub enum ParamError {
     Yaml {
         /// The file.
         file: PathBuf,
-        /// 1-based line, when serde_yaml gives one.
+        /// 1-based line, when the YAML parser gives one.
         line: Option<usize>,
         /// The parser's message.
         reason: String,
@@ -1034,23 +1034,6 @@ impl ParamTable {
     }
 }
 
-/// Levenshtein distance (small strings only).
-fn edit_distance(a: &str, b: &str) -> usize {
-    let a: Vec<char> = a.chars().collect();
-    let b: Vec<char> = b.chars().collect();
-    let mut prev: Vec<usize> = (0..=b.len()).collect();
-    let mut cur = vec![0; b.len() + 1];
-    for i in 1..=a.len() {
-        cur[0] = i;
-        for j in 1..=b.len() {
-            let sub = prev[j - 1] + usize::from(a[i - 1] != b[j - 1]);
-            cur[j] = sub.min(prev[j] + 1).min(cur[j - 1] + 1);
-        }
-        std::mem::swap(&mut prev, &mut cur);
-    }
-    prev[b.len()]
-}
-
 /// The closest of `candidates` to `name` if it is close enough: at most max(1, min(3, len/3)) edits, where the
 /// distance is the smaller of the edit distances of the whole names and of their last dotted components.
 pub fn suggest<'a>(name: &str, candidates: impl Iterator<Item = &'a str>) -> Option<String> {
@@ -1062,8 +1045,9 @@ pub fn suggest<'a>(name: &str, candidates: impl Iterator<Item = &'a str>) -> Opt
             c.rsplit('.').next().unwrap_or(c),
             name.rsplit('.').next().unwrap_or(name),
         );
-        let d = edit_distance(name, c)
-            .min(edit_distance(n_last, c_last))
+        // (Levenshtein distances from `strsim`, the crate clap uses for its own suggestions)
+        let d = strsim::levenshtein(name, c)
+            .min(strsim::levenshtein(n_last, c_last))
             .max(1);
         if d <= limit && best.is_none_or(|(bd, _)| d < bd) {
             best = Some((d, c));
@@ -1091,11 +1075,11 @@ fn section_matches(pattern: &str, node_fqn: &str) -> bool {
     m(&pat, &fqn_tokens)
 }
 
-fn yaml_key(k: &serde_yaml::Value) -> Option<String> {
+fn yaml_key(k: &yaml_serde::Value) -> Option<String> {
     match k {
-        serde_yaml::Value::String(s) => Some(s.clone()),
-        serde_yaml::Value::Number(n) => Some(n.to_string()),
-        serde_yaml::Value::Bool(b) => Some(b.to_string()),
+        yaml_serde::Value::String(s) => Some(s.clone()),
+        yaml_serde::Value::Number(n) => Some(n.to_string()),
+        yaml_serde::Value::Bool(b) => Some(b.to_string()),
         _ => None,
     }
 }
@@ -1123,14 +1107,14 @@ pub fn parse_param_yaml(
         file: file.to_path_buf(),
         reason,
     };
-    let doc: serde_yaml::Value = serde_yaml::from_str(text).map_err(|e| ParamError::Yaml {
+    let doc: yaml_serde::Value = yaml_serde::from_str(text).map_err(|e| ParamError::Yaml {
         file: file.to_path_buf(),
         line: e.location().map(|l| l.line()),
         reason: e.to_string(),
     })?;
     let root = match doc {
-        serde_yaml::Value::Null => return Ok(Vec::new()),
-        serde_yaml::Value::Mapping(m) => m,
+        yaml_serde::Value::Null => return Ok(Vec::new()),
+        yaml_serde::Value::Mapping(m) => m,
         other => {
             return Err(bad(format!(
                 "the top level must be a map of node names, found {}",
@@ -1141,7 +1125,7 @@ pub fn parse_param_yaml(
     let mut out = Vec::new();
     // Walk node/namespace keys until `ros__parameters`.
     fn walk_nodes(
-        map: &serde_yaml::Mapping,
+        map: &yaml_serde::Mapping,
         path: &str,
         node_fqn: &str,
         out: &mut Vec<(String, ParamValue, bool)>,
@@ -1156,8 +1140,8 @@ pub fn parse_param_yaml(
                     ));
                 }
                 let params = match v {
-                    serde_yaml::Value::Mapping(m) => m,
-                    serde_yaml::Value::Null => continue,
+                    yaml_serde::Value::Mapping(m) => m,
+                    yaml_serde::Value::Null => continue,
                     other => {
                         return Err(bad(format!(
                             "`{path}: ros__parameters` must be a map, found {}",
@@ -1190,7 +1174,7 @@ pub fn parse_param_yaml(
                     )
                 };
                 match v {
-                    serde_yaml::Value::Mapping(m) => walk_nodes(m, &child, node_fqn, out, bad)?,
+                    yaml_serde::Value::Mapping(m) => walk_nodes(m, &child, node_fqn, out, bad)?,
                     other => {
                         return Err(bad(format!(
                             "`{child}` must be a map holding `ros__parameters`, found {}",
@@ -1207,9 +1191,9 @@ pub fn parse_param_yaml(
 }
 
 fn flatten(
-    map: &serde_yaml::Mapping,
+    map: &yaml_serde::Mapping,
     prefix: &str,
-    f: &mut dyn FnMut(&str, &serde_yaml::Value) -> Result<(), ParamError>,
+    f: &mut dyn FnMut(&str, &yaml_serde::Value) -> Result<(), ParamError>,
 ) -> Result<(), ParamError> {
     for (k, v) in map {
         let key = yaml_key(k).unwrap_or_else(|| format!("{k:?}"));
@@ -1219,22 +1203,22 @@ fn flatten(
             format!("{prefix}.{key}")
         };
         match v {
-            serde_yaml::Value::Mapping(m) => flatten(m, &name, f)?,
+            yaml_serde::Value::Mapping(m) => flatten(m, &name, f)?,
             other => f(&name, other)?,
         }
     }
     Ok(())
 }
 
-fn yaml_kind(v: &serde_yaml::Value) -> &'static str {
+fn yaml_kind(v: &yaml_serde::Value) -> &'static str {
     match v {
-        serde_yaml::Value::Null => "null",
-        serde_yaml::Value::Bool(_) => "a bool",
-        serde_yaml::Value::Number(_) => "a number",
-        serde_yaml::Value::String(_) => "a string",
-        serde_yaml::Value::Sequence(_) => "a sequence",
-        serde_yaml::Value::Mapping(_) => "a map",
-        serde_yaml::Value::Tagged(_) => "a tagged value",
+        yaml_serde::Value::Null => "null",
+        yaml_serde::Value::Bool(_) => "a bool",
+        yaml_serde::Value::Number(_) => "a number",
+        yaml_serde::Value::String(_) => "a string",
+        yaml_serde::Value::Sequence(_) => "a sequence",
+        yaml_serde::Value::Mapping(_) => "a map",
+        yaml_serde::Value::Tagged(_) => "a tagged value",
     }
 }
 

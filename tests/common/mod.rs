@@ -267,11 +267,11 @@ pub fn wait_for_reader(ctx: &ros2_client::Context, topic: &str, timeout: Duratio
 /// A parameter of node `node` in the repo's `config/{file}` (ROS parameter YAML): the node's own
 /// `ros__parameters` first, then those of `/**`; panics if neither sets it. For a test to judge by the value the
 /// product runs with instead of a copy of it.
-pub fn config_param(file: &str, node: &str, key: &str) -> serde_yaml::Value {
+pub fn config_param(file: &str, node: &str, key: &str) -> yaml_serde::Value {
     let path = config(file);
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    let doc: serde_yaml::Value =
-        serde_yaml::from_str(&text).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let doc: yaml_serde::Value =
+        yaml_serde::from_str(&text).unwrap_or_else(|e| panic!("{path}: {e}"));
     [node, "/**"]
         .iter()
         .find_map(|n| doc.get(n)?.get("ros__parameters")?.get(key).cloned())

@@ -5,7 +5,6 @@
 use crate::bus::record::defs;
 use anyhow::{anyhow, bail, Context as _};
 use std::collections::BTreeMap;
-use std::fmt::Write as _;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -217,58 +216,113 @@ impl BagWriter {
         })
     }
 
-    /// `metadata.yaml` as rosbag2 writes it (version 8).
+    /// `metadata.yaml` as rosbag2 writes it (version 8), serialized by serde ([`BagMetadata`]).
     fn metadata_yaml(&self, start_ns: u64, duration_ns: u64) -> String {
         let total: u64 = self.counts.iter().sum();
-        let q = |s: &str| serde_json::to_string(s).unwrap_or_else(|_| "\"\"".into());
-        let mut y = String::new();
-        let _ = writeln!(y, "rosbag2_bagfile_information:");
-        let _ = writeln!(y, "  version: 8");
-        let _ = writeln!(y, "  storage_identifier: mcap");
-        let _ = writeln!(y, "  duration:\n    nanoseconds: {duration_ns}");
-        let _ = writeln!(
-            y,
-            "  starting_time:\n    nanoseconds_since_epoch: {start_ns}"
-        );
-        let _ = writeln!(y, "  message_count: {total}");
-        let _ = writeln!(y, "  topics_with_message_count:");
-        let mut any = false;
-        for (t, c) in self.topics.iter().zip(&self.counts) {
-            if *c == 0 {
-                continue;
-            }
-            any = true;
-            let _ = writeln!(y, "    - topic_metadata:");
-            let _ = writeln!(y, "        name: {}", q(&t.name));
-            let _ = writeln!(y, "        type: {}", q(&defs::canonical(&t.type_name)));
-            let _ = writeln!(y, "        serialization_format: cdr");
-            let _ = writeln!(y, "        offered_qos_profiles: {}", q(&t.qos_yaml));
-            let _ = writeln!(
-                y,
-                "        type_description_hash: {}",
-                q(type_hash(&t.type_name))
-            );
-            let _ = writeln!(y, "      message_count: {c}");
-        }
-        if !any {
-            y.truncate(y.len() - 1);
-            y.push_str(" []\n");
-        }
-        let _ = writeln!(y, "  compression_format: \"\"");
-        let _ = writeln!(y, "  compression_mode: \"\"");
-        let _ = writeln!(y, "  relative_file_paths:\n    - {}", q(&self.file_name));
-        let _ = writeln!(y, "  files:");
-        let _ = writeln!(y, "    - path: {}", q(&self.file_name));
-        let _ = writeln!(
-            y,
-            "      starting_time:\n        nanoseconds_since_epoch: {start_ns}"
-        );
-        let _ = writeln!(y, "      duration:\n        nanoseconds: {duration_ns}");
-        let _ = writeln!(y, "      message_count: {total}");
-        let _ = writeln!(y, "  custom_data: ~");
-        let _ = writeln!(y, "  ros_distro: {}", self.distro);
-        y
+        let topics = self
+            .topics
+            .iter()
+            .zip(&self.counts)
+            .filter(|(_, c)| **c > 0)
+            .map(|(t, c)| TopicWithCount {
+                topic_metadata: TopicMetadata {
+                    name: &t.name,
+                    type_name: defs::canonical(&t.type_name),
+                    serialization_format: "cdr",
+                    offered_qos_profiles: &t.qos_yaml,
+                    type_description_hash: type_hash(&t.type_name),
+                },
+                message_count: *c,
+            })
+            .collect();
+        let meta = BagMetadata {
+            rosbag2_bagfile_information: BagInfo {
+                version: 8,
+                storage_identifier: "mcap",
+                duration: Nanos {
+                    nanoseconds: duration_ns,
+                },
+                starting_time: SinceEpoch {
+                    nanoseconds_since_epoch: start_ns,
+                },
+                message_count: total,
+                topics_with_message_count: topics,
+                compression_format: "",
+                compression_mode: "",
+                relative_file_paths: vec![&self.file_name],
+                files: vec![FileInfo {
+                    path: &self.file_name,
+                    starting_time: SinceEpoch {
+                        nanoseconds_since_epoch: start_ns,
+                    },
+                    duration: Nanos {
+                        nanoseconds: duration_ns,
+                    },
+                    message_count: total,
+                }],
+                custom_data: None,
+                ros_distro: &self.distro,
+            },
+        };
+        yaml_serde::to_string(&meta).expect("plain strings and integers always serialize")
     }
+}
+
+/// rosbag2's `metadata.yaml` (version 8), field for field.
+#[derive(serde::Serialize)]
+struct BagMetadata<'a> {
+    rosbag2_bagfile_information: BagInfo<'a>,
+}
+
+#[derive(serde::Serialize)]
+struct BagInfo<'a> {
+    version: u32,
+    storage_identifier: &'a str,
+    duration: Nanos,
+    starting_time: SinceEpoch,
+    message_count: u64,
+    topics_with_message_count: Vec<TopicWithCount<'a>>,
+    compression_format: &'a str,
+    compression_mode: &'a str,
+    relative_file_paths: Vec<&'a str>,
+    files: Vec<FileInfo<'a>>,
+    /// (null: no custom data)
+    custom_data: Option<BTreeMap<String, String>>,
+    ros_distro: &'a str,
+}
+
+#[derive(serde::Serialize)]
+struct Nanos {
+    nanoseconds: u64,
+}
+
+#[derive(serde::Serialize)]
+struct SinceEpoch {
+    nanoseconds_since_epoch: u64,
+}
+
+#[derive(serde::Serialize)]
+struct TopicWithCount<'a> {
+    topic_metadata: TopicMetadata<'a>,
+    message_count: u64,
+}
+
+#[derive(serde::Serialize)]
+struct TopicMetadata<'a> {
+    name: &'a str,
+    #[serde(rename = "type")]
+    type_name: String,
+    serialization_format: &'a str,
+    offered_qos_profiles: &'a str,
+    type_description_hash: &'a str,
+}
+
+#[derive(serde::Serialize)]
+struct FileInfo<'a> {
+    path: &'a str,
+    starting_time: SinceEpoch,
+    duration: Nanos,
+    message_count: u64,
 }
 
 fn type_hash(type_name: &str) -> &'static str {

@@ -25,7 +25,7 @@ pub enum LaunchError {
         /// The file.
         path: PathBuf,
         /// The parse error (with line and column).
-        source: serde_yaml::Error,
+        source: yaml_serde::Error,
     },
     /// A field has a value outside its allowed range.
     #[error("invalid launch file {path}: {field} = {value}: {allowed}")]
@@ -134,7 +134,7 @@ pub struct NodeSpec {
     pub args: Vec<String>,
     /// Extra environment variables (scalars; placeholders substituted), on top of `continuum`'s environment.
     #[serde(default)]
-    pub env: BTreeMap<String, serde_yaml::Value>,
+    pub env: BTreeMap<String, yaml_serde::Value>,
     /// Working directory, relative to the config dir (default: `continuum`'s working directory).
     #[serde(default)]
     pub cwd: Option<String>,
@@ -178,7 +178,7 @@ pub struct ContainerSpec {
     pub executable: String,
     /// Extra environment for the container process.
     #[serde(default)]
-    pub env: BTreeMap<String, serde_yaml::Value>,
+    pub env: BTreeMap<String, yaml_serde::Value>,
     /// Restart policy.
     #[serde(default)]
     pub restart: Restart,
@@ -401,7 +401,7 @@ fn absolute(p: &Path) -> PathBuf {
 
 /// Parse a launch file's text and check every value (fields are named in the error).
 pub fn parse(text: &str, path: &Path) -> Result<LaunchFile, LaunchError> {
-    let file: LaunchFile = serde_yaml::from_str(text).map_err(|source| LaunchError::Parse {
+    let file: LaunchFile = yaml_serde::from_str(text).map_err(|source| LaunchError::Parse {
         path: path.to_path_buf(),
         source,
     })?;
@@ -565,11 +565,11 @@ fn validate(file: &LaunchFile, path: &Path) -> Result<(), LaunchError> {
     Ok(())
 }
 
-fn scalar_string(v: &serde_yaml::Value) -> Option<String> {
+fn scalar_string(v: &yaml_serde::Value) -> Option<String> {
     match v {
-        serde_yaml::Value::String(s) => Some(s.clone()),
-        serde_yaml::Value::Number(n) => Some(n.to_string()),
-        serde_yaml::Value::Bool(b) => Some(b.to_string()),
+        yaml_serde::Value::String(s) => Some(s.clone()),
+        yaml_serde::Value::Number(n) => Some(n.to_string()),
+        yaml_serde::Value::Bool(b) => Some(b.to_string()),
         _ => None,
     }
 }
