@@ -19,6 +19,8 @@ say() { printf '[setup_cyclone_env] %s\n' "$*" >&2; }
 
 [ -f "$REQ" ] || { say "ERROR: missing $REQ"; exit 1; }
 PY_PATH="$(command -v "$PY")" || { say "ERROR: no interpreter $PY"; exit 1; }
+# (if that is itself a venv's python, e.g. with ros_env.sh sourced, make ours from the interpreter behind it)
+PY_PATH="$("$PY_PATH" -c 'import sys; print(getattr(sys, "_base_executable", sys.executable))')"
 HASH="$( (cat "$REQ" "${BASH_SOURCE[0]}"; "$PY_PATH" -c 'import sys; print(sys.version)') | sha256sum | cut -c1-16)"
 STAMP="$VENV/.continuum-stamp"
 if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$HASH" ] && "$VENV/bin/python" -c 'import cyclonedds.domain, pytest' 2>/dev/null; then
