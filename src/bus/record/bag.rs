@@ -261,7 +261,7 @@ impl BagWriter {
                     message_count: total,
                 }],
                 custom_data: None,
-                ros_distro: &self.distro,
+                ros_distro: self.distro,
             },
         };
         yaml_serde::to_string(&meta).expect("plain strings and integers always serialize")
