@@ -218,13 +218,26 @@ impl<const K: usize> SpatialModal<K> {
         s1: f64,
         a: &SVector<f64, K>,
     ) -> SpatialFrame {
+        let (n, h) = self.grid(s0, s1);
+        self.steps_from(g, s0, h, n, a)
+    }
+
+    /// The grid of a transport from s0 to s1: (⌈steps·(s1 − s0)⌉ ≥ 1 steps, their length).
+    fn grid(&self, s0: f64, s1: f64) -> (usize, f64) {
         let n = self.n_steps(s1 - s0);
-        let h = (s1 - s0) / n as f64;
-        let mut g = *g;
-        for i in 0..n {
-            g = self.step(&g, s0 + i as f64 * h, h, a);
-        }
-        g
+        (n, (s1 - s0) / n as f64)
+    }
+
+    /// `count` Magnus steps of length h from g(s0) = `g`.
+    fn steps_from(
+        &self,
+        g: &SpatialFrame,
+        s0: f64,
+        h: f64,
+        count: usize,
+        a: &SVector<f64, K>,
+    ) -> SpatialFrame {
+        (0..count).fold(*g, |g, i| self.step(&g, s0 + i as f64 * h, h, a))
     }
 
     /// x(s1) from g(s0) = `g` on the grid of [`transport`](Self::transport), the last step position-only
@@ -237,12 +250,8 @@ impl<const K: usize> SpatialModal<K> {
         s1: f64,
         a: &SVector<f64, K>,
     ) -> Vec3 {
-        let n = self.n_steps(s1 - s0);
-        let h = (s1 - s0) / n as f64;
-        let mut g = *g;
-        for i in 0..n - 1 {
-            g = self.step(&g, s0 + i as f64 * h, h, a);
-        }
+        let (n, h) = self.grid(s0, s1);
+        let g = self.steps_from(g, s0, h, n - 1, a);
         let (v, w) = self.magnus_twist(s0 + (n - 1) as f64 * h, h, a);
         g.position + g.rotation * se3_exp_position(&v, &w)
     }
@@ -728,12 +737,10 @@ impl<const K: usize> SpatialModal<K> {
         ad: &SVector<f64, K>,
         add: &SVector<f64, K>,
     ) -> TimeJet<Vec3> {
-        let n = self.n_steps(s1 - s0);
-        let h = (s1 - s0) / n as f64;
-        let mut g = *g;
-        for i in 0..n - 1 {
-            g = self.step_jet(&g, s0 + i as f64 * h, h, a, ad, add);
-        }
+        let (n, h) = self.grid(s0, s1);
+        let g = (0..n - 1).fold(*g, |g, i| {
+            self.step_jet(&g, s0 + i as f64 * h, h, a, ad, add)
+        });
         let (v, w) = self.magnus_twist_jet(s0 + (n - 1) as f64 * h, h, a, ad, add);
         let p = se3_exp_position_jet(&v, &w);
         let rp = g.rotation.bilinear(&p, |m, x| m * x);
@@ -755,13 +762,10 @@ impl<const K: usize> SpatialModal<K> {
         ad: &SVector<f64, K>,
         add: &SVector<f64, K>,
     ) -> SpatialFrameJet {
-        let n = self.n_steps(s1 - s0);
-        let h = (s1 - s0) / n as f64;
-        let mut g = *g;
-        for i in 0..n {
-            g = self.step_jet(&g, s0 + i as f64 * h, h, a, ad, add);
-        }
-        g
+        let (n, h) = self.grid(s0, s1);
+        (0..n).fold(*g, |g, i| {
+            self.step_jet(&g, s0 + i as f64 * h, h, a, ad, add)
+        })
     }
 
     /// g(s) with exact time jets.
