@@ -180,7 +180,7 @@ fn spatial_table() {
         "{:>6} {:>20} {:>20} {:>8} {:>20} {:>8}",
         "n", "exact jets", "FD reference", "FD/exact", "exact, 2 threads", "ser/par"
     );
-    for n in [10usize, 100, 1000] {
+    for n in [10usize, 100, 300, 1000] {
         let sp = SpatialModal::<4>::new(ModeFamily::Legendre, 1, ModeFamily::Legendre, 64).unwrap();
         let make = || {
             SpatialDynamics::<4>::new(SpatialDynamicsConfig {

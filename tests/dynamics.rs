@@ -762,7 +762,7 @@ fn lane_kernel_equals_the_scalar_closed_form_bitwise() {
 fn spatial_parallel_is_bitwise_identical_to_serial() {
     let sp = SpatialModal::<4>::new(ModeFamily::Legendre, 1, ModeFamily::Legendre, 64).unwrap();
     let v = |x: f64| SVector::<f64, 4>::new(0.3 * x, -0.2 * x, 0.5 * x, 0.05 * x);
-    for n in [5usize, 257] {
+    for n in [5usize, 301] {
         let g = Vector3::new(0.0, 0.0, -9.81);
         let mut s = SpatialDynamics::<4>::new(spatial_cfg(n, g)).unwrap();
         for threads in [2usize, 3] {

@@ -301,8 +301,9 @@ pub struct SpatialDynamics<const K: usize> {
 /// Modules per piece handed to the pool.
 const SPATIAL_GRAIN: usize = 32;
 
-/// Below this many modules the spatial work stays on one thread.
-const SPATIAL_MIN_PARALLEL: usize = 64;
+/// Below this many modules the spatial work stays on one thread: the 2-thread pool breaks even at ~300 modules
+/// (`continuum_torques` bench, 2026-12-24: 0.67× at n = 100, 1.03× at 300, 1.24× at 1000).
+const SPATIAL_MIN_PARALLEL: usize = 300;
 
 impl<const K: usize> SpatialDynamics<K> {
     /// Runs the per-module work (node transport, per-module integrals, Stewart projection) on `threads` threads
