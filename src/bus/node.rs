@@ -444,6 +444,72 @@ impl NodeCore {
         Ok(())
     }
 
+    /// A service server on `name` (resolved like a topic: `~/x` is `/ns/node/x`) of type `pkg/srv/ty`, answered
+    /// by `handle` on the tokio runtime, one request at a time. The default service QoS of ROS 2 ([`qos`]:
+    /// reliable, volatile, keep-last 10). An undecodable request is dropped, counted (`inputs_undecodable`) and
+    /// warned about once per 2 s; it never stops the server.
+    pub fn serve<Req, Resp>(
+        &mut self,
+        name: &str,
+        pkg: &str,
+        ty: &str,
+        handle: impl Fn(Req) -> Resp + Send + Sync + 'static,
+    ) -> anyhow::Result<()>
+    where
+        Req: ros2_client::Message + Clone + Send + Sync + 'static,
+        Resp: ros2_client::Message + Send + Sync + 'static,
+    {
+        use futures::StreamExt;
+        let full = self.topic_name(name)?;
+        let n = Name::parse(&full).map_err(|e| anyhow!("service name {full}: {e:?}"))?;
+        let server = self
+            .ros_mut()?
+            .create_server::<Req, Resp>(
+                ros2_client::ServiceMapping::Enhanced,
+                &n,
+                &ros2_client::ServiceTypeName::new(pkg, ty),
+                qos(),
+                qos(),
+            )
+            .map_err(|e| anyhow!("service {full}: {e:?}"))?;
+        let (stop, counters) = (self.stop.clone(), self.counters.clone());
+        let warn = Throttle::new(Duration::from_secs(2));
+        self.rt().spawn(async move {
+            let requests = server.receive_request_stream();
+            futures::pin_mut!(requests);
+            while let Some(r) = requests.next().await {
+                if stop.load(Ordering::Relaxed) {
+                    break;
+                }
+                match r {
+                    Ok((id, req)) => {
+                        if let Err(e) = server.async_send_response(id, handle(req)).await {
+                            warn.warn(|| format!("{full}: response not sent: {e:?}"));
+                        }
+                    }
+                    Err(e) => {
+                        counters.inputs_undecodable.fetch_add(1, Ordering::Relaxed);
+                        warn.warn(|| format!("{full}: dropped an undecodable request: {e:?}"));
+                    }
+                }
+            }
+        });
+        Ok(())
+    }
+
+    /// A plain DDS publisher of `topic` (resolved; [`qos`]) for messages sent off the loop thread (events), not
+    /// counted and not delivered in process.
+    pub fn event_publisher<M: RosMessage>(
+        &mut self,
+        topic: &str,
+    ) -> anyhow::Result<ros2_client::Publisher<M>> {
+        let full = self.topic_name(topic)?;
+        let t = self.topic_of_type(&full, M::PACKAGE, M::NAME)?;
+        self.ros_mut()?
+            .create_publisher::<M>(&t, Some(qos()))
+            .map_err(|e| anyhow!("publisher {full}: {e:?}"))
+    }
+
     /// Ends the set-up: no topic can be created afterwards.
     pub fn go(&mut self) {
         if let Some(node) = self.ros.take() {

@@ -93,6 +93,29 @@ impl Observer {
             .map_err(|e| anyhow!("subscription {topic}: {e:?}"))
     }
 
+    /// A client of service `service` (absolute name) of type `pkg/srv/ty`, the default service QoS of ROS 2
+    /// ([`qos`]: reliable, volatile, keep-last 10). Call it inside [`block_on`](Self::block_on).
+    pub fn client<Req, Resp>(
+        &mut self,
+        service: &str,
+        pkg: &str,
+        ty: &str,
+    ) -> anyhow::Result<ros2_client::Client<Req, Resp>>
+    where
+        Req: ros2_client::Message + Clone + 'static,
+        Resp: ros2_client::Message + 'static,
+    {
+        let node = self.node.as_mut().expect("a joined observer");
+        node.create_client::<Req, Resp>(
+            ros2_client::ServiceMapping::Enhanced,
+            &Name::parse(service).map_err(|e| anyhow!("service {service}: {e:?}"))?,
+            &ros2_client::ServiceTypeName::new(pkg, ty),
+            qos(),
+            qos(),
+        )
+        .map_err(|e| anyhow!("client of {service}: {e:?}"))
+    }
+
     /// Runs `f` on the observer's runtime (its timers) until it returns.
     pub fn block_on<F: std::future::Future>(&self, f: F) -> F::Output {
         self.rt.block_on(f)

@@ -23,6 +23,7 @@
 
 use crate::bus::declared::{DeclaredParams, NamedEnum};
 use crate::bus::diagnostics::{self, NodeCounters};
+use crate::bus::lifecycle::{LoopState, Machine};
 use crate::bus::msgs::{Clock, HasStamp, JointState, JointStateSeed, RosMessage, Time};
 use crate::bus::node::{control_qos, qos, NodeCore};
 use crate::bus::params::{ParamError, ParamSpec, ParamTable};
@@ -75,6 +76,7 @@ declare_params! {
         #[ro] trigger: Trigger = Trigger::OnState, "real time: `on_state` runs a cycle when a fresh actuator state arrives (the timer at rate_hz kept as a watchdog), `timer` on the timer alone";
         enabled: bool = true, "false = the safe command";
         state_timeout: f64 [0.001, 1.0] = 0.02, "age of actuator states that trips the watchdog, s";
+        #[ro] autostart: bool = true, "come up active (true) or unconfigured, writing the safe command until lifecycle transitions `configure` and `activate` (~/change_state) arrive (false) (start-up only)";
     }
 }
 
@@ -86,6 +88,7 @@ declare_params! {
         #[ro] lockstep: bool = false, "lock-step simulation: publish /clock, advance one period only on the command stamped with the current step (controllers with use_sim_time: true follow it); false = real time";
         #[ro] lockstep_timeout: f64 [0.001, 60.0] = 0.1, "lock-step: wall time to wait for a step's command before re-sending the step (counted in /diagnostics `lockstep_timeouts`; sim time does not advance meanwhile), s";
         simulate_disconnect: bool = false, "stop publishing actuator states (fault injection)";
+        #[ro] autostart: bool = true, "come up active (true) or unconfigured, braked until lifecycle transitions `configure` and `activate` (~/change_state) arrive (false) (start-up only)";
     }
 }
 
@@ -94,6 +97,7 @@ declare_params! {
     pub struct SourceStd {
         #[ro] rate_hz: f64 [1.0, 10000.0] = 1000.0, "publish rate, Hz";
         #[ro] use_sim_time: bool = false, "one cycle per /clock step of the lock-step hardware, stamped with it (start-up only)";
+        #[ro] autostart: bool = true, "come up active (true) or unconfigured, publishing nothing until lifecycle transitions `configure` and `activate` (~/change_state) arrive (false) (start-up only)";
     }
 }
 
@@ -151,6 +155,14 @@ impl Std {
             Std::Controller(s) => s.rate_hz,
             Std::Plant(s) => s.rate_hz,
             Std::Source(s) => s.rate_hz,
+        }
+    }
+    /// Whether the node comes up active (`autostart`).
+    pub fn autostart(&self) -> bool {
+        match self {
+            Std::Controller(s) => s.autostart,
+            Std::Plant(s) => s.autostart,
+            Std::Source(s) => s.autostart,
         }
     }
     /// Sim time: a controller or source with `use_sim_time`, a plant in lock-step.
@@ -925,6 +937,10 @@ struct Looper<L: NodeLogic> {
     shutdown: Arc<AtomicBool>,
     safe_cycles: Arc<AtomicU64>,
     lifecycle: Lifecycle,
+    /// The node's lifecycle state machine (its services change it; the loop reads it each cycle).
+    machine: Arc<Machine>,
+    /// [`Machine::restarts`] the loop has acted on.
+    restarts_seen: u64,
     last_cycle: u64,
     prev_wake: Option<Instant>,
     /// [`Tick::clock_ns`] of the previous cycle.
@@ -965,9 +981,26 @@ impl<L: NodeLogic> Looper<L> {
                 Err(_) => self.live_dirty.store(true, Ordering::Release),
             }
         }
-        let stopping = self.shutdown.load(Ordering::Acquire);
-        if stopping {
+        let restarts = self.machine.restarts();
+        if restarts != self.restarts_seen {
+            // lifecycle `configure` / `activate`: start over from here
+            self.restarts_seen = restarts;
+            self.logic.reset();
+            self.guard.reset();
+        }
+        let managed = self.machine.mode();
+        self.lifecycle = match managed {
+            LoopState::Active => Lifecycle::Active,
+            LoopState::Inactive => Lifecycle::Inactive,
+            LoopState::Finalized => Lifecycle::Finalized,
+        };
+        let stopping = self.shutdown.load(Ordering::Acquire) || managed == LoopState::Finalized;
+        if stopping || self.lifecycle != Lifecycle::Active {
             self.lifecycle = Lifecycle::Inactive;
+        }
+        if self.lifecycle != Lifecycle::Active && matches!(self.std, Std::Source(_)) {
+            // an inactive source publishes nothing (its controllers keep their own trajectories)
+            return stopping;
         }
         self.last_cycle += 1;
         self.cycle_no.store(self.last_cycle, Ordering::Relaxed);
@@ -981,8 +1014,10 @@ impl<L: NodeLogic> Looper<L> {
             Std::Source(_) => (true, Duration::ZERO, false),
         };
         let period_dt = self.period_dt(&tick);
+        let braked = self.lifecycle != Lifecycle::Active && matches!(self.std, Std::Plant(_));
         let mut c = Cycle {
-            integrate: tick.sim_ns != Some(0),
+            // an inactive plant holds its brake: nothing is integrated, its sensors still read
+            integrate: tick.sim_ns != Some(0) && !braked,
             period_dt,
             stamp: tick.stamp(),
             tick,
@@ -992,7 +1027,12 @@ impl<L: NodeLogic> Looper<L> {
             command_timeout,
             disconnect,
         };
-        let mode = self.logic.cycle(&mut c);
+        let mut mode = self.logic.cycle(&mut c);
+        if braked && !c.disconnect {
+            if let Some(b) = L::Mode::from_code(PlantMode::Braked.code()) {
+                mode = b;
+            }
+        }
         if !c.disconnect {
             // a plant's state went out with this stamp: the commands that answer it carry it back
             self.published.note(c.stamp);
@@ -1286,6 +1326,12 @@ pub fn build<L: NodeLogic>(process: &Arc<Process>, argv: Vec<String>) -> anyhow:
     }
     let stats = Arc::new(LoopStats::new(L::THREAD, period));
     let safe_cycles = Arc::new(AtomicU64::new(0));
+    let autostart = std.autostart();
+    let machine = Arc::new(Machine::new(autostart));
+    crate::bus::lifecycle::serve(&mut core, &machine)?;
+    if !autostart {
+        log::info!("{name}: autostart false: unconfigured until ~/change_state configure, activate");
+    }
     let state_timeout = match &std {
         Std::Controller(c) => Duration::from_secs_f64(c.state_timeout),
         _ => Duration::from_millis(20),
@@ -1309,7 +1355,13 @@ pub fn build<L: NodeLogic>(process: &Arc<Process>, argv: Vec<String>) -> anyhow:
         shutdown: process.shutdown_flag().clone(),
         safe_cycles: safe_cycles.clone(),
         // configured and inactive until here; autostart: the loop starts active
-        lifecycle: Lifecycle::Active,
+        lifecycle: if autostart {
+            Lifecycle::Active
+        } else {
+            Lifecycle::Unconfigured
+        },
+        machine: machine.clone(),
+        restarts_seen: 0,
         published: published.clone(),
         last_cycle: 0,
         prev_wake: None,
@@ -1324,6 +1376,7 @@ pub fn build<L: NodeLogic>(process: &Arc<Process>, argv: Vec<String>) -> anyhow:
             safe_cycles,
             lockstep: lockstep_counts,
             trigger: trigger_name,
+            machine: machine.clone(),
         },
     )?;
     core.go();
@@ -1694,6 +1747,7 @@ struct Figures {
     safe_cycles: Arc<AtomicU64>,
     lockstep: Option<(Arc<AtomicU64>, Arc<AtomicU64>)>,
     trigger: &'static str,
+    machine: Arc<Machine>,
 }
 
 fn spawn_diagnostics<L: NodeLogic>(core: &mut NodeCore, f: Figures) -> anyhow::Result<()> {
@@ -1704,6 +1758,7 @@ fn spawn_diagnostics<L: NodeLogic>(core: &mut NodeCore, f: Figures) -> anyhow::R
         safe_cycles,
         lockstep,
         trigger,
+        machine,
     } = f;
     use crate::bus::msgs::{DiagnosticArray, Header, KeyValue};
     let publisher = core.publisher::<DiagnosticArray>("/diagnostics")?;
@@ -1745,6 +1800,10 @@ fn spawn_diagnostics<L: NodeLogic>(core: &mut NodeCore, f: Figures) -> anyhow::R
                 },
             );
             st.values.push(kv("trigger", trigger.to_string()));
+            st.values.push(kv(
+                "lifecycle",
+                crate::bus::lifecycle::state_label(machine.current()).to_string(),
+            ));
             st.values.push(kv(
                 "safe_cycles",
                 safe_cycles.load(Ordering::Relaxed).to_string(),

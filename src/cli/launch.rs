@@ -72,6 +72,7 @@
 //! 2 bad argument (system not found).
 
 pub mod file;
+pub mod lifecycle;
 pub mod output;
 pub mod status;
 pub mod supervise;
@@ -133,6 +134,9 @@ pub fn load_plan(args: &LaunchArgs, exe_dir: Option<&Path>) -> anyhow::Result<Pl
             &args.recorder,
             exe_dir,
         )?;
+    }
+    if args.lifecycle != lifecycle::LifecycleMode::Auto {
+        lifecycle::disable_autostart(&mut plan);
     }
     Ok(plan)
 }
@@ -263,7 +267,17 @@ pub fn run(args: &LaunchArgs, json: bool) -> anyhow::Result<ExitCode> {
         } else {
             status::Monitor::start(&plan, out.tx(), Duration::from_secs_f64(interval))
         };
-        let outcome = supervise::supervise(&plan, out.tx()).await;
+        let manager = if args.lifecycle == lifecycle::LifecycleMode::Ordered {
+            let nodes = lifecycle::managed_nodes(&plan);
+            Some(lifecycle::Manager::start(nodes, out.tx()).context("lifecycle manager")?)
+        } else {
+            None
+        };
+        let before_stop = manager.as_ref().map(lifecycle::Manager::takedown_handle);
+        let outcome = supervise::supervise(&plan, out.tx(), before_stop).await;
+        if let Some(m) = manager {
+            let _ = tokio::task::spawn_blocking(move || m.stop()).await;
+        }
         // Every node has exited: the status node leaves the domain, then the output is flushed.
         if let Some(m) = monitor {
             let _ = tokio::task::spawn_blocking(move || m.stop()).await;

@@ -118,6 +118,13 @@ pub struct LaunchArgs {
     /// Seconds between status reports (default: 0.5 on a terminal, redrawn in place; 5 otherwise, as lines).
     #[arg(long, value_name = "SECS")]
     pub status_interval: Option<f64>,
+
+    /// Lifecycle of our nodes: `auto` = they come up active (`autostart`); `manual` = unconfigured (safe
+    /// command, brakes on), moved by `ros2 lifecycle set` or your lifecycle manager; `ordered` = the launcher
+    /// configures them, activates the hardware, then the controllers, then the setpoint sources (and brings a
+    /// restarted node back up), and on Ctrl-C deactivates and shuts them down in reverse before stopping them.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub lifecycle: launch::lifecycle::LifecycleMode,
 }
 
 /// A bad command-line argument found after parsing (e.g. a value of the wrong length).

@@ -174,8 +174,16 @@ struct Shutdown {
     last_wave: bool,
 }
 
-/// Run `plan` until it ends (see [`Outcome`]); output goes to `out`.
-pub async fn supervise(plan: &Plan, out: OutputTx) -> anyhow::Result<Outcome> {
+/// Work run on the first signal of a signal-initiated shutdown, before the SIGINT wave (the ordered lifecycle
+/// takedown of `--lifecycle ordered`): the wave starts when its receiver resolves, or on a second signal.
+pub type BeforeStop = Box<dyn FnOnce() -> tokio::sync::oneshot::Receiver<()> + Send>;
+
+/// Run `plan` until it ends (see [`Outcome`]); output goes to `out`; `before_stop`: see [`BeforeStop`].
+pub async fn supervise(
+    plan: &Plan,
+    out: OutputTx,
+    mut before_stop: Option<BeforeStop>,
+) -> anyhow::Result<Outcome> {
     // Register the handlers before the first fork, so that no signal is lost and children never inherit a
     // SIG_IGN disposition for them (handled signals are reset to default by exec).
     let mut sigint = signal(SignalKind::interrupt())?;
@@ -231,6 +239,8 @@ pub async fn supervise(plan: &Plan, out: OutputTx) -> anyhow::Result<Outcome> {
         }
     }
 
+    let mut pre_stop: Option<tokio::sync::oneshot::Receiver<()>> = None;
+    let mut pre_signal = "SIGINT";
     let outcome = loop {
         let running = s
             .nodes
@@ -253,12 +263,31 @@ pub async fn supervise(plan: &Plan, out: OutputTx) -> anyhow::Result<Outcome> {
             }
         }
         let deadline = s.next_deadline();
-        tokio::select! {
-            Some(ev) = exit_rx.recv() => s.on_exit(ev),
-            Some(()) = sigint.recv() => s.on_signal("SIGINT"),
-            Some(()) = sigterm.recv() => s.on_signal("SIGTERM"),
-            Some(()) = sighup.recv() => s.on_signal("SIGHUP"),
-            () = sleep_until_opt(deadline) => s.on_timer(),
+        let signal = tokio::select! {
+            Some(ev) = exit_rx.recv() => { s.on_exit(ev); None }
+            Some(()) = sigint.recv() => Some("SIGINT"),
+            Some(()) = sigterm.recv() => Some("SIGTERM"),
+            Some(()) = sighup.recv() => Some("SIGHUP"),
+            _ = wait_opt(&mut pre_stop) => {
+                pre_stop = None;
+                s.on_signal(pre_signal);
+                None
+            }
+            () = sleep_until_opt(deadline) => { s.on_timer(); None }
+        };
+        if let Some(name) = signal {
+            match before_stop.take() {
+                Some(f) if s.shutdown.is_none() => {
+                    s.out.notice(
+                        None,
+                        format!("received {name}: the lifecycle takedown first (again to skip it)"),
+                    );
+                    pre_stop = Some(f());
+                    pre_signal = name;
+                }
+                _ if pre_stop.take().is_some() => s.on_signal(pre_signal),
+                _ => s.on_signal(name),
+            }
         }
     };
 
@@ -267,6 +296,15 @@ pub async fn supervise(plan: &Plan, out: OutputTx) -> anyhow::Result<Outcome> {
     let pumps = std::mem::take(&mut s.pumps);
     let _ = tokio::time::timeout(Duration::from_secs(1), pumps.join_all()).await;
     Ok(outcome)
+}
+
+async fn wait_opt(rx: &mut Option<tokio::sync::oneshot::Receiver<()>>) {
+    match rx {
+        Some(r) => {
+            let _ = r.await;
+        }
+        None => std::future::pending().await,
+    }
 }
 
 async fn sleep_until_opt(deadline: Option<Instant>) {
