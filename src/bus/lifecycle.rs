@@ -463,7 +463,11 @@ mod tests {
             let labels: Vec<_> = Machine::transitions_from(s).map(|g| g.1).collect();
             assert_eq!(
                 labels,
-                ["transition_success", "transition_failure", "transition_error"],
+                [
+                    "transition_success",
+                    "transition_failure",
+                    "transition_error"
+                ],
                 "state {s}"
             );
         }
@@ -538,7 +542,11 @@ mod tests {
             |_| {}
         ));
         assert_eq!(m.current(), state::INACTIVE);
-        for (autostart, pre) in [(false, &[][..]), (false, &["configure"][..]), (true, &[][..])] {
+        for (autostart, pre) in [
+            (false, &[][..]),
+            (false, &["configure"][..]),
+            (true, &[][..]),
+        ] {
             let m = Machine::new(autostart);
             for t in pre {
                 assert!(m.change(&by_label(t), |_| {}));

@@ -444,6 +444,15 @@ impl NodeCore {
         Ok(())
     }
 
+    /// `name` resolved, a private `~/x` under this node's fully qualified name even when the node was not
+    /// renamed (`-r __node:=`), as a node's own services and events always are.
+    fn own_name(&self, name: &str) -> anyhow::Result<String> {
+        match name.strip_prefix("~/") {
+            Some(rest) => Ok(format!("{}/{rest}", self.name.trim_end_matches('/'))),
+            None => self.topic_name(name),
+        }
+    }
+
     /// A service server on `name` (resolved like a topic: `~/x` is `/ns/node/x`) of type `pkg/srv/ty`, answered
     /// by `handle` on the tokio runtime, one request at a time. The default service QoS of ROS 2 ([`qos`]:
     /// reliable, volatile, keep-last 10). An undecodable request is dropped, counted (`inputs_undecodable`) and
@@ -460,7 +469,7 @@ impl NodeCore {
         Resp: ros2_client::Message + Send + Sync + 'static,
     {
         use futures::StreamExt;
-        let full = self.topic_name(name)?;
+        let full = self.own_name(name)?;
         let n = Name::parse(&full).map_err(|e| anyhow!("service name {full}: {e:?}"))?;
         let server = self
             .ros_mut()?
@@ -503,7 +512,7 @@ impl NodeCore {
         &mut self,
         topic: &str,
     ) -> anyhow::Result<ros2_client::Publisher<M>> {
-        let full = self.topic_name(topic)?;
+        let full = self.own_name(topic)?;
         let t = self.topic_of_type(&full, M::PACKAGE, M::NAME)?;
         self.ros_mut()?
             .create_publisher::<M>(&t, Some(qos()))

@@ -1330,7 +1330,9 @@ pub fn build<L: NodeLogic>(process: &Arc<Process>, argv: Vec<String>) -> anyhow:
     let machine = Arc::new(Machine::new(autostart));
     crate::bus::lifecycle::serve(&mut core, &machine)?;
     if !autostart {
-        log::info!("{name}: autostart false: unconfigured until ~/change_state configure, activate");
+        log::info!(
+            "{name}: autostart false: unconfigured until ~/change_state configure, activate"
+        );
     }
     let state_timeout = match &std {
         Std::Controller(c) => Duration::from_secs_f64(c.state_timeout),

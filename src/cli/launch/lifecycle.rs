@@ -218,8 +218,11 @@ struct Peer {
 }
 
 async fn get_state(p: &Peer) -> Option<u8> {
-    match tokio::time::timeout(CALL_TIMEOUT, p.get.async_call_service(EmptyRequest::default()))
-        .await
+    match tokio::time::timeout(
+        CALL_TIMEOUT,
+        p.get.async_call_service(EmptyRequest::default()),
+    )
+    .await
     {
         Ok(Ok(r)) => Some(r.current_state.id),
         _ => None,
@@ -254,7 +257,11 @@ fn run(
             "lifecycle_msgs",
             "ChangeState",
         )?;
-        let get = obs.client(&format!("{}/get_state", m.fqn), "lifecycle_msgs", "GetState")?;
+        let get = obs.client(
+            &format!("{}/get_state", m.fqn),
+            "lifecycle_msgs",
+            "GetState",
+        )?;
         peers.push(Peer {
             m,
             change,
@@ -262,12 +269,8 @@ fn run(
             seen: None,
         });
     }
-    let report = |p: &Peer, s: u8| {
-        out.notice(
-            None,
-            format!("lifecycle: {} {}", p.m.fqn, state_label(s)),
-        )
-    };
+    let report =
+        |p: &Peer, s: u8| out.notice(None, format!("lifecycle: {} {}", p.m.fqn, state_label(s)));
     obs.block_on(async {
         loop {
             if stop.load(Ordering::SeqCst) {
@@ -306,7 +309,9 @@ fn run(
                     }
                 }
                 let todo: Vec<usize> = (0..peers.len())
-                    .filter(|&i| peers[i].seen == Some(from) && rank.is_none_or(|r| peers[i].m.rank == r))
+                    .filter(|&i| {
+                        peers[i].seen == Some(from) && rank.is_none_or(|r| peers[i].m.rank == r)
+                    })
                     .collect();
                 let done = join_all(todo.iter().map(|&i| change(&peers[i], label))).await;
                 for (&i, ok) in todo.iter().zip(done) {
@@ -455,7 +460,10 @@ mod tests {
             assert_eq!(managed_nodes(&p), managed_nodes(&before), "{f}");
             for n in &p.nodes {
                 let count = n.args.iter().filter(|a| *a == "autostart:=false").count();
-                let ours = sections(n).iter().filter(|(e, _)| rank_of(e).is_some()).count();
+                let ours = sections(n)
+                    .iter()
+                    .filter(|(e, _)| rank_of(e).is_some())
+                    .count();
                 assert_eq!(count, ours, "{f}: {}", n.name);
                 // every one inside a --ros-args section, right after -p
                 for (i, a) in n.args.iter().enumerate() {
