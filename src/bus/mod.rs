@@ -3,6 +3,7 @@
 
 pub mod declared;
 pub mod diagnostics;
+pub mod foxglove;
 pub mod logging;
 pub mod msgs;
 pub mod node;

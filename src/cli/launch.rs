@@ -35,7 +35,8 @@
 //!     stop_after_others: false     # true: at shutdown, SIGINT only once every other node has exited
 //! ```
 //! `--record DIR` adds such a node itself (see [`add_recorder`]): the recorder first, the others
-//! [`RECORD_LEAD`] s later, the recorder stopped after them. The live status: [`status`].
+//! [`RECORD_LEAD`] s later, the recorder stopped after them. `--foxglove [[ADDR:]PORT]` adds the live-view
+//! node `foxglove` ([`add_foxglove`]). The live status: [`status`].
 //! Placeholders, substituted in `executable`, `args`, `env` values and `cwd`: `{config}` (the config dir,
 //! absolute), `{name}` (the node name), `{exe_dir}` (the directory of the `continuum` executable). Anything
 //! else in braces is left alone, and so is a placeholder right after `$` (`${name}` in a shell script).
@@ -134,7 +135,63 @@ pub fn load_plan(args: &LaunchArgs, exe_dir: Option<&Path>) -> anyhow::Result<Pl
             exe_dir,
         )?;
     }
+    if let Some(spec) = &args.foxglove {
+        add_foxglove(&mut plan, spec, exe_dir)?;
+    }
     Ok(plan)
+}
+
+/// Name of the bridge node added by `--foxglove`.
+pub const FOXGLOVE_NODE: &str = "foxglove";
+
+/// Executable of the bridge node added by `--foxglove`.
+pub const FOXGLOVE_EXE: &str = "foxglove_bridge";
+
+/// `--foxglove [ADDR:]PORT`: append `foxglove_bridge --listen ADDR:PORT --ros-args -r __node:=foxglove` to
+/// `plan` (see [`crate::bus::foxglove`]). The address is checked here, before anything starts.
+///
+/// The bridge is a node of its own rather than a server in this process: the supervisor stays small and
+/// cannot be taken down by a client; the bridge's cost exists only with `--foxglove`, and with no client
+/// connected it is one idle DDS participant and TCP listener (readers are created per topic when a client
+/// subscribes). It starts with the others (a live view needs no lead: it shows what is published from when a
+/// client subscribes), is restarted on failure, and is not `required`: if it fails at start-up (e.g. the
+/// port is taken) the launch stops with exit 1 and says so; a later crash leaves control running.
+pub fn add_foxglove(plan: &mut Plan, spec: &str, exe_dir: Option<&Path>) -> anyhow::Result<()> {
+    let listen = crate::bus::foxglove::parse_listen(spec, "--foxglove")
+        .map_err(|e| UsageError::new("--foxglove", e))?;
+    if plan.nodes.iter().any(|n| n.name == FOXGLOVE_NODE) {
+        return Err(UsageError::new(
+            "--foxglove",
+            format!(
+                "the launch file already has a node named '{FOXGLOVE_NODE}' (run it without --foxglove)"
+            ),
+        )
+        .into());
+    }
+    let args = vec![
+        "--listen".to_string(),
+        listen.to_string(),
+        "--ros-args".into(),
+        "-r".into(),
+        format!("__node:={FOXGLOVE_NODE}"),
+    ];
+    plan.nodes.push(file::NodePlan {
+        name: FOXGLOVE_NODE.into(),
+        executable: FOXGLOVE_EXE.into(),
+        program: file::resolve_executable(FOXGLOVE_EXE, &plan.config_dir, exe_dir),
+        args,
+        env: [("RUST_LOG".to_string(), "info".to_string())].into(),
+        cwd: None,
+        restart: file::Restart::OnFailure,
+        max_restarts: 10,
+        backoff: file::BackoffSpec::default(),
+        startup_grace: 2.0,
+        required: false,
+        start_delay: 0.0,
+        stop_after_others: false,
+        hosts: vec![],
+    });
+    Ok(())
 }
 
 /// Seconds between the recorder's start and the other nodes' (so its readers exist before they publish).

@@ -60,6 +60,19 @@ pub enum Command {
         )]
         args: Vec<String>,
     },
+    /// Live Foxglove view: a Foxglove WebSocket server (default ws://127.0.0.1:8765) forwarding our topics as
+    /// raw CDR; the `foxglove_bridge` node, in this process.
+    /// `continuum foxglove [--listen [ADDR:]PORT] [--topics t1,t2,...] [--backlog N] [--ros-args ...]`
+    #[command(disable_help_flag = true)]
+    Foxglove {
+        /// The bridge's arguments (see `continuum_control::bus::foxglove`).
+        #[arg(
+            trailing_var_arg = true,
+            allow_hyphen_values = true,
+            value_name = "ARGS"
+        )]
+        args: Vec<String>,
+    },
 }
 
 /// Arguments of `continuum launch`.
@@ -68,7 +81,8 @@ pub enum Command {
     continuum launch shoulder                       # config/launch/shoulder.yaml\n  \
     continuum launch shoulder --dry-run             # print the resolved command lines\n  \
     continuum launch my/system.yaml --log-dir logs  # also write logs/<node>.log\n  \
-    continuum launch all --record bags/run1         # every system, recorded to a rosbag2 bag\n\n\
+    continuum launch all --record bags/run1         # every system, recorded to a rosbag2 bag\n  \
+    continuum launch all --foxglove                 # and a live view: Foxglove at ws://localhost:8765\n\n\
     Ctrl-C (SIGINT), SIGTERM or SIGHUP: one SIGINT to every node, SIGTERM after sigterm_timeout, SIGKILL after \
     sigkill_timeout; a second signal skips ahead. Exit: 0 clean, 1 a node failed, 2 bad argument.\n\
     Launch file format: see config/launch/shoulder.yaml or `cargo doc` (continuum_control::cli::launch).")]
@@ -110,6 +124,18 @@ pub struct LaunchArgs {
         requires = "record"
     )]
     pub recorder: String,
+
+    /// Also serve a live Foxglove view: adds the `foxglove_bridge` node, a Foxglove WebSocket server on
+    /// `[ADDR:]PORT` (default 127.0.0.1:8765, localhost only; `0.0.0.0:PORT` for every interface, port 0 for any
+    /// free one). Costs nothing until a client subscribes to a channel.
+    #[arg(
+        long,
+        value_name = "[ADDR:]PORT",
+        num_args = 0..=1,
+        require_equals = false,
+        default_missing_value = "127.0.0.1:8765"
+    )]
+    pub foxglove: Option<String>,
 
     /// No live status lines (by default one line per system is shown: loop rate, tracking error, mode).
     #[arg(long)]
@@ -184,6 +210,9 @@ pub fn run(cli: &Cli) -> anyhow::Result<ExitCode> {
         Command::Torques(args) => torques::run(args, cli.json).map(|()| ExitCode::SUCCESS),
         Command::Record { args } => {
             crate::bus::record::run(args.clone()).map(|()| ExitCode::SUCCESS)
+        }
+        Command::Foxglove { args } => {
+            crate::bus::foxglove::run(args.clone()).map(|()| ExitCode::SUCCESS)
         }
     }
 }

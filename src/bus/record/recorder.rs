@@ -276,6 +276,37 @@ impl<'de> Decode<'de, RawCdr> for RawDecoder {
     }
 }
 
+/// A DDS reader that hands out each sample's serialized bytes ([`RawCdr`]) instead of decoding it.
+pub type RawReader = rustdds::no_key::SimpleDataReader<RawCdr, RawAdapter>;
+
+/// The DDS topic of ROS topic `name` (resolved against `node`'s namespace and remaps) with type `type_name`
+/// (`pkg/msg/Type` or `pkg/Type`), for [`raw_reader`].
+pub fn raw_topic(
+    node: &mut NodeCore,
+    name: &str,
+    type_name: &str,
+) -> anyhow::Result<rustdds::Topic> {
+    let c = defs::canonical(type_name);
+    let parts: Vec<&str> = c.split('/').collect();
+    let (pkg, ty) = (parts[0], parts[parts.len() - 1]);
+    node.topic_of_type(name, pkg, ty)
+}
+
+/// A raw reader of `topic` with QoS `reader_qos` (the recorder: [`qos`] with [`reader_depth`]; the Foxglove
+/// bridge: best effort). Shared by the recorder and [`crate::bus::foxglove`].
+pub fn raw_reader(
+    subscriber: &rustdds::Subscriber,
+    topic: &rustdds::Topic,
+    reader_qos: &ros2_client::QosProfile,
+) -> anyhow::Result<RawReader> {
+    subscriber
+        .create_simple_datareader_no_key::<RawCdr, RawAdapter>(
+            topic,
+            Some(rustdds::QosPolicies::from(reader_qos)),
+        )
+        .map_err(|e| anyhow!("{e:?}"))
+}
+
 /// What one reader saw of one remote writer, by its DDS sequence numbers (one per accepted `publish`, from 1):
 /// `first_sn − 1` samples were sent before this reader was matched (volatile QoS: not deliverable), and
 /// `last_sn − first_sn + 1 − received` were lost after the match.
@@ -358,21 +389,12 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
         .create_subscriber(&subscriber_qos)
         .map_err(|e| anyhow!("DDS subscriber: {e:?}"))?;
     for (i, spec) in specs.iter().enumerate() {
-        let (pkg, ty) = {
-            let c = defs::canonical(&spec.type_name);
-            let parts: Vec<&str> = c.split('/').collect();
-            (parts[0].to_string(), parts[parts.len() - 1].to_string())
-        };
-        let topic = node.topic_of_type(&spec.name, &pkg, &ty)?;
+        let topic = raw_topic(&mut node, &spec.name, &spec.type_name)?;
         let reader_qos = qos().history(ros2_client::qos::History::KeepLast {
             depth: reader_depth(&spec.type_name),
         });
-        let reader = subscriber
-            .create_simple_datareader_no_key::<RawCdr, RawAdapter>(
-                &topic,
-                Some(rustdds::QosPolicies::from(&reader_qos)),
-            )
-            .map_err(|e| anyhow!("reader of {}: {e:?}", spec.name))?;
+        let reader = raw_reader(&subscriber, &topic, &reader_qos)
+            .map_err(|e| anyhow!("reader of {}: {e}", spec.name))?;
         let (tx, stop, received, dropped, seen) = (
             tx.clone(),
             stop.clone(),
