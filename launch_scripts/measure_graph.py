@@ -15,6 +15,7 @@ Variants (each a temporary copy of config/launch/all.yaml, nothing in the reposi
   --container-loop per_node   in the container, a loop thread per node instead of the shared one
   --trigger on_state|timer   the controllers' `trigger` parameter (default: the config's, on_state)
   --record DIR         also record a rosbag2 bag (`launch all --record`)
+  --foxglove [ADDR:]PORT   also serve the live Foxglove view (`launch all --foxglove`; no client connects)
 
 Examples:
   python3 launch_scripts/measure_graph.py                        # 10 s warm-up, 20 s measured
@@ -117,6 +118,8 @@ def main():
                     help="the container's nodes on one shared loop thread (default, as shipped) or a loop thread "
                          "each (CONTINUUM_CONTAINER_LOOP=per_node)")
     ap.add_argument("--record", metavar="DIR", default=None)
+    ap.add_argument("--foxglove", metavar="[ADDR:]PORT", default=None,
+                    help="also start the Foxglove bridge (`launch all --foxglove ADDR:PORT`); no client connects")
     ap.add_argument("--bin-dir", default=os.path.join(os.environ.get("CARGO_TARGET_DIR", os.path.join(REPO, "target")),
                                                        "release"))
     ap.add_argument("--domain", type=int, default=None, help="ROS_DOMAIN_ID (default: random 110..130)")
@@ -135,6 +138,8 @@ def main():
     cmd = [os.path.join(a.bin_dir, "continuum"), "launch", lf, "--status-interval", "1"]
     if a.record:
         cmd += ["--record", a.record]
+    if a.foxglove:
+        cmd += ["--foxglove", a.foxglove]
     lines, t_start = [], [None]
     proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                             text=True, start_new_session=True)
@@ -180,7 +185,7 @@ def main():
                     s[key].append(v)
             s["modes"][f.get("mode", "-")] += 1
         result = {
-            "layout": a.layout, "trigger": a.trigger or "config", "record": bool(a.record),
+            "layout": a.layout, "trigger": a.trigger or "config", "record": bool(a.record), "foxglove": a.foxglove,
             "window_s": round(dt, 2), "cpu_cores_total": round(total, 4),
             "cpu_per_process": {f"{n} ({p})": round(u, 4) for (p, n), u in per_proc.most_common()},
             "top_threads": [f"{u:.3f} {pn}/{tn}" for u, pn, tn in rows[:12] if u > 0.002],
@@ -214,7 +219,7 @@ def main():
             except ProcessLookupError:
                 pass
         os.unlink(lf)
-    print(f"launch all ({a.layout}, trigger {result.get('trigger')}, record {bool(a.record)}): "
+    print(f"launch all ({a.layout}, trigger {result.get('trigger')}, record {bool(a.record)}, foxglove {a.foxglove}): "
           f"{result.get('cpu_cores_total', float('nan')):.3f} cores over {result.get('window_s')} s")
     for k, v in result.get("cpu_per_process", {}).items():
         print(f"  {v:6.3f}  {k}")

@@ -821,3 +821,54 @@ fn dry_run_of_launch_all_with_record() {
         .iter()
         .all(|n| n["start_delay"] == 0.0 && n["name"] != "recorder"));
 }
+
+#[test]
+fn dry_run_of_launch_all_with_foxglove() {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let plan_of = |extra: &[&str]| {
+        let mut args = vec!["--json", "launch", "all", "--dry-run"];
+        args.extend_from_slice(extra);
+        let (code, out, err) = Launch::start(&args, Some(repo), &[]).wait();
+        (code, out, err)
+    };
+    // `--foxglove` alone: the bridge on localhost:8765, after the container, nothing delayed
+    let (_, out, err) = plan_of(&["--foxglove"]);
+    let plan: serde_json::Value =
+        serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}\n{out}\n{err}"));
+    let nodes = plan["nodes"].as_array().unwrap();
+    let names: Vec<&str> = nodes.iter().map(|n| n["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["container", "foxglove"]);
+    let fox = &nodes[1];
+    assert_eq!(fox["executable"], "foxglove_bridge");
+    assert_eq!(fox["restart"], "on-failure");
+    assert_eq!(fox["required"], false);
+    assert!(nodes.iter().all(|n| n["start_delay"] == 0.0), "{nodes:?}");
+    assert_eq!(
+        fox["args"],
+        json!([
+            "--listen",
+            "127.0.0.1:8765",
+            "--ros-args",
+            "-r",
+            "__node:=foxglove"
+        ])
+    );
+    // a port alone stays on localhost; an address is kept (IPv6 in brackets)
+    for (given, want) in [
+        ("9000", "127.0.0.1:9000"),
+        ("0.0.0.0:8765", "0.0.0.0:8765"),
+        ("[::1]:0", "[::1]:0"),
+    ] {
+        let (_, out, err) = plan_of(&["--foxglove", given]);
+        let plan: serde_json::Value =
+            serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}\n{out}\n{err}"));
+        assert_eq!(plan["nodes"][1]["args"][1], want, "{given}");
+    }
+    // a bad address: usage error (exit 2) naming the flag and the range, before anything starts
+    let (code, _, err) = plan_of(&["--foxglove", "127.0.0.1:99999"]);
+    assert_eq!(code.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--foxglove") && err.contains("[0, 65535]"),
+        "{err}"
+    );
+}

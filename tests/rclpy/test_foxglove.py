@@ -316,3 +316,32 @@ def test_default_bind_is_localhost(live):
                          cwd=str(REPO), capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2, (bad.returncode, bad.stderr)
     assert "--foxglove" in bad.stderr and "[0, 65535]" in bad.stderr, bad.stderr
+
+
+def test_layout_file_names_real_topics_and_fields():
+    """config/foxglove_layout.json: every topic it shows is one the bridge advertises (of the four systems), and
+    every plotted message path names a field of that topic's type (checked against rclpy's message classes)."""
+    from test_recorder import EXPECTED
+
+    layout = json.loads((REPO / "config" / "foxglove_layout.json").read_text())
+    tabs = [c for k, c in layout["configById"].items() if k.startswith("Tab!")]
+    assert [t["title"] for t in tabs[0]["tabs"]][:4] == ["Shoulder", "Rod", "Snake", "Spatial"]
+    paths, topics = [], set()
+    for pid, c in layout["configById"].items():
+        if pid.startswith("Plot!"):
+            paths += [p["value"] for p in c["paths"]]
+        elif pid.startswith("RawMessages!"):
+            topics.add(c["topicPath"])
+        elif pid.startswith("3D!"):
+            topics |= set(c["topics"])
+    assert paths
+    for p in paths:
+        topic, _, field = p.partition(".")
+        topics.add(topic)
+        cls = _msg_class(EXPECTED[topic])
+        name = re.sub(r"\[\d+\]$", "", field)
+        assert name in cls.get_fields_and_field_types(), f"{p}: {EXPECTED[topic]} has no field {name}"
+    unknown = topics - set(EXPECTED)
+    assert not unknown, unknown
+    for system in ("shoulder", "rod", "snake", "spatial"):
+        assert any(t.startswith(f"/{system}/") for t in topics), system
