@@ -36,6 +36,11 @@
 //! against a system that is already running (`continuum foxglove`), and is added by the launcher exactly like
 //! `--record` adds the recorder.
 //!
+//! Bad client input (malformed JSON, unknown ops or channels, binary garbage) is handled inside the SDK: it is
+//! answered or the connection dropped, never a panic here; the SDK reports through `tracing`, which this
+//! process does not print (turning on `tracing`'s `log` feature would also route ros2-client's events into
+//! every node's log).
+//!
 //! Output: one line `foxglove_listening {"url": "ws://ADDR:PORT", "port": PORT}` on stdout once the server
 //! listens (with `--listen 0` the port is chosen by the OS), and at shutdown one line
 //! `foxglove_counts {"forwarded": {topic: n}, ...}`: the samples read from DDS and handed to the clients'
