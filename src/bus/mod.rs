@@ -3,6 +3,7 @@
 
 pub mod declared;
 pub mod diagnostics;
+pub mod foxglove;
 pub mod lifecycle;
 pub mod logging;
 pub mod msgs;

@@ -417,6 +417,7 @@ mod tests {
             record: None,
             record_topics: None,
             recorder: "recorder".into(),
+            foxglove: None,
             no_status: true,
             status_interval: None,
             lifecycle: LifecycleMode::Auto,
