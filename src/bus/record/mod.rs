@@ -4,5 +4,6 @@
 pub mod bag;
 pub mod defs;
 pub mod recorder;
+pub mod type_description;
 
 pub use recorder::run;
