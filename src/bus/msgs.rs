@@ -13,6 +13,9 @@ pub trait RosMessage: Serialize + for<'de> Deserialize<'de> + Send + Sync + 'sta
     const PACKAGE: &'static str;
     /// Type name, e.g. `JointState`.
     const NAME: &'static str;
+    /// REP 2011 type hash, `RIHS01_<hex>`, generated at build time from the type's `.msg` file
+    /// ([`crate::bus::record::defs`]); announced by every endpoint of this type.
+    const TYPE_HASH: &'static str;
 }
 
 /// A message with a header stamp (`None` for types without a header): what sim time reads a step from.
@@ -33,6 +36,8 @@ macro_rules! ros_message {
         impl RosMessage for $t {
             const PACKAGE: &'static str = $pkg;
             const NAME: &'static str = $name;
+            const TYPE_HASH: &'static str =
+                crate::bus::record::defs::hash_of(concat!($pkg, "/msg/", $name));
         }
     };
 }

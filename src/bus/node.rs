@@ -308,7 +308,9 @@ impl NodeCore {
             .map_err(|e| anyhow!("topic {topic}: {e}"))
     }
 
-    /// The DDS topic of ROS topic `topic` (resolved) with type `package/msg/name`.
+    /// The DDS topic of ROS topic `topic` (resolved) with type `package/msg/name`. Its publishers and
+    /// subscriptions announce the type's RIHS01 hash (USER_DATA `typehash=...;`, as rmw does) when the type is
+    /// one of the embedded definitions ([`crate::bus::record::defs`]).
     pub fn topic_of_type(
         &mut self,
         topic: &str,
@@ -317,8 +319,12 @@ impl NodeCore {
     ) -> anyhow::Result<rustdds::Topic> {
         let full = self.topic_name(topic)?;
         let n = Name::parse(&full).map_err(|e| anyhow!("topic name {full}: {e:?}"))?;
+        let mut ty = MessageTypeName::new(package, name);
+        if let Some(d) = crate::bus::record::defs::find(&format!("{package}/msg/{name}")) {
+            ty = ty.with_type_hash(d.type_hash);
+        }
         self.ros_mut()?
-            .create_topic(&n, MessageTypeName::new(package, name), &qos())
+            .create_topic(&n, ty, &qos())
             .map_err(|e| anyhow!("topic {full}: {e:?}"))
     }
 

@@ -85,7 +85,7 @@ impl Observer {
         let t = node
             .create_topic(
                 &Name::parse(topic).map_err(|e| anyhow!("topic {topic}: {e:?}"))?,
-                MessageTypeName::new(M::PACKAGE, M::NAME),
+                MessageTypeName::new(M::PACKAGE, M::NAME).with_type_hash(M::TYPE_HASH),
                 &qos(),
             )
             .map_err(|e| anyhow!("topic {topic}: {e:?}"))?;
