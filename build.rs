@@ -1,9 +1,11 @@
-//! Build script: the RIHS01 type hash (REP 2011) of every message type the crate embeds, computed from the
-//! `.msg` files at build time: ours (`msg/msg/*.msg`, package `continuum_msgs`) and the upstream copies in
-//! `src/bus/record/defs/<pkg>/<Type>.msg`. Writes `$OUT_DIR/type_hashes.rs`, a sorted table of
-//! `("pkg/msg/Type", "RIHS01_<hex>")` that `src/bus/record/defs.rs` includes. The description and its canonical
-//! JSON come from `src/bus/record/type_description.rs` (shared with the crate's unit tests); the hash is the
-//! SHA-256 of that JSON, as `rosidl_generator_type_description.calculate_type_hash` computes it.
+//! Build script: the RIHS01 type hash (REP 2011) of every message and service type the crate embeds, computed
+//! from the `.msg` / `.srv` files at build time: ours (`msg/msg/*.msg`, package `continuum_msgs`) and the
+//! upstream copies in `src/bus/record/defs/<pkg>/<Type>.msg` (and `.srv`: the parameter services). Writes
+//! `$OUT_DIR/type_hashes.rs`, a sorted table of `("pkg/msg/Type", "RIHS01_<hex>")` (services as `pkg/srv/Type`,
+//! with their `_Request`, `_Response` and `_Event` types) that `src/bus/record/defs.rs` includes. The
+//! descriptions and their canonical JSON come from `src/bus/record/type_description.rs` (shared with the
+//! crate's unit tests); the hash is the SHA-256 of that JSON, as
+//! `rosidl_generator_type_description.calculate_type_hash` computes it.
 
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
@@ -17,7 +19,7 @@ fn msg_files(dir: &Path) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
         .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
         .map(|e| e.expect("read_dir entry").path())
-        .filter(|p| p.extension().is_some_and(|x| x == "msg"))
+        .filter(|p| p.extension().is_some_and(|x| x == "msg" || x == "srv"))
         .collect();
     v.sort();
     v
@@ -54,9 +56,15 @@ fn main() {
         let text =
             std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let ty = path.file_stem().unwrap().to_string_lossy();
-        let d = type_description::parse_msg(pkg, &ty, &text)
-            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        types.insert(d.type_name.clone(), d);
+        let descs = if path.extension().is_some_and(|x| x == "srv") {
+            type_description::parse_srv(pkg, &ty, &text)
+        } else {
+            type_description::parse_msg(pkg, &ty, &text).map(|d| vec![d])
+        }
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        for d in descs {
+            types.insert(d.type_name.clone(), d);
+        }
     }
 
     let mut out = String::from(

@@ -57,8 +57,11 @@ pub fn localhost_only() -> bool {
     }
 }
 
-/// The DDS participant of a node on `domain_id`, on loopback only when [`localhost_only`].
+/// The DDS participant of a node on `domain_id`, on loopback only when [`localhost_only`]. Registers the
+/// generated type hashes with ros2-client first ([`ros2_client::set_type_hash_lookup`]), so that the endpoints
+/// it creates itself (parameter services, `/parameter_events`, `/rosout`, `ros_discovery_info`) announce theirs.
 pub fn dds_context(domain_id: u16) -> anyhow::Result<Context> {
+    ros2_client::set_type_hash_lookup(crate::bus::record::defs::type_hash);
     let err = |e: &dyn std::fmt::Debug| {
         anyhow!("cannot create the DDS participant on domain {domain_id}: {e:?}")
     };

@@ -96,6 +96,21 @@ pub const DEFS: &[MsgDef] = &[
     std_def!("visualization_msgs", "MeshFile"),
     std_def!("visualization_msgs", "UVCoordinate"),
     std_def!("rosgraph_msgs", "Clock"),
+    // what ros2-client's own endpoints carry: parameter events, rosout, ros_discovery_info, and the messages
+    // the parameter services' types (`.srv` files beside them) reference
+    std_def!("rcl_interfaces", "Parameter"),
+    std_def!("rcl_interfaces", "ParameterValue"),
+    std_def!("rcl_interfaces", "ParameterDescriptor"),
+    std_def!("rcl_interfaces", "FloatingPointRange"),
+    std_def!("rcl_interfaces", "IntegerRange"),
+    std_def!("rcl_interfaces", "SetParametersResult"),
+    std_def!("rcl_interfaces", "ListParametersResult"),
+    std_def!("rcl_interfaces", "ParameterEvent"),
+    std_def!("rcl_interfaces", "Log"),
+    std_def!("service_msgs", "ServiceEventInfo"),
+    std_def!("rmw_dds_common", "Gid"),
+    std_def!("rmw_dds_common", "NodeEntitiesInfo"),
+    std_def!("rmw_dds_common", "ParticipantEntitiesInfo"),
     our_def!("ShoulderSetpoint"),
     our_def!("ShoulderControllerState"),
     our_def!("RodControllerState"),
@@ -111,6 +126,15 @@ pub fn canonical(name: &str) -> String {
         [pkg, ty] => format!("{pkg}/msg/{ty}"),
         _ => name.to_string(),
     }
+}
+
+/// The generated RIHS01 hash of a message or service type (`pkg/msg/Type`, `pkg/srv/Type`), `None` for a type
+/// without an embedded `.msg` / `.srv` file.
+pub fn type_hash(name: &str) -> Option<&'static str> {
+    TYPE_HASHES
+        .binary_search_by(|(n, _)| (*n).cmp(name))
+        .ok()
+        .map(|i| TYPE_HASHES[i].1)
 }
 
 /// The embedded definition of `name` (`pkg/msg/Type` or `pkg/Type`).
@@ -362,8 +386,26 @@ mod tests {
         for (name, want) in CHECKED_BY_HAND {
             assert_eq!(find(name).map(|d| d.type_hash), Some(*want), "{name}");
         }
-        assert_eq!(DEFS.len(), CHECKED_BY_HAND.len());
-        assert_eq!(TYPE_HASHES.len(), DEFS.len(), "every .msg file is in DEFS");
         assert!(TYPE_HASHES.windows(2).all(|w| w[0].0 < w[1].0));
+        for (name, _) in TYPE_HASHES.iter().filter(|(n, _)| n.contains("/msg/")) {
+            assert!(find(name).is_some(), "{name}: a .msg file not in DEFS");
+        }
+    }
+
+    /// Services (the parameter services of every node): `share/rcl_interfaces/srv/<T>.json` of the wheels.
+    #[test]
+    fn generated_service_hashes_equal_the_wheels() {
+        for (name, want) in [
+            (
+                "rcl_interfaces/srv/GetParameters",
+                "RIHS01_bf9803d5c74cf989a5de3e0c2e99444599a627c7ff75f97b8c05b01003675cbc",
+            ),
+            (
+                "rcl_interfaces/srv/GetParameters_Event",
+                "RIHS01_84eeb9247b09067c35bd8750d5c8555b700e394a616737c4624f15ae02e64c4d",
+            ),
+        ] {
+            assert_eq!(type_hash(name), Some(want), "{name}");
+        }
     }
 }

@@ -155,6 +155,58 @@ pub fn parse_msg(pkg: &str, ty: &str, text: &str) -> Result<TypeDesc, String> {
     Ok(TypeDesc { type_name, fields })
 }
 
+/// The individual descriptions of service `pkg/srv/ty` from its `.srv` text, as rosidl builds them
+/// (`add_srv`): the service type (fields `request_message`, `response_message`, `event_message`),
+/// `<ty>_Request` and `<ty>_Response` (the two halves of the text around the `---` line) and `<ty>_Event`
+/// (`info: service_msgs/msg/ServiceEventInfo`, `request` and `response` as sequences of at most one).
+pub fn parse_srv(pkg: &str, ty: &str, text: &str) -> Result<Vec<TypeDesc>, String> {
+    let mut halves = vec![String::new()];
+    for line in text.lines() {
+        if line.trim() == "---" {
+            halves.push(String::new());
+        } else {
+            let h = halves.last_mut().expect("one half");
+            h.push_str(line);
+            h.push('\n');
+        }
+    }
+    let [request, response] = halves.as_slice() else {
+        return Err(format!(
+            "{pkg}/srv/{ty}: want one `---` line, found {}",
+            halves.len() - 1
+        ));
+    };
+    let name = |suffix: &str| format!("{pkg}/srv/{ty}{suffix}");
+    let nested = |field: &str, type_id: u8, capacity: u64, nested: String| Field {
+        name: field.to_string(),
+        type_id,
+        capacity,
+        string_capacity: 0,
+        nested_type_name: nested,
+    };
+    let mut req = parse_msg(pkg, &format!("{ty}_Request"), request)?;
+    let mut resp = parse_msg(pkg, &format!("{ty}_Response"), response)?;
+    req.type_name = name("_Request");
+    resp.type_name = name("_Response");
+    let event = TypeDesc {
+        type_name: name("_Event"),
+        fields: vec![
+            nested("info", 1, 0, "service_msgs/msg/ServiceEventInfo".into()),
+            nested("request", 97, 1, name("_Request")),
+            nested("response", 97, 1, name("_Response")),
+        ],
+    };
+    let srv = TypeDesc {
+        type_name: name(""),
+        fields: vec![
+            nested("request_message", 1, 0, name("_Request")),
+            nested("response_message", 1, 0, name("_Response")),
+            nested("event_message", 1, 0, name("_Event")),
+        ],
+    };
+    Ok(vec![srv, req, resp, event])
+}
+
 fn json_str(out: &mut String, s: &str) {
     out.push('"');
     for c in s.chars() {
@@ -303,5 +355,23 @@ mod tests {
             "{j}"
         );
         assert!(hashable_json("p/msg/X", &types).is_err());
+    }
+
+    #[test]
+    fn a_service_is_four_types() {
+        let v = parse_srv("p", "S", "string[] names\n---\nParameterValue[] values\n").unwrap();
+        let names: Vec<&str> = v.iter().map(|d| d.type_name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "p/srv/S",
+                "p/srv/S_Request",
+                "p/srv/S_Response",
+                "p/srv/S_Event"
+            ]
+        );
+        assert_eq!(v[2].fields[0].nested_type_name, "p/msg/ParameterValue");
+        assert_eq!((v[3].fields[1].type_id, v[3].fields[1].capacity), (97, 1));
+        assert!(parse_srv("p", "S", "int8 a\n").is_err());
     }
 }
