@@ -10,6 +10,8 @@
 //! - a participant that discovers a new one announces itself and its endpoints again ~1 s and ~3 s later (a fake
 //!   participant made of a UDP socket counts the announcements; RustDDS 0.15.1 sent one quick response, then
 //!   nothing for 10 s).
+//! - a writer and a reader announce their USER_DATA (`typehash=RIHS01_<hex>;`, the type's hash) in discovery and
+//!   another participant reads it back (RustDDS 0.15.1 announced none).
 //!
 //! Every wait polls a condition with a deadline.
 
@@ -589,4 +591,44 @@ fn a_service_reply_of_many_fragments_arrives() {
         );
     }
     procs.assert_alive();
+}
+
+/// PATCHES.md 7 (RustDDS) and 2 (ros2-client): a publisher and a subscription of ours announce
+/// `typehash=<RIHS01 hash of the type>;` as USER_DATA in their discovery data (PID_USER_DATA), and another RustDDS
+/// participant reads exactly those octets back (its participant status events). Upstream announced no USER_DATA.
+#[test]
+fn endpoints_announce_their_type_hash_in_user_data() {
+    use rustdds::dds::statusevents::{DomainParticipantStatusEvent, StatusEvented};
+    let domain = private_domain();
+    let listener_ctx: Context = dds_context(domain).expect("DDS participant");
+    let listener = listener_ctx.domain_participant().status_listener();
+    let (_, mut node) = participant(domain, "typed");
+    let _p = publisher::<Float64>(&mut node, "/dds_loopback/typed");
+    let _s = subscribe::<Float64>(&mut node, "/dds_loopback/typed");
+    let want = format!("typehash={};", Float64::TYPE_HASH).into_bytes();
+    assert!(Float64::TYPE_HASH.starts_with("RIHS01_"));
+    let (mut writer, mut reader) = (None, None);
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(20) && (writer.is_none() || reader.is_none()) {
+        match listener.try_recv_status() {
+            Some(DomainParticipantStatusEvent::WriterDetected { writer: w })
+                if w.topic_name == "rt/dds_loopback/typed" =>
+            {
+                writer = Some(w.user_data)
+            }
+            Some(DomainParticipantStatusEvent::ReaderDetected { reader: r })
+                if r.topic_name == "rt/dds_loopback/typed" =>
+            {
+                reader = Some(r.user_data)
+            }
+            Some(_) => {}
+            None => std::thread::sleep(Duration::from_millis(5)),
+        }
+    }
+    let show = |u: &Option<Vec<u8>>| u.as_ref().map(|u| String::from_utf8_lossy(u).into_owned());
+    assert_eq!(
+        (show(&writer), show(&reader)),
+        (show(&Some(want.clone())), show(&Some(want))),
+        "USER_DATA of the writer and the reader as discovered (None: not discovered within 20 s), domain {domain}"
+    );
 }
