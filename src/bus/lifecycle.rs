@@ -197,6 +197,8 @@ pub struct TransitionEvent {
 impl RosMessage for TransitionEvent {
     const PACKAGE: &'static str = "lifecycle_msgs";
     const NAME: &'static str = "TransitionEvent";
+    const TYPE_HASH: &'static str =
+        crate::bus::record::defs::hash_of("lifecycle_msgs/msg/TransitionEvent");
 }
 
 /// `lifecycle_msgs/srv/ChangeState` request.
