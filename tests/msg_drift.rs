@@ -1,11 +1,13 @@
-//! The Rust wire structs must match `msg/msg/*.msg` (and the upstream standard definitions) field for field:
-//! names, order, types and fixed array sizes. A schema-recording serde `Serializer` walks a sample value of each
-//! struct and yields its field list; the `.msg` text is parsed independently; the two must be equal.
-//! Renaming, reordering, retyping or resizing a field on either side fails this test.
+//! The Rust wire structs must match `msg/msg/*.msg` and the upstream standard definitions (the verbatim copies in
+//! `src/bus/record/defs/<pkg>/`, checked against the installed ROS 2 wheels by `tests/rclpy/test_recorder.py`)
+//! field for field: names, order, types and fixed array sizes. `serde-reflection` traces each struct's format
+//! from its `Deserialize` implementation (what the wire decoder runs; no sample values needed); the `.msg` text is
+//! parsed independently; the two must be equal. Renaming, reordering, retyping or resizing a field on either side
+//! fails this test.
 
+use continuum_control::bus::lifecycle;
 use continuum_control::bus::msgs::*;
-use serde::ser::{self, Serialize};
-use std::fmt;
+use serde_reflection::{ContainerFormat, Format, Registry, Samples, Tracer, TracerConfig};
 
 /// A flattened field type.
 #[derive(Debug, Clone, PartialEq)]
@@ -16,274 +18,104 @@ enum Ty {
     Struct(Vec<(String, Ty)>),
 }
 
-#[derive(Debug)]
-struct SchemaErr(String);
-impl fmt::Display for SchemaErr {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-impl std::error::Error for SchemaErr {}
-impl ser::Error for SchemaErr {
-    fn custom<T: fmt::Display>(m: T) -> Self {
-        SchemaErr(m.to_string())
-    }
-}
-
-struct Rec;
-struct SeqRec {
-    elems: Vec<Ty>,
-    fixed: Option<usize>,
-}
-struct StructRec {
-    fields: Vec<(String, Ty)>,
-}
-
-fn rec<T: Serialize + ?Sized>(v: &T) -> Ty {
-    v.serialize(Rec).expect("schema recording")
-}
-
-impl ser::Serializer for Rec {
-    type Ok = Ty;
-    type Error = SchemaErr;
-    type SerializeSeq = SeqRec;
-    type SerializeTuple = SeqRec;
-    type SerializeTupleStruct = SeqRec;
-    type SerializeTupleVariant = ser::Impossible<Ty, SchemaErr>;
-    type SerializeMap = ser::Impossible<Ty, SchemaErr>;
-    type SerializeStruct = StructRec;
-    type SerializeStructVariant = ser::Impossible<Ty, SchemaErr>;
-    fn serialize_bool(self, _: bool) -> Result<Ty, SchemaErr> {
-        Ok(Ty::Prim("bool"))
-    }
-    fn serialize_i8(self, _: i8) -> Result<Ty, SchemaErr> {
-        Ok(Ty::Prim("int8"))
-    }
-    fn serialize_i16(self, _: i16) -> Result<Ty, SchemaErr> {
-        Ok(Ty::Prim("int16"))
-    }
-    fn serialize_i32(self, _: i32) -> Result<Ty, SchemaErr> {
-        Ok(Ty::Prim("int32"))
-    }
-    fn serialize_i64(self, _: i64) -> Result<Ty, SchemaErr> {
-        Ok(Ty::Prim("int64"))
-    }
-    fn serialize_u8(self, _: u8) -> Result<Ty, SchemaErr> {
-        Ok(Ty::Prim("uint8"))
-    }
-    fn serialize_u16(self, _: u16) -> Result<Ty, SchemaErr> {
-        Ok(Ty::Prim("uint16"))
-    }
-    fn serialize_u32(self, _: u32) -> Result<Ty, SchemaErr> {
-        Ok(Ty::Prim("uint32"))
-    }
-    fn serialize_u64(self, _: u64) -> Result<Ty, SchemaErr> {
-        Ok(Ty::Prim("uint64"))
-    }
-    fn serialize_f32(self, _: f32) -> Result<Ty, SchemaErr> {
-        Ok(Ty::Prim("float32"))
-    }
-    fn serialize_f64(self, _: f64) -> Result<Ty, SchemaErr> {
-        Ok(Ty::Prim("float64"))
-    }
-    fn serialize_char(self, _: char) -> Result<Ty, SchemaErr> {
-        Err(SchemaErr("char has no ROS type".into()))
-    }
-    fn serialize_str(self, _: &str) -> Result<Ty, SchemaErr> {
-        Ok(Ty::Prim("string"))
-    }
-    fn serialize_bytes(self, _: &[u8]) -> Result<Ty, SchemaErr> {
-        Ok(Ty::Seq(Box::new(Ty::Prim("uint8"))))
-    }
-    fn serialize_none(self) -> Result<Ty, SchemaErr> {
-        Err(SchemaErr("Option has no ROS type".into()))
-    }
-    fn serialize_some<T: Serialize + ?Sized>(self, _: &T) -> Result<Ty, SchemaErr> {
-        Err(SchemaErr("Option has no ROS type".into()))
-    }
-    fn serialize_unit(self) -> Result<Ty, SchemaErr> {
-        Err(SchemaErr("unit".into()))
-    }
-    fn serialize_unit_struct(self, _: &'static str) -> Result<Ty, SchemaErr> {
-        Err(SchemaErr("unit struct".into()))
-    }
-    fn serialize_unit_variant(
-        self,
-        _: &'static str,
-        _: u32,
-        _: &'static str,
-    ) -> Result<Ty, SchemaErr> {
-        Err(SchemaErr("enum".into()))
-    }
-    fn serialize_newtype_struct<T: Serialize + ?Sized>(
-        self,
-        _: &'static str,
-        v: &T,
-    ) -> Result<Ty, SchemaErr> {
-        v.serialize(Rec)
-    }
-    fn serialize_newtype_variant<T: Serialize + ?Sized>(
-        self,
-        _: &'static str,
-        _: u32,
-        _: &'static str,
-        _: &T,
-    ) -> Result<Ty, SchemaErr> {
-        Err(SchemaErr("enum".into()))
-    }
-    fn serialize_seq(self, _: Option<usize>) -> Result<SeqRec, SchemaErr> {
-        Ok(SeqRec {
-            elems: vec![],
-            fixed: None,
-        })
-    }
-    fn serialize_tuple(self, len: usize) -> Result<SeqRec, SchemaErr> {
-        Ok(SeqRec {
-            elems: vec![],
-            fixed: Some(len),
-        })
-    }
-    fn serialize_tuple_struct(self, _: &'static str, len: usize) -> Result<SeqRec, SchemaErr> {
-        Ok(SeqRec {
-            elems: vec![],
-            fixed: Some(len),
-        })
-    }
-    fn serialize_tuple_variant(
-        self,
-        _: &'static str,
-        _: u32,
-        _: &'static str,
-        _: usize,
-    ) -> Result<Self::SerializeTupleVariant, SchemaErr> {
-        Err(SchemaErr("enum".into()))
-    }
-    fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, SchemaErr> {
-        Err(SchemaErr("map has no ROS type".into()))
-    }
-    fn serialize_struct(self, _: &'static str, _: usize) -> Result<StructRec, SchemaErr> {
-        Ok(StructRec { fields: vec![] })
-    }
-    fn serialize_struct_variant(
-        self,
-        _: &'static str,
-        _: u32,
-        _: &'static str,
-        _: usize,
-    ) -> Result<Self::SerializeStructVariant, SchemaErr> {
-        Err(SchemaErr("enum".into()))
+fn flatten(f: &Format, reg: &Registry) -> Ty {
+    match f {
+        Format::TypeName(n) => match reg.get(n) {
+            Some(ContainerFormat::Struct(fields)) => Ty::Struct(
+                fields
+                    .iter()
+                    .map(|nf| (nf.name.clone(), flatten(&nf.value, reg)))
+                    .collect(),
+            ),
+            other => panic!("{n}: not a struct on the wire: {other:?}"),
+        },
+        Format::Seq(inner) => Ty::Seq(Box::new(flatten(inner, reg))),
+        Format::TupleArray { content, size } => Ty::Fixed(Box::new(flatten(content, reg)), *size),
+        Format::Bool => Ty::Prim("bool"),
+        Format::I8 => Ty::Prim("int8"),
+        Format::I16 => Ty::Prim("int16"),
+        Format::I32 => Ty::Prim("int32"),
+        Format::I64 => Ty::Prim("int64"),
+        Format::U8 => Ty::Prim("uint8"),
+        Format::U16 => Ty::Prim("uint16"),
+        Format::U32 => Ty::Prim("uint32"),
+        Format::U64 => Ty::Prim("uint64"),
+        Format::F32 => Ty::Prim("float32"),
+        Format::F64 => Ty::Prim("float64"),
+        Format::Str => Ty::Prim("string"),
+        other => panic!("no ROS wire type for serde format {other:?}"),
     }
 }
 
-impl SeqRec {
-    fn finish(self) -> Result<Ty, SchemaErr> {
-        let first = self.elems.first().cloned().ok_or_else(|| {
-            SchemaErr("empty sequence in sample: give every Vec one element".into())
-        })?;
-        if self.elems.iter().any(|e| *e != first) {
-            return Err(SchemaErr("heterogeneous sequence".into()));
-        }
-        Ok(match self.fixed {
-            Some(n) => Ty::Fixed(Box::new(first), n),
-            None => Ty::Seq(Box::new(first)),
-        })
-    }
-}
-impl ser::SerializeSeq for SeqRec {
-    type Ok = Ty;
-    type Error = SchemaErr;
-    fn serialize_element<T: Serialize + ?Sized>(&mut self, v: &T) -> Result<(), SchemaErr> {
-        self.elems.push(v.serialize(Rec)?);
-        Ok(())
-    }
-    fn end(self) -> Result<Ty, SchemaErr> {
-        self.finish()
-    }
-}
-impl ser::SerializeTuple for SeqRec {
-    type Ok = Ty;
-    type Error = SchemaErr;
-    fn serialize_element<T: Serialize + ?Sized>(&mut self, v: &T) -> Result<(), SchemaErr> {
-        self.elems.push(v.serialize(Rec)?);
-        Ok(())
-    }
-    fn end(self) -> Result<Ty, SchemaErr> {
-        self.finish()
-    }
-}
-impl ser::SerializeTupleStruct for SeqRec {
-    type Ok = Ty;
-    type Error = SchemaErr;
-    fn serialize_field<T: Serialize + ?Sized>(&mut self, v: &T) -> Result<(), SchemaErr> {
-        self.elems.push(v.serialize(Rec)?);
-        Ok(())
-    }
-    fn end(self) -> Result<Ty, SchemaErr> {
-        self.finish()
-    }
-}
-impl ser::SerializeStruct for StructRec {
-    type Ok = Ty;
-    type Error = SchemaErr;
-    fn serialize_field<T: Serialize + ?Sized>(
-        &mut self,
-        key: &'static str,
-        v: &T,
-    ) -> Result<(), SchemaErr> {
-        self.fields.push((key.to_string(), v.serialize(Rec)?));
-        Ok(())
-    }
-    fn end(self) -> Result<Ty, SchemaErr> {
-        Ok(Ty::Struct(self.fields))
-    }
-}
-
-// ---- the .msg side -------------------------------------------------------------------------------------------
-
-/// Standard definitions we mirror (upstream text, comments and constants dropped).
-fn standard(name: &str) -> Option<&'static str> {
-    Some(match name {
-        "builtin_interfaces/Time" => "int32 sec\nuint32 nanosec\n",
-        "std_msgs/Header" => "builtin_interfaces/Time stamp\nstring frame_id\n",
-        "sensor_msgs/JointState" => {
-            "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n"
-        }
-        "diagnostic_msgs/KeyValue" => "string key\nstring value\n",
-        "std_msgs/Float64" => "float64 data\n",
-        // visualization_msgs/Marker as shipped in the ROS 2 Kilted wheels (constants dropped)
-        "visualization_msgs/Marker" => {
-            "std_msgs/Header header\nstring ns\nint32 id\nint32 type\nint32 action\ngeometry_msgs/Pose pose\n\
-             geometry_msgs/Vector3 scale\nstd_msgs/ColorRGBA color\nbuiltin_interfaces/Duration lifetime\n\
-             bool frame_locked\ngeometry_msgs/Point[] points\nstd_msgs/ColorRGBA[] colors\nstring texture_resource\n\
-             sensor_msgs/CompressedImage texture\nUVCoordinate[] uv_coordinates\nstring text\nstring mesh_resource\n\
-             MeshFile mesh_file\nbool mesh_use_embedded_materials\n"
-        }
-        "visualization_msgs/UVCoordinate" => "float32 u\nfloat32 v\n",
-        "visualization_msgs/MeshFile" => "string filename\nuint8[] data\n",
-        "sensor_msgs/CompressedImage" => "std_msgs/Header header\nstring format\nuint8[] data\n",
-        "geometry_msgs/Pose" => "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n",
-        "geometry_msgs/PointStamped" => "std_msgs/Header header\ngeometry_msgs/Point point\n",
-        "geometry_msgs/Point" => "float64 x\nfloat64 y\nfloat64 z\n",
-        "geometry_msgs/Quaternion" => "float64 x\nfloat64 y\nfloat64 z\nfloat64 w\n",
-        "geometry_msgs/Vector3" => "float64 x\nfloat64 y\nfloat64 z\n",
-        "std_msgs/ColorRGBA" => "float32 r\nfloat32 g\nfloat32 b\nfloat32 a\n",
-        "builtin_interfaces/Duration" => "int32 sec\nuint32 nanosec\n",
-        "diagnostic_msgs/DiagnosticStatus" => {
-            "byte level\nstring name\nstring message\nstring hardware_id\ndiagnostic_msgs/KeyValue[] values\n"
-        }
-        "diagnostic_msgs/DiagnosticArray" => "std_msgs/Header header\ndiagnostic_msgs/DiagnosticStatus[] status\n",
-        _ => return None,
-    })
+/// The wire format of `T`, traced through its `Deserialize`.
+fn rec<T: for<'de> serde::Deserialize<'de>>() -> Ty {
+    let mut tracer = Tracer::new(TracerConfig::default());
+    let samples = Samples::new();
+    let (format, _) = tracer.trace_type::<T>(&samples).expect("trace");
+    let reg = tracer.registry().expect("registry");
+    flatten(&format, &reg)
 }
 
 fn msg_text(pkg_type: &str) -> String {
-    if let Some(t) = standard(pkg_type) {
-        return t.to_string();
-    }
     let (pkg, ty) = pkg_type.split_once('/').expect("pkg/Type");
-    assert_eq!(pkg, "continuum_msgs", "unknown package in {pkg_type}");
-    let path = format!("{}/msg/msg/{ty}.msg", env!("CARGO_MANIFEST_DIR"));
+    let root = env!("CARGO_MANIFEST_DIR");
+    let path = if pkg == "continuum_msgs" {
+        format!("{root}/msg/msg/{ty}.msg")
+    } else {
+        format!("{root}/src/bus/record/defs/{pkg}/{ty}.msg")
+    };
     std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+/// The fields of a `.msg` text (constants are not on the wire; a default value after the name is ignored).
+fn parse_fields(text: &str, pkg: &str) -> Ty {
+    let mut fields = vec![];
+    for line in text.lines() {
+        let line = line.split('#').next().unwrap().trim();
+        if line.is_empty() {
+            continue;
+        }
+        let mut it = line.split_whitespace();
+        let ty = it.next().unwrap();
+        let rest: String = it.collect::<Vec<_>>().join(" ");
+        if rest.contains('=') {
+            continue; // a constant: not on the wire
+        }
+        let name = rest.split_whitespace().next().expect("field name");
+        fields.push((name.to_string(), parse_type(ty, pkg)));
+    }
+    if fields.is_empty() {
+        // rosidl gives an empty structure one member (what goes on the wire)
+        fields.push((
+            "structure_needs_at_least_one_member".into(),
+            Ty::Prim("uint8"),
+        ));
+    }
+    Ty::Struct(fields)
+}
+
+fn parse_msg(pkg_type: &str) -> Ty {
+    let pkg = pkg_type.split('/').next().unwrap();
+    parse_fields(&msg_text(pkg_type), pkg)
+}
+
+/// The request and response of `pkg/Srv`.
+fn parse_srv(pkg_type: &str) -> (Ty, Ty) {
+    let (pkg, ty) = pkg_type.split_once('/').expect("pkg/Type");
+    let path = format!(
+        "{}/src/bus/record/defs/{pkg}/{ty}.srv",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let at = text
+        .lines()
+        .position(|l| l.trim() == "---")
+        .expect("--- in a .srv");
+    let lines: Vec<&str> = text.lines().collect();
+    (
+        parse_fields(&lines[..at].join("\n"), pkg),
+        parse_fields(&lines[at + 1..].join("\n"), pkg),
+    )
 }
 
 fn parse_type(t: &str, pkg: &str) -> Ty {
@@ -319,34 +151,15 @@ fn parse_type(t: &str, pkg: &str) -> Ty {
         // ROS 2 maps `byte` and `char` to octet / uint8 in CDR.
         "byte" | "char" => Ty::Prim("uint8"),
         "Header" => parse_msg("std_msgs/Header"),
+        "time" => parse_msg("builtin_interfaces/Time"),
+        "duration" => parse_msg("builtin_interfaces/Duration"),
         other if other.contains('/') => parse_msg(other),
         other => parse_msg(&format!("{pkg}/{other}")),
     }
 }
 
-fn parse_msg(pkg_type: &str) -> Ty {
-    let pkg = pkg_type.split('/').next().unwrap().to_string();
-    let text = msg_text(pkg_type);
-    let mut fields = vec![];
-    for line in text.lines() {
-        let line = line.split('#').next().unwrap().trim();
-        if line.is_empty() {
-            continue;
-        }
-        let mut it = line.split_whitespace();
-        let ty = it.next().unwrap();
-        let rest: String = it.collect::<Vec<_>>().join(" ");
-        if rest.contains('=') {
-            continue; // a constant: not on the wire
-        }
-        let name = rest.split_whitespace().next().expect("field name");
-        fields.push((name.to_string(), parse_type(ty, &pkg)));
-    }
-    Ty::Struct(fields)
-}
-
-fn check<T: Serialize>(sample: &T, pkg_type: &str) {
-    let rust = rec(sample);
+fn check<T: for<'de> serde::Deserialize<'de>>(pkg_type: &str) {
+    let rust = rec::<T>();
     let msg = parse_msg(pkg_type);
     assert_eq!(
         rust, msg,
@@ -354,117 +167,67 @@ fn check<T: Serialize>(sample: &T, pkg_type: &str) {
     );
 }
 
-fn header() -> Header {
-    Header {
-        stamp: Time { sec: 1, nanosec: 2 },
-        frame_id: "base".into(),
-    }
-}
-
 #[test]
-fn joint_state_matches_sensor_msgs() {
-    let js = JointState {
-        header: header(),
-        name: vec!["leg1".into()],
-        position: vec![0.1],
-        velocity: vec![0.2],
-        effort: vec![0.3],
-    };
-    check(&js, "sensor_msgs/JointState");
+fn standard_types_match_their_upstream_definitions() {
     assert_eq!(
         (JointState::PACKAGE, JointState::NAME),
         ("sensor_msgs", "JointState")
     );
+    check::<JointState>("sensor_msgs/JointState");
+    check::<DiagnosticArray>("diagnostic_msgs/DiagnosticArray");
+    check::<Marker>("visualization_msgs/Marker");
+    check::<Float64>("std_msgs/Float64");
+    check::<PointStamped>("geometry_msgs/PointStamped");
+    check::<Clock>("rosgraph_msgs/Clock");
 }
 
 #[test]
-fn diagnostic_array_matches_diagnostic_msgs() {
-    let d = DiagnosticArray {
-        header: header(),
-        status: vec![DiagnosticStatus {
-            level: 0,
-            name: "n".into(),
-            message: "m".into(),
-            hardware_id: "h".into(),
-            values: vec![KeyValue {
-                key: "k".into(),
-                value: "v".into(),
-            }],
-        }],
-    };
-    check(&d, "diagnostic_msgs/DiagnosticArray");
-}
-
-#[test]
-fn shoulder_setpoint_matches_msg() {
-    check(
-        &ShoulderSetpoint {
-            header: header(),
-            ..Default::default()
-        },
-        "continuum_msgs/ShoulderSetpoint",
-    );
-}
-
-#[test]
-fn shoulder_controller_state_matches_msg() {
-    check(
-        &ShoulderControllerState {
-            header: header(),
-            ..Default::default()
-        },
-        "continuum_msgs/ShoulderControllerState",
-    );
-}
-
-#[test]
-fn marker_matches_visualization_msgs() {
-    let m = Marker {
-        header: header(),
-        points: vec![Point::default()],
-        colors: vec![ColorRGBA::default()],
-        texture: CompressedImage {
-            header: header(),
-            format: "png".into(),
-            data: vec![0],
-        },
-        uv_coordinates: vec![UVCoordinate::default()],
-        mesh_file: MeshFile {
-            filename: "f".into(),
-            data: vec![0],
-        },
-        ..Default::default()
-    };
-    check(&m, "visualization_msgs/Marker");
-}
-
-#[test]
-fn rod_controller_state_and_float64_match() {
-    check(
-        &RodControllerState {
-            header: header(),
-            ..Default::default()
-        },
-        "continuum_msgs/RodControllerState",
-    );
-    check(&Float64 { data: 1.0 }, "std_msgs/Float64");
-    let text = msg_text("continuum_msgs/RodControllerState");
-    for (n, v) in [
-        ("MODE_DISABLED", rod_mode::DISABLED),
-        ("MODE_ACTIVE", rod_mode::ACTIVE),
-        ("MODE_SAFE", rod_mode::SAFE),
-    ] {
-        assert!(
-            text.contains(&format!("uint8 {n}={v}")),
-            "{n} = {v} not in RodControllerState.msg"
-        );
+fn lifecycle_types_match_lifecycle_msgs() {
+    check::<lifecycle::TransitionEvent>("lifecycle_msgs/TransitionEvent");
+    check::<lifecycle::TransitionDescription>("lifecycle_msgs/TransitionDescription");
+    let pairs = [
+        (
+            "lifecycle_msgs/ChangeState",
+            rec::<lifecycle::ChangeStateRequest>(),
+            rec::<lifecycle::ChangeStateResponse>(),
+        ),
+        (
+            "lifecycle_msgs/GetState",
+            rec::<lifecycle::EmptyRequest>(),
+            rec::<lifecycle::GetStateResponse>(),
+        ),
+        (
+            "lifecycle_msgs/GetAvailableStates",
+            rec::<lifecycle::EmptyRequest>(),
+            rec::<lifecycle::GetAvailableStatesResponse>(),
+        ),
+        (
+            "lifecycle_msgs/GetAvailableTransitions",
+            rec::<lifecycle::EmptyRequest>(),
+            rec::<lifecycle::GetAvailableTransitionsResponse>(),
+        ),
+    ];
+    for (srv, req, resp) in pairs {
+        let (want_req, want_resp) = parse_srv(srv);
+        assert_eq!(req, want_req, "{srv} request");
+        assert_eq!(resp, want_resp, "{srv} response");
     }
 }
 
-/// The mode constants in Rust equal the constants declared in the .msg.
 #[test]
-fn shoulder_mode_constants_match_msg() {
-    let text = msg_text("continuum_msgs/ShoulderControllerState");
+fn our_types_match_msg() {
+    check::<ShoulderSetpoint>("continuum_msgs/ShoulderSetpoint");
+    check::<ShoulderControllerState>("continuum_msgs/ShoulderControllerState");
+    check::<RodControllerState>("continuum_msgs/RodControllerState");
+    check::<BackboneSetpoint>("continuum_msgs/BackboneSetpoint");
+    check::<ModuleWrenches>("continuum_msgs/ModuleWrenches");
+    check::<SpatialSetpoint>("continuum_msgs/SpatialSetpoint");
+    check::<SpatialModuleWrenches>("continuum_msgs/SpatialModuleWrenches");
+}
+
+/// `uint8 NAME=value` for every (name, value) in the `.msg` text of `pkg_type`, and no other constant.
+fn constants_are(pkg_type: &str, want: &[(&str, u8)]) {
+    let text = msg_text(pkg_type);
     let consts: Vec<(String, u8)> = text
         .lines()
         .filter_map(|l| {
@@ -476,17 +239,84 @@ fn shoulder_mode_constants_match_msg() {
             ))
         })
         .collect();
-    let want = [
-        ("MODE_DISABLED", shoulder_mode::DISABLED),
-        ("MODE_COMPUTED_TORQUE", shoulder_mode::COMPUTED_TORQUE),
-        ("MODE_PD", shoulder_mode::PD),
-        ("MODE_SAFE", shoulder_mode::SAFE),
+    let mut w: Vec<(String, u8)> = want.iter().map(|(n, v)| (n.to_string(), *v)).collect();
+    w.sort();
+    w.dedup();
+    let mut c = consts.clone();
+    c.sort();
+    assert_eq!(c, w, "{pkg_type}: constants in the .msg vs in Rust");
+}
+
+/// The mode and code constants in Rust equal the constants declared in the `.msg` files (all of them).
+#[test]
+fn constants_match_msg() {
+    use continuum_control::control::spatial::{SPATIAL_PARAM_HELIX, SPATIAL_PARAM_MODAL};
+    use continuum_control::model::backbone::trajectory::{param_code, source_code};
+    constants_are(
+        "continuum_msgs/ShoulderControllerState",
+        &[
+            ("MODE_DISABLED", shoulder_mode::DISABLED),
+            ("MODE_COMPUTED_TORQUE", shoulder_mode::COMPUTED_TORQUE),
+            ("MODE_PD", shoulder_mode::PD),
+            ("MODE_SAFE", shoulder_mode::SAFE),
+        ],
+    );
+    constants_are(
+        "continuum_msgs/RodControllerState",
+        &[
+            ("MODE_DISABLED", rod_mode::DISABLED),
+            ("MODE_ACTIVE", rod_mode::ACTIVE),
+            ("MODE_SAFE", rod_mode::SAFE),
+        ],
+    );
+    constants_are(
+        "continuum_msgs/BackboneSetpoint",
+        &[
+            ("PARAM_ARC", param_code::ARC),
+            ("PARAM_BESSEL", param_code::BESSEL),
+            ("PARAM_TUNNEL", param_code::TUNNEL),
+            ("SOURCE_STATIC", source_code::STATIC),
+            ("SOURCE_TIP_PATH", source_code::TIP_PATH),
+            ("SOURCE_TUNNEL", source_code::TUNNEL),
+            ("SOURCE_GOAL", source_code::GOAL),
+            ("STATUS_OK", backbone_status::OK),
+            ("STATUS_HOLDING", backbone_status::HOLDING),
+        ],
+    );
+    let snake = [
+        ("MODE_WAITING", snake_mode::WAITING),
+        ("MODE_ACTIVE", snake_mode::ACTIVE),
+        ("MODE_HOLD", snake_mode::HOLD),
+        ("MODE_SAFE", snake_mode::SAFE),
+        ("MODE_DISABLED", snake_mode::DISABLED),
     ];
-    assert_eq!(consts.len(), want.len(), "constants in .msg: {consts:?}");
-    for (n, v) in want {
+    constants_are("continuum_msgs/ModuleWrenches", &snake);
+    constants_are("continuum_msgs/SpatialModuleWrenches", &snake);
+    constants_are(
+        "continuum_msgs/SpatialSetpoint",
+        &[
+            ("PARAM_HELIX", spatial_param::HELIX),
+            ("PARAM_HELIX", SPATIAL_PARAM_HELIX),
+            ("PARAM_SPATIAL_MODAL", spatial_param::SPATIAL_MODAL),
+            ("PARAM_SPATIAL_MODAL", SPATIAL_PARAM_MODAL),
+            ("SOURCE_STATIC", source_code::STATIC),
+            ("SOURCE_TIP_PATH", source_code::TIP_PATH),
+            ("SOURCE_GOAL", source_code::GOAL),
+            ("STATUS_OK", backbone_status::OK),
+            ("STATUS_HOLDING", backbone_status::HOLDING),
+        ],
+    );
+    // lifecycle ids: the state machine's tables against lifecycle_msgs' constants
+    let text = msg_text("lifecycle_msgs/State");
+    for (id, label) in lifecycle::STATES {
+        if id == 0 {
+            assert!(text.contains("uint8 PRIMARY_STATE_UNKNOWN = 0"));
+            continue;
+        }
+        let upper = label.to_uppercase();
         assert!(
-            consts.contains(&(n.to_string(), v)),
-            "{n} = {v} not in .msg: {consts:?}"
+            text.contains(&format!("_STATE_{upper} = {id}")),
+            "state {label} = {id} not in lifecycle_msgs/State.msg"
         );
     }
 }
@@ -514,172 +344,54 @@ fn every_msg_file_is_mirrored() {
     }
 }
 
-/// The recorder itself distinguishes what it must (a self-check, so the comparisons above can fail).
+/// The tracer distinguishes what it must (a self-check, so the comparisons above can fail).
 #[test]
-fn recorder_sees_order_sizes_and_types() {
-    #[derive(serde::Serialize)]
+fn the_tracer_sees_order_sizes_types_and_names() {
+    #[derive(serde::Deserialize)]
+    #[allow(dead_code)]
     struct A {
         x: [f64; 3],
         y: u8,
+        z: Vec<String>,
     }
-    #[derive(serde::Serialize)]
+    #[derive(serde::Deserialize)]
+    #[allow(dead_code)]
     struct B {
         y: u8,
         x: [f64; 3],
+        z: Vec<String>,
     }
-    #[derive(serde::Serialize)]
+    #[derive(serde::Deserialize)]
+    #[allow(dead_code)]
     struct C {
         x: [f64; 4],
         y: u8,
+        z: Vec<String>,
     }
-    #[derive(serde::Serialize)]
+    #[derive(serde::Deserialize)]
+    #[allow(dead_code)]
     struct D {
         x: [f32; 3],
         y: u8,
+        z: Vec<String>,
     }
-    let a = rec(&A { x: [0.0; 3], y: 0 });
-    assert_ne!(a, rec(&B { y: 0, x: [0.0; 3] }));
-    assert_ne!(a, rec(&C { x: [0.0; 4], y: 0 }));
-    assert_ne!(a, rec(&D { x: [0.0; 3], y: 0 }));
-}
-
-#[test]
-fn backbone_setpoint_and_point_stamped_match() {
-    use continuum_control::model::backbone::trajectory::{param_code, source_code};
-    check(
-        &BackboneSetpoint {
-            header: header(),
-            coefficients: vec![1.0],
-            rates: vec![1.0],
-            accelerations: vec![1.0],
-            frame_x: vec![1.0],
-            frame_y: vec![1.0],
-            frame_theta: vec![1.0],
-            leg_lengths: vec![1.0],
-            tunnel_segment_lengths: vec![1.0],
-            tunnel_segment_curvatures: vec![1.0],
-            ..Default::default()
-        },
-        "continuum_msgs/BackboneSetpoint",
-    );
-    check(
-        &PointStamped {
-            header: header(),
-            ..Default::default()
-        },
-        "geometry_msgs/PointStamped",
-    );
-    let text = msg_text("continuum_msgs/BackboneSetpoint");
-    for (n, v) in [
-        ("PARAM_ARC", param_code::ARC),
-        ("PARAM_BESSEL", param_code::BESSEL),
-        ("PARAM_TUNNEL", param_code::TUNNEL),
-        ("SOURCE_STATIC", source_code::STATIC),
-        ("SOURCE_TIP_PATH", source_code::TIP_PATH),
-        ("SOURCE_TUNNEL", source_code::TUNNEL),
-        ("SOURCE_GOAL", source_code::GOAL),
-        ("STATUS_OK", backbone_status::OK),
-        ("STATUS_HOLDING", backbone_status::HOLDING),
-    ] {
-        assert!(
-            text.contains(&format!("uint8 {n}={v}\n")),
-            "{n} = {v} not in BackboneSetpoint.msg"
-        );
+    #[derive(serde::Deserialize)]
+    #[allow(dead_code)]
+    struct E {
+        x: [f64; 3],
+        w: u8,
+        z: Vec<String>,
     }
-}
-
-#[test]
-fn module_wrenches_match_msg() {
-    check(
-        &ModuleWrenches {
-            header: header(),
-            force_x: vec![1.0],
-            force_y: vec![1.0],
-            moment: vec![1.0],
-            leg_forces: vec![1.0],
-            desired_lengths: vec![1.0],
-            desired_rates: vec![1.0],
-            cut_status: vec![1],
-            ..Default::default()
-        },
-        "continuum_msgs/ModuleWrenches",
-    );
-    let text = msg_text("continuum_msgs/ModuleWrenches");
-    for (n, v) in [
-        ("MODE_WAITING", snake_mode::WAITING),
-        ("MODE_ACTIVE", snake_mode::ACTIVE),
-        ("MODE_HOLD", snake_mode::HOLD),
-        ("MODE_SAFE", snake_mode::SAFE),
-        ("MODE_DISABLED", snake_mode::DISABLED),
-    ] {
-        assert!(
-            text.contains(&format!("uint8 {n}={v}\n")),
-            "{n} = {v} not in ModuleWrenches.msg"
-        );
+    #[derive(serde::Deserialize)]
+    #[allow(dead_code)]
+    struct F {
+        x: [f64; 3],
+        y: u8,
+        z: Vec<u8>,
     }
-}
-
-#[test]
-fn spatial_setpoint_matches_msg() {
-    use continuum_control::control::spatial::{SPATIAL_PARAM_HELIX, SPATIAL_PARAM_MODAL};
-    use continuum_control::model::backbone::trajectory::source_code;
-    check(
-        &SpatialSetpoint {
-            header: header(),
-            coefficients: vec![1.0],
-            rates: vec![1.0],
-            accelerations: vec![1.0],
-            frames: vec![Pose::default()],
-            leg_lengths: vec![1.0],
-            ..Default::default()
-        },
-        "continuum_msgs/SpatialSetpoint",
-    );
-    let text = msg_text("continuum_msgs/SpatialSetpoint");
-    for (n, v) in [
-        ("PARAM_HELIX", spatial_param::HELIX),
-        ("PARAM_HELIX", SPATIAL_PARAM_HELIX),
-        ("PARAM_SPATIAL_MODAL", spatial_param::SPATIAL_MODAL),
-        ("PARAM_SPATIAL_MODAL", SPATIAL_PARAM_MODAL),
-        ("SOURCE_STATIC", source_code::STATIC),
-        ("SOURCE_TIP_PATH", source_code::TIP_PATH),
-        ("SOURCE_GOAL", source_code::GOAL),
-        ("STATUS_OK", backbone_status::OK),
-        ("STATUS_HOLDING", backbone_status::HOLDING),
-    ] {
-        assert!(
-            text.contains(&format!("uint8 {n}={v}\n")),
-            "{n} = {v} not in SpatialSetpoint.msg"
-        );
-    }
-}
-
-#[test]
-fn spatial_module_wrenches_match_msg() {
-    check(
-        &SpatialModuleWrenches {
-            header: header(),
-            force: vec![Vector3::default()],
-            moment: vec![Vector3::default()],
-            leg_forces: vec![1.0],
-            desired_lengths: vec![1.0],
-            desired_rates: vec![1.0],
-            cut_status: vec![1],
-            ..Default::default()
-        },
-        "continuum_msgs/SpatialModuleWrenches",
-    );
-    let text = msg_text("continuum_msgs/SpatialModuleWrenches");
-    for (n, v) in [
-        ("MODE_WAITING", snake_mode::WAITING),
-        ("MODE_ACTIVE", snake_mode::ACTIVE),
-        ("MODE_HOLD", snake_mode::HOLD),
-        ("MODE_SAFE", snake_mode::SAFE),
-        ("MODE_DISABLED", snake_mode::DISABLED),
-    ] {
-        assert!(
-            text.contains(&format!("uint8 {n}={v}\n")),
-            "{n} = {v} not in SpatialModuleWrenches.msg"
-        );
+    let a = rec::<A>();
+    assert_eq!(a, parse_fields("float64[3] x\nuint8 y\nstring[] z\n", "p"));
+    for other in [rec::<B>(), rec::<C>(), rec::<D>(), rec::<E>(), rec::<F>()] {
+        assert_ne!(a, other);
     }
 }

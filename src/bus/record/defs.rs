@@ -111,6 +111,11 @@ pub const DEFS: &[MsgDef] = &[
     std_def!("rmw_dds_common", "Gid"),
     std_def!("rmw_dds_common", "NodeEntitiesInfo"),
     std_def!("rmw_dds_common", "ParticipantEntitiesInfo"),
+    // every node's lifecycle services and `~/transition_event` (`crate::bus::lifecycle`)
+    std_def!("lifecycle_msgs", "State"),
+    std_def!("lifecycle_msgs", "Transition"),
+    std_def!("lifecycle_msgs", "TransitionDescription"),
+    std_def!("lifecycle_msgs", "TransitionEvent"),
     our_def!("ShoulderSetpoint"),
     our_def!("ShoulderControllerState"),
     our_def!("RodControllerState"),
