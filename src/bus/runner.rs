@@ -981,6 +981,9 @@ impl<L: NodeLogic> Looper<L> {
                 Err(_) => self.live_dirty.store(true, Ordering::Release),
             }
         }
+        // the state first, then the restart count: `Machine::change` counts the restart before it stores the goal
+        // state (Release), so a cycle that sees `active` also sees the restart of that `activate`
+        let managed = self.machine.mode();
         let restarts = self.machine.restarts();
         if restarts != self.restarts_seen {
             // lifecycle `configure` / `activate`: start over from here
@@ -988,7 +991,6 @@ impl<L: NodeLogic> Looper<L> {
             self.logic.reset();
             self.guard.reset();
         }
-        let managed = self.machine.mode();
         self.lifecycle = match managed {
             LoopState::Active => Lifecycle::Active,
             LoopState::Inactive => Lifecycle::Inactive,
@@ -1520,10 +1522,14 @@ fn thread_main<L: NodeLogic>(
             'steps: while !stop_node.load(Ordering::Acquire) && !lp.shutdown.load(Ordering::Acquire)
             {
                 let ns = k * period_ns;
-                lp.step(sim_tick(&clock, ns, period_ns, false));
+                let last = lp.step(sim_tick(&clock, ns, period_ns, false));
                 clock_pub.publish(&Clock {
                     clock: Time::from_nanos(ns),
                 });
+                if last {
+                    // (lifecycle shutdown: the last, braked step went out)
+                    break 'steps;
+                }
                 if lp.std_disconnect() {
                     // no state went out: pace at the wall-clock period, so sim time runs on and the controllers'
                     // timeouts see the stale state

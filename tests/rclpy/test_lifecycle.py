@@ -60,9 +60,9 @@ class Lifecycle:
         req.transition.label = label
         before = RESENDS.get(self.change_c.srv_name, 0)
         ok = call_service(self.node, self.change_c, req, what=f"{self.name} {label or tid}").success
-        if RESENDS.get(self.change_c.srv_name, 0) != before:
-            # a re-sent request (the first reply was lost): the second one is refused once the first was taken;
-            # the node's state says which happened
+        if RESENDS.get(self.change_c.srv_name, 0) != before and not ok:
+            # a re-sent request (the first reply was lost) is refused once the first was taken: a refusal is then
+            # ambiguous and the node's state says what happened (a success is not)
             return None
         return ok
 
@@ -133,10 +133,13 @@ def test_manual_lifecycle_of_the_shoulder(node, tmp_path, probe):
         assert got.msg.mode == ShoulderControllerState.MODE_DISABLED
 
         # 3. invalid transitions are refused and change nothing; no event: the next events are configure's
+        # (the event readers matched first: the events checked below cannot go out before they listen)
+        for ev in (ev_hw, ev_ctl):
+            wait_until(lambda: node.count_publishers(ev.topic) > 0, TIMEOUT, f"a publisher of {ev.topic}")
         e0_hw = ev_hw.seq
-        assert hw.change("activate") is False
-        assert hw.change(tid=3) is False and hw.change(tid=10) is False and hw.change("nonsense") is False
-        assert hw.state() == State.PRIMARY_STATE_UNCONFIGURED
+        for label, tid in (("activate", 0), ("", 3), ("", 10), ("nonsense", 0)):
+            assert hw.change(label, tid) is not True
+            assert hw.state() == State.PRIMARY_STATE_UNCONFIGURED
         assert hw.change("configure") in (True, None)
         assert hw.state() == State.PRIMARY_STATE_INACTIVE
         got = ev_hw.wait_count(2, TIMEOUT, after=e0_hw)
@@ -173,7 +176,7 @@ def test_manual_lifecycle_of_the_shoulder(node, tmp_path, probe):
         assert _events(ev_ctl.wait_count(2, TIMEOUT, after=e0)[:2]) == [
             (6, "shutdown", "inactive", "shuttingdown"), (50, "transition_success", "shuttingdown", "finalized")]
         cmds.wait_silent(0.5, TIMEOUT)
-        assert ctl.change("configure") is False and ctl.available() == []
+        assert ctl.change("configure") is not True and ctl.available() == []
         assert ctl.state() == State.PRIMARY_STATE_FINALIZED
 
         # 8. the hardware deactivated: braked again
@@ -251,6 +254,27 @@ def test_ordered_bringup_restart_and_reverse_takedown(node, tmp_path, probe):
         assert tail.rindex(f"lifecycle: {CTL} unconfigured") < tail.rindex(f"lifecycle: {CTL} active")
         assert ctl.state() == State.PRIMARY_STATE_ACTIVE
         assert _child_pid(sut.proc.pid, "__node:=shoulder_controller") == new_pid
+        cs.wait_for(lambda m: m.mode == ShoulderControllerState.MODE_COMPUTED_TORQUE, TIMEOUT, cs.seq, "control")
+
+        # the hardware killed and restarted: its controller is deactivated (its hardware is not active), the
+        # hardware brought up again, then the controller
+        hpid = _child_pid(sut.proc.pid, "__node:=shoulder_hardware")
+        assert hpid is not None
+        wait_until(lambda: _age(hpid) > 2.5, 30.0, "the hardware to run past its start-up grace", poll=0.05)
+        mark = len(sut.log_tail(100000).splitlines())
+        os.kill(hpid, signal.SIGKILL)
+
+        def back_up():
+            new = sut.log_tail(100000).splitlines()[mark:]
+            idx = lambda text: next((i for i, l in enumerate(new) if text in l), None)  # noqa: E731
+            down, hw_up = idx(f"lifecycle: {CTL} inactive"), idx(f"lifecycle: {HW} active")
+            ctl_up = next((i for i, l in enumerate(new) if f"lifecycle: {CTL} active" in l and hw_up is not None
+                           and i > hw_up), None)
+            return (down, hw_up, ctl_up) if None not in (down, hw_up, ctl_up) else None
+
+        down, hw_up, ctl_up = wait_until(back_up, 30.0, "the controller down, the hardware up, then the controller")
+        assert down < hw_up < ctl_up
+        assert hw.state() == State.PRIMARY_STATE_ACTIVE and ctl.state() == State.PRIMARY_STATE_ACTIVE
         cs.wait_for(lambda m: m.mode == ShoulderControllerState.MODE_COMPUTED_TORQUE, TIMEOUT, cs.seq, "control")
 
         # SIGINT: controller deactivated and shut down before the hardware

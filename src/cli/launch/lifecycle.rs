@@ -64,6 +64,9 @@ pub struct Managed {
     pub fqn: String,
     /// 0 hardware, 1 controller, 2 setpoint source.
     pub rank: u8,
+    /// The system it belongs to (namespace and system of [`super::status::SYSTEMS`], else the namespace): ranks
+    /// are ordered within a group — a controller waits for its own hardware, not for another system's.
+    pub group: String,
 }
 
 /// The (executable, args) sections of a process: one for a plain node, one per `--node EXE` of a container.
@@ -104,11 +107,19 @@ pub fn managed_nodes(plan: &Plan) -> Vec<Managed> {
         };
         for (k, (exe, args)) in sections(n).iter().enumerate() {
             let Some(rank) = rank_of(exe) else { continue };
-            let name = remap(args, "__node").unwrap_or(names.get(k).copied().unwrap_or(&n.name));
+            // a node not renamed has its executable's name (every runner node's default `NAME`)
+            let base = exe.rsplit('/').next().unwrap_or(exe);
+            let name = remap(args, "__node").unwrap_or(base);
             let ns = remap(args, "__ns").unwrap_or("/").trim_end_matches('/');
+            let launch_name = names.get(k).copied().unwrap_or(&n.name);
+            let group = super::status::SYSTEMS
+                .iter()
+                .find(|s| s.nodes.contains(&launch_name) || s.nodes.contains(&name))
+                .map_or_else(|| format!("{ns}/"), |s| format!("{ns}/:{}", s.name));
             v.push(Managed {
                 fqn: format!("{ns}/{name}"),
                 rank,
+                group,
             });
         }
     }
@@ -169,13 +180,21 @@ impl Manager {
         let stop = Arc::new(AtomicBool::new(false));
         let (tx, rx) = tokio::sync::mpsc::unbounded_channel();
         let s = stop.clone();
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let thread = std::thread::Builder::new()
             .name("continuum-lifecycle".into())
             .spawn(move || {
-                if let Err(e) = run(nodes, &out, &s, rx) {
-                    out.notice(None, format!("lifecycle: {e:#} (no lifecycle management)"));
+                if let Err(e) = run(nodes, &out, &s, rx, &ready_tx) {
+                    let _ = ready_tx.send(Err(format!("{e:#}")));
+                    out.notice(None, format!("lifecycle: {e:#}"));
                 }
             })?;
+        // without a manager every node would stay unconfigured: that is a failed launch, not a quiet one
+        match ready_rx.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => anyhow::bail!("the lifecycle manager cannot join the domain: {e}"),
+            Err(_) => anyhow::bail!("the lifecycle manager stopped at start-up"),
+        }
         Ok(Manager {
             stop,
             takedown: tx,
@@ -215,6 +234,9 @@ struct Peer {
     get: StateClient,
     /// Last state seen (`None`: not answering).
     seen: Option<u8>,
+    /// The manager brings this node up: from the start and whenever it comes back unconfigured (restarted); not
+    /// after someone else deactivated it (then it is left inactive until it is activated again or restarts).
+    ours: bool,
 }
 
 async fn get_state(p: &Peer) -> Option<u8> {
@@ -247,6 +269,7 @@ fn run(
     out: &OutputTx,
     stop: &AtomicBool,
     mut takedown: tokio::sync::mpsc::UnboundedReceiver<tokio::sync::oneshot::Sender<()>>,
+    ready: &std::sync::mpsc::Sender<Result<(), String>>,
 ) -> anyhow::Result<()> {
     use futures::future::join_all;
     let mut obs = Observer::join("continuum_lifecycle")?;
@@ -267,8 +290,10 @@ fn run(
             change,
             get,
             seen: None,
+            ours: true,
         });
     }
+    let _ = ready.send(Ok(()));
     let report =
         |p: &Peer, s: u8| out.notice(None, format!("lifecycle: {} {}", p.m.fqn, state_label(s)));
     obs.block_on(async {
@@ -279,38 +304,76 @@ fn run(
             // look at every node, report what changed
             let states = join_all(peers.iter().map(get_state)).await;
             for (p, s) in peers.iter_mut().zip(states) {
-                if let Some(s) = s.filter(|s| p.seen != Some(*s)) {
+                let Some(s) = s else {
+                    p.seen = None;
+                    continue;
+                };
+                if p.seen == Some(s) {
+                    continue;
+                }
+                if p.seen == Some(state::ACTIVE) && s == state::INACTIVE {
+                    // deactivated by someone else: respected
+                    p.ours = false;
+                    out.notice(
+                        None,
+                        format!("lifecycle: {} inactive (deactivated outside the launcher: left so)", p.m.fqn),
+                    );
+                } else {
+                    if s == state::UNCONFIGURED {
+                        p.ours = true; // a new start (the supervisor restarted it): bring it up again
+                    }
                     report(p, s);
                 }
-                p.seen = s;
+                p.seen = Some(s);
             }
-            // configure whatever is unconfigured; activate rank by rank, each once every lower rank is active
-            // (a node's new state is reported here, in the order the calls succeeded: one thread, one channel)
             let mut acted = false;
-            let steps: [(Option<u8>, &str, u8); 4] = [
-                (None, "configure", state::INACTIVE),
-                (Some(0), "activate", state::ACTIVE),
-                (Some(1), "activate", state::ACTIVE),
-                (Some(2), "activate", state::ACTIVE),
-            ];
-            for (rank, label, goal) in steps {
-                let from = if rank.is_some() {
-                    state::INACTIVE
-                } else {
-                    state::UNCONFIGURED
-                };
-                if let Some(r) = rank {
-                    let lower_active = peers
-                        .iter()
-                        .filter(|p| p.m.rank < r)
-                        .all(|p| p.seen == Some(state::ACTIVE));
-                    if !lower_active {
-                        break;
-                    }
+            // a group's higher ranks run only while its lower ranks are active: a controller whose hardware is
+            // not active (restarted: unconfigured; deactivated) is deactivated, to be activated again after it
+            let mut down = Vec::new();
+            for (i, p) in peers.iter().enumerate() {
+                let below_down = peers.iter().any(|q| {
+                    q.m.group == p.m.group
+                        && q.m.rank < p.m.rank
+                        && q.seen.is_some_and(|s| s != state::ACTIVE)
+                });
+                if below_down && p.seen == Some(state::ACTIVE) {
+                    down.push(i);
                 }
+            }
+            let done = join_all(down.iter().map(|&i| change(&peers[i], "deactivate"))).await;
+            for (&i, ok) in down.iter().zip(done) {
+                if ok {
+                    peers[i].seen = Some(state::INACTIVE);
+                    peers[i].ours = true;
+                    out.notice(
+                        None,
+                        format!(
+                            "lifecycle: {} inactive (what it depends on in its system is not active)",
+                            peers[i].m.fqn
+                        ),
+                    );
+                    acted = true;
+                }
+            }
+            // configure what is unconfigured; activate rank by rank, a node once every lower rank of its group is
+            // active (a node's new state is reported in the order the calls succeeded: one thread, one channel)
+            for rank in [None, Some(0u8), Some(1), Some(2)] {
+                let (from, label, goal) = match rank {
+                    None => (state::UNCONFIGURED, "configure", state::INACTIVE),
+                    Some(_) => (state::INACTIVE, "activate", state::ACTIVE),
+                };
                 let todo: Vec<usize> = (0..peers.len())
                     .filter(|&i| {
-                        peers[i].seen == Some(from) && rank.is_none_or(|r| peers[i].m.rank == r)
+                        let p = &peers[i];
+                        p.ours
+                            && p.seen == Some(from)
+                            && rank.is_none_or(|r| p.m.rank == r)
+                            && peers.iter().all(|q| {
+                                rank.is_none()
+                                    || q.m.group != p.m.group
+                                    || q.m.rank >= p.m.rank
+                                    || q.seen == Some(state::ACTIVE)
+                            })
                     })
                     .collect();
                 let done = join_all(todo.iter().map(|&i| change(&peers[i], label))).await;
@@ -436,20 +499,33 @@ mod tests {
         assert_eq!(rank("/boundary_damper"), Some(1));
         assert_eq!(rank("/backbone_setpoints"), Some(2));
         // the same names as the plain launch file of one system
-        let s = managed_nodes(&plan_of("shoulder"));
+        let s: Vec<(String, u8)> = managed_nodes(&plan_of("shoulder"))
+            .into_iter()
+            .map(|m| (m.fqn, m.rank))
+            .collect();
         assert_eq!(
             s,
             [
-                Managed {
-                    fqn: "/shoulder_hardware".into(),
-                    rank: 0
-                },
-                Managed {
-                    fqn: "/shoulder_controller".into(),
-                    rank: 1
-                }
+                ("/shoulder_hardware".to_string(), 0),
+                ("/shoulder_controller".to_string(), 1)
             ]
         );
+        // ranks are ordered per system: the four systems are four groups, each with its own hardware
+        let group = |n: &str| all.iter().find(|m| m.fqn == n).map(|m| m.group.clone());
+        assert_eq!(group("/shoulder_hardware"), group("/shoulder_controller"));
+        assert_eq!(group("/snake_hardware"), group("/backbone_setpoints"));
+        assert_ne!(group("/shoulder_hardware"), group("/snake_hardware"));
+        assert_ne!(group("/rod_hardware"), group("/spatial_hardware"));
+        for m in &all {
+            assert_eq!(
+                all.iter()
+                    .filter(|q| q.group == m.group && q.rank == 0)
+                    .count(),
+                1,
+                "{}: one hardware node per group",
+                m.fqn
+            );
+        }
     }
 
     #[test]

@@ -175,7 +175,8 @@ struct Shutdown {
 }
 
 /// Work run on the first signal of a signal-initiated shutdown, before the SIGINT wave (the ordered lifecycle
-/// takedown of `--lifecycle ordered`): the wave starts when its receiver resolves, or on a second signal.
+/// takedown of `--lifecycle ordered`): the wave starts when its receiver resolves, on a second signal, or after
+/// [`BEFORE_STOP_LIMIT`], whichever comes first; a shutdown begun meanwhile for another reason goes on as it is.
 pub type BeforeStop = Box<dyn FnOnce() -> tokio::sync::oneshot::Receiver<()> + Send>;
 
 /// Run `plan` until it ends (see [`Outcome`]); output goes to `out`; `before_stop`: see [`BeforeStop`].
@@ -241,6 +242,7 @@ pub async fn supervise(
 
     let mut pre_stop: Option<tokio::sync::oneshot::Receiver<()>> = None;
     let mut pre_signal = "SIGINT";
+    let mut pre_deadline = Instant::now();
     let outcome = loop {
         let running = s
             .nodes
@@ -268,9 +270,11 @@ pub async fn supervise(
             Some(()) = sigint.recv() => Some("SIGINT"),
             Some(()) = sigterm.recv() => Some("SIGTERM"),
             Some(()) = sighup.recv() => Some("SIGHUP"),
-            _ = wait_opt(&mut pre_stop) => {
+            _ = wait_opt(&mut pre_stop, pre_deadline) => {
                 pre_stop = None;
-                s.on_signal(pre_signal);
+                if s.shutdown.is_none() {
+                    s.on_signal(pre_signal);
+                }
                 None
             }
             () = sleep_until_opt(deadline) => { s.on_timer(); None }
@@ -284,6 +288,7 @@ pub async fn supervise(
                     );
                     pre_stop = Some(f());
                     pre_signal = name;
+                    pre_deadline = Instant::now() + BEFORE_STOP_LIMIT;
                 }
                 _ if pre_stop.take().is_some() => s.on_signal(pre_signal),
                 _ => s.on_signal(name),
@@ -298,10 +303,13 @@ pub async fn supervise(
     Ok(outcome)
 }
 
-async fn wait_opt(rx: &mut Option<tokio::sync::oneshot::Receiver<()>>) {
+/// At most this long between the first signal and the SIGINT wave while a [`BeforeStop`] runs.
+pub const BEFORE_STOP_LIMIT: Duration = Duration::from_secs(10);
+
+async fn wait_opt(rx: &mut Option<tokio::sync::oneshot::Receiver<()>>, deadline: Instant) {
     match rx {
         Some(r) => {
-            let _ = r.await;
+            let _ = tokio::time::timeout_at(deadline, r).await;
         }
         None => std::future::pending().await,
     }
