@@ -162,18 +162,7 @@ pub fn parse_args(args: &[String]) -> anyhow::Result<BridgeArgs> {
         };
         match flag {
             "--listen" => listen = parse_listen(&value()?, "--listen").map_err(|e| anyhow!(e))?,
-            "--topics" => {
-                let v = value()?;
-                let list: Vec<String> = v
-                    .split(',')
-                    .map(|s| s.trim().to_string())
-                    .filter(|s| !s.is_empty())
-                    .collect();
-                if list.is_empty() {
-                    bail!("`--topics` = {v:?}: give at least one topic (comma-separated)");
-                }
-                topics = Some(list);
-            }
+            "--topics" => topics = Some(crate::bus::record::recorder::topic_list(&value()?)?),
             "--backlog" => {
                 let v = value()?;
                 backlog = v

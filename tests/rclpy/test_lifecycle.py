@@ -95,13 +95,19 @@ def _diag(diag, name, after, pred, what):
     return diag_for(s.msg, name.lstrip("/"))
 
 
-def test_manual_lifecycle_of_the_shoulder(node, tmp_path, probe):
+def _launch(node, tmp_path, probe, mode):
+    """`continuum launch shoulder --lifecycle MODE` with the two nodes' event readers made first; returns the
+    system, the lifecycle clients of hardware and controller, and the event probes."""
     from conftest import launch_system
 
     ev_hw = probe(TransitionEvent, f"{HW}/transition_event")
     ev_ctl = probe(TransitionEvent, f"{CTL}/transition_event")
-    sut = launch_system(node, tmp_path, "shoulder", extra_args=["--lifecycle", "manual"])
-    hw, ctl = Lifecycle(node, HW), Lifecycle(node, CTL)
+    sut = launch_system(node, tmp_path, "shoulder", extra_args=["--lifecycle", mode])
+    return sut, Lifecycle(node, HW), Lifecycle(node, CTL), ev_hw, ev_ctl
+
+
+def test_manual_lifecycle_of_the_shoulder(node, tmp_path, probe):
+    sut, hw, ctl, ev_hw, ev_ctl = _launch(node, tmp_path, probe, "manual")
     try:
         states = probe(JointState, "/shoulder/actuator_states")
         cmds = probe(JointState, "/shoulder/actuator_commands")
@@ -216,12 +222,7 @@ def _age(pid: int) -> float:
 
 
 def test_ordered_bringup_restart_and_reverse_takedown(node, tmp_path, probe):
-    from conftest import launch_system
-
-    ev_hw = probe(TransitionEvent, f"{HW}/transition_event")
-    ev_ctl = probe(TransitionEvent, f"{CTL}/transition_event")
-    sut = launch_system(node, tmp_path, "shoulder", extra_args=["--lifecycle", "ordered"])
-    hw, ctl = Lifecycle(node, HW), Lifecycle(node, CTL)
+    sut, hw, ctl, ev_hw, ev_ctl = _launch(node, tmp_path, probe, "ordered")
     try:
         cs = probe(ShoulderControllerState, "/shoulder/controller_state")
         wait_until(lambda: hw.state() == State.PRIMARY_STATE_ACTIVE and ctl.state() == State.PRIMARY_STATE_ACTIVE,

@@ -137,18 +137,7 @@ pub fn parse_args(args: &[String]) -> anyhow::Result<RecorderArgs> {
         };
         match flag {
             "--output" | "-o" => output = Some(PathBuf::from(value()?)),
-            "--topics" => {
-                let v = value()?;
-                let list: Vec<String> = v
-                    .split(',')
-                    .map(|s| s.trim().to_string())
-                    .filter(|s| !s.is_empty())
-                    .collect();
-                if list.is_empty() {
-                    bail!("`--topics` = {v:?}: give at least one topic (comma-separated)");
-                }
-                topics = Some(list);
-            }
+            "--topics" => topics = Some(topic_list(&value()?)?),
             "--queue" => {
                 let v = value()?;
                 queue = v
@@ -553,4 +542,17 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     drop(node);
     drop(process);
     Ok(())
+}
+
+/// `--topics t1,t2,...` (recorder, Foxglove bridge): the non-empty names, at least one.
+pub fn topic_list(v: &str) -> anyhow::Result<Vec<String>> {
+    let list: Vec<String> = v
+        .split(',')
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+        .collect();
+    if list.is_empty() {
+        bail!("`--topics` = {v:?}: give at least one topic (comma-separated)");
+    }
+    Ok(list)
 }
