@@ -3,6 +3,8 @@
 
 pub mod declared;
 pub mod diagnostics;
+pub mod foxglove;
+pub mod lifecycle;
 pub mod logging;
 pub mod msgs;
 pub mod node;

@@ -57,8 +57,11 @@ pub fn localhost_only() -> bool {
     }
 }
 
-/// The DDS participant of a node on `domain_id`, on loopback only when [`localhost_only`].
+/// The DDS participant of a node on `domain_id`, on loopback only when [`localhost_only`]. Registers the
+/// generated type hashes with ros2-client first ([`ros2_client::set_type_hash_lookup`]), so that the endpoints
+/// it creates itself (parameter services, `/parameter_events`, `/rosout`, `ros_discovery_info`) announce theirs.
 pub fn dds_context(domain_id: u16) -> anyhow::Result<Context> {
+    ros2_client::set_type_hash_lookup(crate::bus::record::defs::type_hash);
     let err = |e: &dyn std::fmt::Debug| {
         anyhow!("cannot create the DDS participant on domain {domain_id}: {e:?}")
     };
@@ -308,7 +311,9 @@ impl NodeCore {
             .map_err(|e| anyhow!("topic {topic}: {e}"))
     }
 
-    /// The DDS topic of ROS topic `topic` (resolved) with type `package/msg/name`.
+    /// The DDS topic of ROS topic `topic` (resolved) with type `package/msg/name`. Its publishers and
+    /// subscriptions announce the type's RIHS01 hash (USER_DATA `typehash=...;`, as rmw does) when the type is
+    /// one of the embedded definitions ([`crate::bus::record::defs`]).
     pub fn topic_of_type(
         &mut self,
         topic: &str,
@@ -317,8 +322,12 @@ impl NodeCore {
     ) -> anyhow::Result<rustdds::Topic> {
         let full = self.topic_name(topic)?;
         let n = Name::parse(&full).map_err(|e| anyhow!("topic name {full}: {e:?}"))?;
+        let mut ty = MessageTypeName::new(package, name);
+        if let Some(d) = crate::bus::record::defs::find(&format!("{package}/msg/{name}")) {
+            ty = ty.with_type_hash(d.type_hash);
+        }
         self.ros_mut()?
-            .create_topic(&n, MessageTypeName::new(package, name), &qos())
+            .create_topic(&n, ty, &qos())
             .map_err(|e| anyhow!("topic {full}: {e:?}"))
     }
 
@@ -442,6 +451,81 @@ impl NodeCore {
             }
         });
         Ok(())
+    }
+
+    /// `name` resolved, a private `~/x` under this node's fully qualified name even when the node was not
+    /// renamed (`-r __node:=`), as a node's own services and events always are.
+    fn own_name(&self, name: &str) -> anyhow::Result<String> {
+        match name.strip_prefix("~/") {
+            Some(rest) => Ok(format!("{}/{rest}", self.name.trim_end_matches('/'))),
+            None => self.topic_name(name),
+        }
+    }
+
+    /// A service server on `name` (resolved like a topic: `~/x` is `/ns/node/x`) of type `pkg/srv/ty`, answered
+    /// by `handle` on the tokio runtime, one request at a time. The default service QoS of ROS 2 ([`qos`]:
+    /// reliable, volatile, keep-last 10). An undecodable request is dropped, counted (`inputs_undecodable`) and
+    /// warned about once per 2 s; it never stops the server.
+    pub fn serve<Req, Resp>(
+        &mut self,
+        name: &str,
+        pkg: &str,
+        ty: &str,
+        handle: impl Fn(Req) -> Resp + Send + Sync + 'static,
+    ) -> anyhow::Result<()>
+    where
+        Req: ros2_client::Message + Clone + Send + Sync + 'static,
+        Resp: ros2_client::Message + Send + Sync + 'static,
+    {
+        use futures::StreamExt;
+        let full = self.own_name(name)?;
+        let n = Name::parse(&full).map_err(|e| anyhow!("service name {full}: {e:?}"))?;
+        let server = self
+            .ros_mut()?
+            .create_server::<Req, Resp>(
+                ros2_client::ServiceMapping::Enhanced,
+                &n,
+                &ros2_client::ServiceTypeName::new(pkg, ty),
+                qos(),
+                qos(),
+            )
+            .map_err(|e| anyhow!("service {full}: {e:?}"))?;
+        let (stop, counters) = (self.stop.clone(), self.counters.clone());
+        let warn = Throttle::new(Duration::from_secs(2));
+        self.rt().spawn(async move {
+            let requests = server.receive_request_stream();
+            futures::pin_mut!(requests);
+            while let Some(r) = requests.next().await {
+                if stop.load(Ordering::Relaxed) {
+                    break;
+                }
+                match r {
+                    Ok((id, req)) => {
+                        if let Err(e) = server.async_send_response(id, handle(req)).await {
+                            warn.warn(|| format!("{full}: response not sent: {e:?}"));
+                        }
+                    }
+                    Err(e) => {
+                        counters.inputs_undecodable.fetch_add(1, Ordering::Relaxed);
+                        warn.warn(|| format!("{full}: dropped an undecodable request: {e:?}"));
+                    }
+                }
+            }
+        });
+        Ok(())
+    }
+
+    /// A plain DDS publisher of `topic` (resolved; [`qos`]) for messages sent off the loop thread (events), not
+    /// counted and not delivered in process.
+    pub fn event_publisher<M: RosMessage>(
+        &mut self,
+        topic: &str,
+    ) -> anyhow::Result<ros2_client::Publisher<M>> {
+        let full = self.own_name(topic)?;
+        let t = self.topic_of_type(&full, M::PACKAGE, M::NAME)?;
+        self.ros_mut()?
+            .create_publisher::<M>(&t, Some(qos()))
+            .map_err(|e| anyhow!("publisher {full}: {e:?}"))
     }
 
     /// Ends the set-up: no topic can be created afterwards.
