@@ -872,3 +872,38 @@ fn dry_run_of_launch_all_with_foxglove() {
         "{err}"
     );
 }
+
+/// Every launch file we ship parses and resolves (`--dry-run` exits 0 only when the file is valid and every
+/// executable is found), also with `--lifecycle manual` (every node of ours gets `autostart:=false`).
+#[test]
+fn every_shipped_launch_file_resolves() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/launch");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap().flatten() {
+        let p = e.path();
+        if p.extension().is_none_or(|x| x != "yaml") {
+            continue;
+        }
+        n += 1;
+        for extra in [&[][..], &["--lifecycle", "manual"][..]] {
+            let out = std::process::Command::new(BIN)
+                .arg("launch")
+                .arg(&p)
+                .arg("--dry-run")
+                .args(extra)
+                .output()
+                .unwrap();
+            assert!(
+                out.status.success(),
+                "{} {extra:?}: {}",
+                p.display(),
+                String::from_utf8_lossy(&out.stderr)
+            );
+            let text = String::from_utf8_lossy(&out.stdout);
+            if !extra.is_empty() {
+                assert!(text.contains("autostart:=false"), "{}: {text}", p.display());
+            }
+        }
+    }
+    assert!(n >= 10, "only {n} launch files in {}", dir.display());
+}

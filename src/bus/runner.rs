@@ -1480,7 +1480,9 @@ fn thread_main<L: NodeLogic>(
             let mut seen = 0u64;
             let mut watched: Option<u64> = None;
             while !stop_node.load(Ordering::Acquire) {
-                let stopping = lp.shutdown.load(Ordering::Acquire);
+                // (lifecycle shutdown: the last cycle runs without waiting for a step that may never come)
+                let stopping = lp.shutdown.load(Ordering::Acquire)
+                    || lp.machine.mode() == LoopState::Finalized;
                 let (ns, repeat) = match clock.wait_step(&inputs, last, &mut seen, POLL) {
                     Some(Ok(ns)) => {
                         if let Some(l) = last.filter(|&l| ns < l) {

@@ -292,3 +292,38 @@ def test_ordered_bringup_restart_and_reverse_takedown(node, tmp_path, probe):
         hw.destroy()
         ctl.destroy()
         sut.stop()
+
+
+def test_lockstep_nodes_end_their_loops_on_shutdown(node, tmp_path, probe):
+    """Lock-step (config/launch/shoulder_lockstep.yaml, `--lifecycle ordered`): a finalized lock-step hardware
+    stops stepping (no more /clock), and the sim-time controller then shuts down too, without a step to wake it."""
+    from pathlib import Path
+
+    from rosgraph_msgs.msg import Clock
+    from conftest import launch_system
+
+    launch_file = Path(__file__).resolve().parents[2] / "config" / "launch" / "shoulder_lockstep.yaml"
+    clock = probe(Clock, "/clock")
+    sut = launch_system(node, tmp_path, "shoulder", command=[
+        "continuum", "launch", str(launch_file), "--no-status", "--lifecycle", "ordered"])
+    hw, ctl = Lifecycle(node, HW), Lifecycle(node, CTL)
+    try:
+        cmds = probe(JointState, "/shoulder/actuator_commands")
+        wait_until(lambda: hw.state() == State.PRIMARY_STATE_ACTIVE and ctl.state() == State.PRIMARY_STATE_ACTIVE,
+                   TIMEOUT, "both nodes active", poll=0.2)
+        steps = clock.wait_count(200, TIMEOUT, after=clock.seq)
+        assert steps[-1].msg.clock.nanosec != steps[0].msg.clock.nanosec, "sim time advances"
+
+        assert hw.change("shutdown") in (True, None)
+        assert hw.state() == State.PRIMARY_STATE_FINALIZED
+        clock.wait_silent(0.5, TIMEOUT)  # a finalized lock-step plant publishes no more steps
+
+        assert ctl.change("shutdown") in (True, None)
+        assert ctl.state() == State.PRIMARY_STATE_FINALIZED
+        cmds.wait_silent(0.5, TIMEOUT)
+        sut.check_alive("after both nodes were shut down")
+        assert sut.stop() == 0, sut.log_tail()
+    finally:
+        hw.destroy()
+        ctl.destroy()
+        sut.stop()
