@@ -50,7 +50,7 @@ use crate::bus::node::{qos, NodeCore};
 use crate::bus::process::Process;
 use crate::bus::record::defs;
 use crate::bus::record::recorder::{self, raw_reader, raw_topic, RawCdr};
-use anyhow::{anyhow, bail, Context as _};
+use anyhow::{anyhow, Context as _};
 use foxglove::websocket::{ChannelView, Client, ServerListener};
 use foxglove::{ChannelBuilder, RawChannel, Schema, WebSocketServer};
 use futures::StreamExt;
@@ -148,39 +148,16 @@ pub fn parse_args(args: &[String]) -> anyhow::Result<BridgeArgs> {
     let mut listen = Listen::default();
     let mut topics = None;
     let mut backlog = DEFAULT_BACKLOG;
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        let (flag, inline) = match a.split_once('=') {
-            Some((f, v)) if f.starts_with("--") => (f, Some(v.to_string())),
-            _ => (a.as_str(), None),
-        };
-        let mut value = || {
-            inline
-                .clone()
-                .or_else(|| it.next().cloned())
-                .ok_or_else(|| anyhow!("`{flag}` needs a value (usage: {USAGE})"))
-        };
+    use crate::bus::record::recorder::{count_in, for_each_flag, topic_list};
+    for_each_flag(args, USAGE, |flag, value| {
         match flag {
             "--listen" => listen = parse_listen(&value()?, "--listen").map_err(|e| anyhow!(e))?,
-            "--topics" => topics = Some(crate::bus::record::recorder::topic_list(&value()?)?),
-            "--backlog" => {
-                let v = value()?;
-                backlog = v
-                    .parse::<usize>()
-                    .ok()
-                    .filter(|b| BACKLOG_RANGE.contains(b))
-                    .ok_or_else(|| {
-                        anyhow!(
-                            "`--backlog` = {v:?}: an integer number of messages in [{}, {}]",
-                            BACKLOG_RANGE.start(),
-                            BACKLOG_RANGE.end()
-                        )
-                    })?;
-            }
-            "-h" | "--help" => bail!("usage: {USAGE}"),
-            other => bail!("unknown argument `{other}` (usage: {USAGE})"),
+            "--topics" => topics = Some(topic_list(&value()?)?),
+            "--backlog" => backlog = count_in(&value()?, "--backlog", BACKLOG_RANGE)?,
+            _ => return Ok(false),
         }
-    }
+        Ok(true)
+    })?;
     Ok(BridgeArgs {
         listen,
         topics,

@@ -123,33 +123,11 @@ pub fn parse_args(args: &[String]) -> anyhow::Result<RecorderArgs> {
     let mut topics = None;
     let mut queue = 200_000usize;
     let mut drain = Duration::from_secs(30);
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        let (flag, inline) = match a.split_once('=') {
-            Some((f, v)) if f.starts_with("--") => (f, Some(v.to_string())),
-            _ => (a.as_str(), None),
-        };
-        let mut value = || {
-            inline
-                .clone()
-                .or_else(|| it.next().cloned())
-                .ok_or_else(|| anyhow!("`{flag}` needs a value (usage: {USAGE})"))
-        };
+    for_each_flag(args, USAGE, |flag, value| {
         match flag {
             "--output" | "-o" => output = Some(PathBuf::from(value()?)),
             "--topics" => topics = Some(topic_list(&value()?)?),
-            "--queue" => {
-                let v = value()?;
-                queue = v
-                    .parse::<usize>()
-                    .ok()
-                    .filter(|q| (1000..=10_000_000).contains(q))
-                    .ok_or_else(|| {
-                        anyhow!(
-                            "`--queue` = {v:?}: an integer number of messages in [1000, 10000000]"
-                        )
-                    })?;
-            }
+            "--queue" => queue = count_in(&value()?, "--queue", 1000..=10_000_000)?,
             "--drain" => {
                 let v = value()?;
                 let s = v
@@ -159,10 +137,10 @@ pub fn parse_args(args: &[String]) -> anyhow::Result<RecorderArgs> {
                     .ok_or_else(|| anyhow!("`--drain` = {v:?}: seconds in [0, 60]"))?;
                 drain = Duration::from_secs_f64(s);
             }
-            "-h" | "--help" => bail!("usage: {USAGE}"),
-            other => bail!("unknown argument `{other}` (usage: {USAGE})"),
+            _ => return Ok(false),
         }
-    }
+        Ok(true)
+    })?;
     let output = output.ok_or_else(|| anyhow!("`--output DIR` is required (usage: {USAGE})"))?;
     Ok(RecorderArgs {
         output,
@@ -542,6 +520,54 @@ pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     drop(node);
     drop(process);
     Ok(())
+}
+
+/// The argument loop of the recorder and the Foxglove bridge: for each argument, `f(flag, value)` where
+/// `value()` takes the flag's value (`--flag=v` or the next argument); `f` returns false for a flag it does not
+/// know (an error naming it, with `usage`). `-h`/`--help` is an error carrying the usage line.
+pub fn for_each_flag(
+    args: &[String],
+    usage: &str,
+    mut f: impl FnMut(&str, &mut dyn FnMut() -> anyhow::Result<String>) -> anyhow::Result<bool>,
+) -> anyhow::Result<()> {
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        let (flag, inline) = match a.split_once('=') {
+            Some((f, v)) if f.starts_with("--") => (f, Some(v.to_string())),
+            _ => (a.as_str(), None),
+        };
+        if flag == "-h" || flag == "--help" {
+            bail!("usage: {usage}");
+        }
+        let mut value = || {
+            inline
+                .clone()
+                .or_else(|| it.next().cloned())
+                .ok_or_else(|| anyhow!("`{flag}` needs a value (usage: {usage})"))
+        };
+        if !f(flag, &mut value)? {
+            bail!("unknown argument `{flag}` (usage: {usage})");
+        }
+    }
+    Ok(())
+}
+
+/// `v` as a count in `range` (`flag` names it in the error, with the range).
+pub fn count_in(
+    v: &str,
+    flag: &str,
+    range: std::ops::RangeInclusive<usize>,
+) -> anyhow::Result<usize> {
+    v.parse::<usize>()
+        .ok()
+        .filter(|n| range.contains(n))
+        .ok_or_else(|| {
+            anyhow!(
+                "`{flag}` = {v:?}: an integer number of messages in [{}, {}]",
+                range.start(),
+                range.end()
+            )
+        })
 }
 
 /// `--topics t1,t2,...` (recorder, Foxglove bridge): the non-empty names, at least one.
