@@ -14,7 +14,7 @@ from visualization_msgs.msg import Marker
 
 from continuum_msgs.msg import BackboneSetpoint
 from conftest import launch_system
-from harness import all_finite, diag_for, percentile, stamp_s, wait_until
+from harness import all_finite, diag_for, percentile, publication_order, stamp_s, wait_until
 
 T_SETPOINT = "/snake/backbone_setpoint"
 T_MARKER = "/snake/backbone_marker"
@@ -202,12 +202,21 @@ def test_tip_goal_smooth_transition_refusals_and_dropped_input(node, probe, tmp_
     goal(0.6, 0.25)
     sp.wait_for(lambda m: m.source_name == "static" and m.goals_accepted == 1, timeout=15.0, what="goal reached",
                 after=seq)
-    msgs = [s.msg for s in sp.samples(after=seq - 50)]
+    got, _ = publication_order(sp.samples(after=seq - 50))
+    msgs = [s.msg for s in got]
     switch = next(i for i, m in enumerate(msgs) if m.source_name == "goal")
     assert switch > 0, "no message before the switch"
-    # continuity at the switch and during the transition: velocity changes by a·dt per period, never jumps
-    steps = [math.dist(a.tip_velocity, b.tip_velocity) for a, b in zip(msgs, msgs[1:])
-             if abs(b.trajectory_time - a.trajectory_time - 1e-3) < 1e-9 or (a.source_name, b.source_name) == ("circle", "goal")]
+    # continuity at the switch and during the transition: velocity changes by a·dt per period, never jumps. The
+    # Python reader sees only some of the 1000 setpoints per second, so a pair is judged per published period
+    # between them (the writer's sequence numbers; stamps when the rmw gives none): |Δv| / periods
+    def periods(a, b):
+        if a.pub_seq is not None and b.pub_seq is not None:
+            return b.pub_seq - a.pub_seq
+        return max(1, round((stamp_s(b.msg.header) - stamp_s(a.msg.header)) / 1e-3))
+
+    steps = [math.dist(a.msg.tip_velocity, b.msg.tip_velocity) / periods(a, b) for a, b in zip(got, got[1:])
+             if abs(b.msg.trajectory_time - a.msg.trajectory_time - 1e-3) < 1e-9
+             or (a.msg.source_name, b.msg.source_name) == ("circle", "goal")]
     speed_before = math.hypot(*msgs[switch - 1].tip_velocity)
     assert speed_before > 0.4, f"the circle should be moving at r·ω = 0.63 m/s, got {speed_before}"
     assert max(steps) < 0.02, f"tip velocity jumped by {max(steps)} m/s in one period"

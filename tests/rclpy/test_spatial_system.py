@@ -7,13 +7,16 @@ legs and plates; the loop in control (ACTIVE, 6n commands, mm tracking); tip goa
 import math
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker
 
 from continuum_msgs.msg import SpatialModuleWrenches, SpatialSetpoint
 from conftest import launch_system
-from harness import all_finite, percentile, stamp_s, wait_until
+from harness import all_finite, diag_for, percentile, stamp_s, wait_until
+
+NODE = "spatial_setpoints"
 
 
 def cross(a, b):
@@ -168,10 +171,19 @@ def test_spatial_setpoint_markers_and_loop(node, probe, spatial, metrics):
 
 
 def test_spatial_tip_goal(node, probe, spatial):
-    sp = probe(SpatialSetpoint, "/spatial/backbone_setpoint", keep=2000)
+    """Tip goals in 3-D, judged by what the node reports at 1 Hz (/diagnostics: goals_accepted, goals_rejected,
+    source, holding_count), not by a Python reader keeping up with 1 kHz of 21-Pose messages; one setpoint
+    sample afterwards checks the tip is exactly the goal and at rest."""
+    sp = probe(SpatialSetpoint, "/spatial/backbone_setpoint", keep=200)
+    diag = probe(DiagnosticArray, "/diagnostics", keep=200)
     pub = node.create_publisher(PointStamped, "/spatial/tip_goal", 10)
     wait_until(lambda: pub.get_subscription_count() > 0, 20.0, "the node subscribes to /spatial/tip_goal")
-    sp.wait_for(lambda m: m.trajectory_time > 0.2, timeout=20.0, what="the setpoints run")
+
+    def reported(pred, what, timeout=30.0):
+        s = diag.wait_for(lambda m: (d := diag_for(m, NODE)) is not None and pred(d), timeout=timeout, what=what)
+        return diag_for(s.msg, NODE)
+
+    reported(lambda d: d.get("source") == "circle", "the circle runs")
 
     def goal(x, y, z):
         g = PointStamped()
@@ -180,10 +192,14 @@ def test_spatial_tip_goal(node, probe, spatial):
         pub.publish(g)
 
     goal(3.0, 0.0, 0.0)  # needs a stretch of 2: beyond stretch_max 0.3, refused
-    sp.wait_for(lambda m: m.goals_rejected == 1, timeout=5.0, what="goal refused")
-    assert sp.last().msg.source_name == "circle"
+    d = reported(lambda d: int(d["goals_rejected"]) == 1, "goal refused")
+    assert d["source"] == "circle" and int(d["goals_accepted"]) == 0, d
+    # reachable, taken from wherever the tip is on its circle (0.79 m/s): the transition is planned to stay inside
+    # the stroke all the way (it used to hold mid-way for about half of the start phases)
     goal(0.85, 0.1, 0.3)
-    sp.wait_for(lambda m: m.goals_accepted == 1 and m.source_name in ("goal", "static"), timeout=5.0, what="goal taken")
-    end = sp.wait_for(lambda m: m.source_name == "static", timeout=20.0, what="arrived at the goal").msg
+    d = reported(lambda d: int(d["goals_accepted"]) == 1 and d["source"] == "static", "arrived at the goal")
+    assert int(d["holding_count"]) == 0 and int(d["goals_rejected"]) == 1, d
+    end = sp.wait_for(lambda m: m.source_name == "static", timeout=10.0, after=sp.seq, what="a setpoint at the goal").msg
     assert math.dist(tuple(end.tip), (0.85, 0.1, 0.3)) < 1e-9
     assert max(abs(v) for v in end.tip_velocity) == 0.0
+    assert end.status == SpatialSetpoint.STATUS_OK and end.holding_count == 0

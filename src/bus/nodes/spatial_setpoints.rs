@@ -214,6 +214,9 @@ pub struct SpatialSetpointsNode {
     holding: Shared<AtomicU64>,
     goals: [Shared<AtomicU64>; 2],
     reason: Shared<std::sync::Mutex<String>>,
+    /// The source's name in `/diagnostics` (`source`): a low-rate signal of where the setpoint comes from.
+    source_text: Shared<std::sync::Mutex<String>>,
+    source_shown: &'static str,
     warn: Throttle,
 }
 
@@ -286,6 +289,8 @@ impl NodeLogic for SpatialSetpointsNode {
                 io.diag_counter("goals_rejected"),
             ],
             reason: io.diag_text("last_infeasible_reason"),
+            source_text: io.diag_text("source"),
+            source_shown: "",
             warn: Throttle::new(Duration::from_secs(2)),
             gen,
         })
@@ -347,6 +352,14 @@ impl NodeLogic for SpatialSetpointsNode {
             self.msg.status_message = text;
         }
         let (acc, rej) = self.gen.goal_counts();
+        let source = self.gen.source().name();
+        if source != self.source_shown {
+            // changes only with the source: the lock is taken (and the text copied) only then
+            self.source_shown = source;
+            let mut t = self.source_text.lock().unwrap_or_else(|p| p.into_inner());
+            t.clear();
+            t.push_str(source);
+        }
         self.holding
             .store(self.gen.holding_ticks(), Ordering::Relaxed);
         self.goals[0].store(acc, Ordering::Relaxed);

@@ -21,7 +21,9 @@
 //! generator does.
 
 use super::helix::{Helix, HelixCoeffs, HelixJet, TipJet3};
-use super::trajectory::{GoalTiming, Quintic2, TipJet, TipPath, MIN_TIP_CONDITIONING};
+use super::trajectory::{
+    goal_walk_times, plan_goal, GoalTiming, Quintic2, TipJet, TipPath, MIN_TIP_CONDITIONING,
+};
 use super::{check_target, BackboneError, Vec2};
 use crate::math::Vec3;
 use nalgebra::Matrix3;
@@ -32,6 +34,10 @@ const IK_ITERATIONS: usize = 60;
 const MAX_IK_STEP: f64 = 2e-3;
 /// Tip residual (m) at which the IK has converged.
 const IK_TOLERANCE: f64 = 1e-12;
+/// Stretch margin of a goal's feasibility walk: the walk samples the path every 10 ms at most and the run-time
+/// continuation every 2 ms, so a sampled path must keep this far inside the stroke (the stretch between samples
+/// exceeds the sampled values by ≲ h²·|ε̈|/8 ≈ 1e-4 for the transitions of the spatial circle).
+const GOAL_STRETCH_MARGIN: f64 = 1e-3;
 
 /// A 3-D tip path with exact rates (m, s; base frame).
 #[derive(Clone, Debug, PartialEq)]
@@ -493,7 +499,12 @@ impl HelixGenerator {
     }
 
     fn check_stretch(&self, a: &HelixCoeffs) -> Result<(), BackboneError> {
-        if a[3] < self.stretch[0] || a[3] > self.stretch[1] {
+        self.check_stretch_within(a, 0.0)
+    }
+
+    /// As [`check_stretch`](Self::check_stretch) with the range shrunk by `margin` at both ends.
+    fn check_stretch_within(&self, a: &HelixCoeffs, margin: f64) -> Result<(), BackboneError> {
+        if a[3] < self.stretch[0] + margin || a[3] > self.stretch[1] - margin {
             return bad(
                 "stretch",
                 a[3],
@@ -597,9 +608,10 @@ impl HelixGenerator {
         tip_jet(&self.current)
     }
 
-    /// Starts a quintic transition from the current tip jet to rest at `goal` (m), T = max(min_time,
-    /// 1.875·distance/speed); refused (and counted, the setpoint unchanged) when the goal is not finite or no helix
-    /// of this torsion reaches it.
+    /// Starts a quintic transition from the current tip jet to rest at `goal` (m) whose whole path stays feasible
+    /// (inside the stroke with a margin), of the first duration [`plan_goal`] finds (T = max(min_time,
+    /// 1.875·distance/speed) when that one is); refused (and counted, the setpoint unchanged) when the goal is not
+    /// finite, no helix of this torsion reaches it, or every candidate transition leaves the stroke.
     pub fn set_goal(&mut self, goal: Vec3) -> Result<(), BackboneError> {
         let check = (|| {
             check_target(goal.as_slice())?;
@@ -610,9 +622,20 @@ impl HelixGenerator {
             let j = solve_tip(&end, self.torsion, &self.current.a)?;
             self.check_stretch(&j.a)?;
             let start = self.tip();
-            let dist = (goal - start.p).norm();
-            let t = self.timing.min_time.max(1.875 * dist / self.timing.speed);
-            Quintic3::new(start, end, t)
+            plan_goal(
+                (goal - start.p).norm(),
+                &self.timing,
+                |t| Quintic3::new(start, end, t),
+                |q, t| {
+                    let mut guess = self.current.a;
+                    for tk in goal_walk_times(t) {
+                        let j = solve_tip(&q.eval(tk), self.torsion, &guess)?;
+                        self.check_stretch_within(&j.a, GOAL_STRETCH_MARGIN)?;
+                        guess = j.a;
+                    }
+                    Ok(())
+                },
+            )
         })();
         match check {
             Ok(q) => {
@@ -855,5 +878,60 @@ mod tests {
         }
         assert!(h.status().is_some() && h.holding_ticks() > 0);
         assert_eq!(h.current().ad, HelixCoeffs::zeros());
+    }
+
+    /// A goal taken while the tip circles at speed (config/spatial.yaml's circle: 0.79 m/s) is either refused or
+    /// reached: the accepted transition never leaves the stroke mid-way (the generator would hold there, the tip
+    /// stopping dead). Before the path was walked at acceptance, 187 of these 400 start phases held at 1.0-1.4 s.
+    #[test]
+    fn a_goal_from_a_moving_tip_is_reached_or_refused_never_held() {
+        let circle = TipPath3::Circle {
+            centre: Vec3::new(0.9, 0.0, 0.0),
+            radius: 0.25,
+            normal: Vec3::x(),
+            period: 2.0,
+            phase: 0.0,
+            ramp: 1.0,
+        };
+        let mut g = HelixGenerator::new(
+            0.0,
+            [-0.3, 0.3],
+            Source3::Tip(circle),
+            GoalTiming::default(),
+        )
+        .unwrap();
+        let goals = [Vec3::new(0.85, 0.1, 0.3), Vec3::new(0.7, -0.3, 0.1)];
+        let (mut reached, mut refused) = (0, 0);
+        for k in 0..200 {
+            g.step(0.02); // 20 ms further along the circle: 200 start phases over two periods
+            for goal in goals {
+                let mut h = g.clone();
+                if h.set_goal(goal).is_err() {
+                    refused += 1;
+                    assert!(matches!(h.source(), Source3::Tip(_)));
+                    continue;
+                }
+                for _ in 0..10_000 {
+                    h.step(1e-3);
+                    assert!(
+                        h.status().is_none(),
+                        "phase {k}, goal {goal:?}: held at t = {}: {:?}",
+                        h.time(),
+                        h.status()
+                    );
+                    if matches!(h.source(), Source3::Static(_)) {
+                        break;
+                    }
+                }
+                assert!(
+                    matches!(h.source(), Source3::Static(_)),
+                    "phase {k}: not arrived"
+                );
+                assert!((h.tip().p - goal).norm() < 1e-9);
+                reached += 1;
+            }
+        }
+        // these goals are inside the workspace: a shorter transition always exists
+        assert_eq!((reached, refused), (400, 0));
     }
 }

@@ -565,6 +565,52 @@ impl Default for GoalTiming {
     }
 }
 
+/// Multiples of the nominal transition time T₀ = 1.875·distance/speed a goal tries, in this order
+/// ([`plan_goal`]). A transition that starts from a moving tip carries the start velocity v₀ on for a while: its
+/// excursion off the straight segment grows like v₀·T, so shorter transitions are tried before longer ones (measured
+/// on the spatial circle of `config/spatial.yaml`, 400 start phases: T₀ alone stays inside the stroke for 213,
+/// 0.5·T₀ for all 400).
+pub const GOAL_DURATION_FACTORS: [f64; 8] = [1.0, 0.75, 0.5, 0.35, 0.25, 1.5, 2.0, 3.0];
+
+/// Longest step (s) of the feasibility walk over a candidate goal transition ([`plan_goal`]): the walk solves the
+/// tip IK every `GOAL_WALK_STEP` s at most (at least 8 times), warm-started from the previous sample.
+pub const GOAL_WALK_STEP: f64 = 0.01;
+
+/// Plans the transition to a goal `distance` m away: for each duration T = max(`min_time`, T₀·f) over
+/// [`GOAL_DURATION_FACTORS`] (T₀ = 1.875·distance/speed; repeats skipped), builds it with `make(T)` and walks it
+/// with `walk`; the first whose whole path is feasible is returned, else the error of the last one tried. Checking
+/// only the end (as before) accepted goals whose path left the workspace: the generator then held mid-way, the tip
+/// stopping dead at speed (`tests/rclpy/test_spatial_system.py::test_spatial_tip_goal` caught it).
+pub fn plan_goal<Q>(
+    distance: f64,
+    timing: &GoalTiming,
+    mut make: impl FnMut(f64) -> Result<Q, BackboneError>,
+    mut walk: impl FnMut(&Q, f64) -> Result<(), BackboneError>,
+) -> Result<Q, BackboneError> {
+    let nominal = 1.875 * distance / timing.speed;
+    let mut tried = [f64::NAN; GOAL_DURATION_FACTORS.len()];
+    let mut last = None;
+    for (k, f) in GOAL_DURATION_FACTORS.iter().enumerate() {
+        let t = timing.min_time.max(nominal * f);
+        if tried[..k].contains(&t) {
+            continue;
+        }
+        tried[k] = t;
+        match make(t).and_then(|q| walk(&q, t).map(|()| q)) {
+            Ok(q) => return Ok(q),
+            Err(e) => last = Some(e),
+        }
+    }
+    Err(last.expect("at least one candidate duration"))
+}
+
+/// The sample times of the feasibility walk over a transition of `duration` s: k·T/n for k = 1..=n,
+/// n = max(8, ⌈T / [`GOAL_WALK_STEP`]⌉).
+pub fn goal_walk_times(duration: f64) -> impl Iterator<Item = f64> {
+    let n = ((duration / GOAL_WALK_STEP).ceil() as usize).clamp(8, 100_000);
+    (1..=n).map(move |k| duration * k as f64 / n as f64)
+}
+
 /// The setpoint generator: one [`Shape`], one [`Source`] at a time, the last feasible setpoint. No allocation in
 /// [`step`](Self::step).
 #[derive(Clone, Debug)]
@@ -748,8 +794,10 @@ impl Generator {
     }
 
     /// Starts a transition to the tip `goal` (m): refused (and counted) when the shape has no tip IK, the goal is
-    /// unreachable, or its Jacobian is singular; otherwise a quintic from the current tip jet to rest at the goal,
-    /// T = max(min_time, 1.875·|goal − tip|/speed). The current setpoint is unchanged by a refusal.
+    /// unreachable, its Jacobian is singular, or no candidate transition stays feasible all the way; otherwise a
+    /// quintic from the current tip jet to rest at the goal whose whole path is feasible, of the first duration
+    /// [`plan_goal`] finds (T = max(min_time, 1.875·|goal − tip|/speed) when that one is). The current setpoint is
+    /// unchanged by a refusal.
     pub fn set_goal(&mut self, goal: Vec2) -> Result<(), BackboneError> {
         let check = (|| {
             super::check_target(goal.as_slice())?;
@@ -759,9 +807,18 @@ impl Generator {
             };
             self.shape.solve_tip_jet(&end, &self.current.a)?;
             let start = self.tip();
-            let dist = (goal - start.p).norm();
-            let t = self.timing.min_time.max(1.875 * dist / self.timing.speed);
-            Quintic2::new(start, end, t)
+            plan_goal(
+                (goal - start.p).norm(),
+                &self.timing,
+                |t| Quintic2::new(start, end, t),
+                |q, t| {
+                    let mut guess = self.current.a;
+                    for tk in goal_walk_times(t) {
+                        guess = self.shape.solve_tip_jet(&q.eval(tk), &guess)?.a;
+                    }
+                    Ok(())
+                },
+            )
         })();
         match check {
             Ok(q) => {
@@ -1000,5 +1057,56 @@ mod tests {
         assert!(g.status().is_none());
         g.step(1e-3);
         assert!((g.tip().p - held_tip.p).norm() < 1e-5);
+    }
+
+    /// The planar generator plans goals as the spatial one (`helix_path`): a goal taken while the tip circles at
+    /// speed is refused or reached, never held mid-way — here near the edge of the inextensible Bessel
+    /// backbone's workspace (|tip| ≤ 1), where the start velocity carries the tip outward.
+    #[test]
+    fn a_goal_from_a_moving_tip_is_reached_or_refused_never_held() {
+        let path = TipPath::Circle {
+            centre: Vec2::new(0.7, 0.1),
+            radius: 0.15,
+            period: 1.0,
+            phase: 0.0,
+            ramp: 0.2,
+        };
+        let mut g = Generator::new(
+            Shape::Bessel(Bessel::new()),
+            Source::Tip(path),
+            GoalTiming::default(),
+        )
+        .unwrap();
+        let goals = [Vec2::new(0.9, 0.3), Vec2::new(0.4, 0.6)];
+        let mut reached = [0; 2];
+        for k in 0..200 {
+            g.step(0.01);
+            for (i, goal) in goals.into_iter().enumerate() {
+                let mut h = g.clone();
+                if h.set_goal(goal).is_err() {
+                    assert_eq!(h.source().name(), "circle");
+                    continue;
+                }
+                for _ in 0..10_000 {
+                    h.step(1e-3);
+                    assert!(
+                        h.status().is_none(),
+                        "phase {k}, goal {goal:?}: held at t = {}: {:?}",
+                        h.time(),
+                        h.status()
+                    );
+                    if h.source().name() == "static" {
+                        break;
+                    }
+                }
+                assert_eq!(h.source().name(), "static", "phase {k}: not arrived");
+                assert!((h.tip().p - goal).norm() < 1e-9);
+                reached[i] += 1;
+            }
+        }
+        assert!(
+            reached.iter().all(|&r| r > 100),
+            "{reached:?} of 200 reached"
+        );
     }
 }
