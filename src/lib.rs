@@ -6,13 +6,18 @@
 //! - [`model`]: the physics, pure — no I/O, no ROS.
 //! - [`control`]: controllers as plain structs, `new(config)` → `update(...)`.
 //! - [`sim`]: fake-hardware plants, same rules as `control`.
-//! - [`bus`]: the ROS 2 side (node setup, `--ros-args`, parameters, QoS, messages, loop runner, diagnostics).
+//! - [`config`]: configuration, ROS-free: the config error, declared parameters and their tables.
+//! - [`rt`]: the real-time pieces of a loop, ROS-free: fixed-rate timing, loop statistics, latest-value slots.
+//! - [`bus`]: the ROS 2 side (DDS context, node setup, `--ros-args`, parameter services, QoS, messages, loop
+//!   runner, diagnostics).
 //! - [`cli`]: the `continuum` command-line tool (launch supervisor and offline subcommands).
 #![deny(missing_docs)]
 
 pub mod bus;
 pub mod cli;
+pub mod config;
 pub mod control;
 pub mod math;
 pub mod model;
+pub mod rt;
 pub mod sim;

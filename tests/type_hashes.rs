@@ -1,4 +1,4 @@
-//! The type hashes generated at build time (`build.rs`, `defs::TYPE_HASHES`) against the ones rosidl generated
+//! The type hashes generated at build time (`build.rs`, `typehash::TYPE_HASHES`) against the ones rosidl generated
 //! for the installed ROS 2 packages: `share/<pkg>/msg/<Type>.json` (`srv/` for services) of the wheels in the
 //! ROS venv (`launch_scripts/setup_ros_env.sh`) and of the colcon-built `continuum_msgs` (`target/ros/install`),
 //! each file's `type_hashes` list (the type and every type it references).
@@ -8,7 +8,7 @@
 //! none of them installed the test says so and checks nothing (the Rust-only table check is
 //! `defs::tests::generated_hashes_equal_the_hand_checked_table`).
 
-use continuum_control::bus::record::defs::TYPE_HASHES;
+use continuum_control::bus::typehash::TYPE_HASHES;
 use std::path::PathBuf;
 
 fn prefixes() -> Vec<PathBuf> {

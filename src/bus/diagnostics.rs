@@ -3,7 +3,7 @@
 //! invalid or undecodable, watchdog trips, current mode, plus node-specific figures.
 
 use crate::bus::msgs::{diag_level, DiagnosticStatus, KeyValue};
-use crate::bus::rt::LoopStats;
+use crate::rt::LoopStats;
 use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 
 /// Counters every node keeps; written lock-free from the subscription tasks and the loop thread.

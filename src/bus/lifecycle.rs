@@ -5,7 +5,8 @@
 //! and `~/get_transition_graph` (type `lifecycle_msgs/srv/GetAvailableTransitions`, as rclcpp's and rclpy's
 //! lifecycle nodes do) and publishes `~/transition_event` (`lifecycle_msgs/msg/TransitionEvent`): the calls
 //! `ros2 lifecycle get|set|list|nodes` and nav2's lifecycle manager make. States, transitions, their ids and
-//! labels are those of rcl_lifecycle's default state machine ([`STATES`], [`GRAPH`]; `tests/rclpy/
+//! labels are those of rcl_lifecycle's default state machine ([`STATES`], [`GRAPH`], ids in
+//! [`crate::bus::msgs::lifecycle_state`] and [`crate::bus::msgs::lifecycle_transition`]; `tests/rclpy/
 //! test_lifecycle.py` compares them with an rclpy `LifecycleNode`'s answers); a transition request is resolved as
 //! rclcpp does: by its label if it has one (`shutdown` is transition 5, 6 or 7 by the current state), else by
 //! its id; one that is not valid from the current state is refused (`success = false`) and changes nothing.
@@ -26,99 +27,180 @@
 //! it is told to move. Transitions of ours cannot fail (they set flags the loop reads at its next cycle), so each
 //! one publishes two events: into the transition state, and `transition_success` out of it.
 
-use crate::bus::msgs::RosMessage;
+use crate::bus::msgs::{lifecycle_state as state, lifecycle_transition as transition, RosMessage};
 use crate::bus::node::NodeCore;
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 use std::sync::{Arc, Mutex};
 
-/// `lifecycle_msgs/msg/State` ids (primary states 0-4, transition states 10-15).
-pub mod state {
-    /// Not a state a node is in.
-    pub const UNKNOWN: u8 = 0;
-    /// Created, not configured.
-    pub const UNCONFIGURED: u8 = 1;
-    /// Configured, not running its law.
-    pub const INACTIVE: u8 = 2;
-    /// Running.
-    pub const ACTIVE: u8 = 3;
-    /// Shut down.
-    pub const FINALIZED: u8 = 4;
-    /// Transition state of `configure`.
-    pub const CONFIGURING: u8 = 10;
-    /// Transition state of `cleanup`.
-    pub const CLEANINGUP: u8 = 11;
-    /// Transition state of `shutdown`.
-    pub const SHUTTINGDOWN: u8 = 12;
-    /// Transition state of `activate`.
-    pub const ACTIVATING: u8 = 13;
-    /// Transition state of `deactivate`.
-    pub const DEACTIVATING: u8 = 14;
-    /// Transition state of an error.
-    pub const ERRORPROCESSING: u8 = 15;
-}
-
-/// `lifecycle_msgs/msg/Transition` ids of the requestable transitions.
-pub mod transition {
-    /// unconfigured → inactive.
-    pub const CONFIGURE: u8 = 1;
-    /// inactive → unconfigured.
-    pub const CLEANUP: u8 = 2;
-    /// inactive → active.
-    pub const ACTIVATE: u8 = 3;
-    /// active → inactive.
-    pub const DEACTIVATE: u8 = 4;
-    /// unconfigured → finalized.
-    pub const UNCONFIGURED_SHUTDOWN: u8 = 5;
-    /// inactive → finalized.
-    pub const INACTIVE_SHUTDOWN: u8 = 6;
-    /// active → finalized.
-    pub const ACTIVE_SHUTDOWN: u8 = 7;
-}
-
 /// Every state (id, label), in rcl_lifecycle's order (what `~/get_available_states` answers).
 pub const STATES: [(u8, &str); 11] = [
-    (0, "unknown"),
-    (1, "unconfigured"),
-    (2, "inactive"),
-    (3, "active"),
-    (4, "finalized"),
-    (10, "configuring"),
-    (11, "cleaningup"),
-    (12, "shuttingdown"),
-    (13, "activating"),
-    (14, "deactivating"),
-    (15, "errorprocessing"),
+    (state::UNKNOWN, "unknown"),
+    (state::UNCONFIGURED, "unconfigured"),
+    (state::INACTIVE, "inactive"),
+    (state::ACTIVE, "active"),
+    (state::FINALIZED, "finalized"),
+    (state::CONFIGURING, "configuring"),
+    (state::CLEANINGUP, "cleaningup"),
+    (state::SHUTTINGDOWN, "shuttingdown"),
+    (state::ACTIVATING, "activating"),
+    (state::DEACTIVATING, "deactivating"),
+    (state::ERRORPROCESSING, "errorprocessing"),
 ];
 
 /// The default transition graph (id, label, start state, goal state), in rcl_lifecycle's order (what
 /// `~/get_transition_graph` answers).
 pub const GRAPH: [(u8, &str, u8, u8); 25] = [
-    (1, "configure", 1, 10),
-    (10, "transition_success", 10, 2),
-    (11, "transition_failure", 10, 1),
-    (12, "transition_error", 10, 15),
-    (2, "cleanup", 2, 11),
-    (20, "transition_success", 11, 1),
-    (21, "transition_failure", 11, 2),
-    (22, "transition_error", 11, 15),
-    (3, "activate", 2, 13),
-    (30, "transition_success", 13, 3),
-    (31, "transition_failure", 13, 2),
-    (32, "transition_error", 13, 15),
-    (4, "deactivate", 3, 14),
-    (40, "transition_success", 14, 2),
-    (41, "transition_failure", 14, 3),
-    (42, "transition_error", 14, 15),
-    (5, "shutdown", 1, 12),
-    (6, "shutdown", 2, 12),
-    (7, "shutdown", 3, 12),
-    (50, "transition_success", 12, 4),
-    (51, "transition_failure", 12, 4),
-    (52, "transition_error", 12, 15),
-    (60, "transition_success", 15, 1),
-    (61, "transition_failure", 15, 4),
-    (62, "transition_error", 15, 4),
+    (
+        transition::CONFIGURE,
+        "configure",
+        state::UNCONFIGURED,
+        state::CONFIGURING,
+    ),
+    (
+        transition::ON_CONFIGURE_SUCCESS,
+        "transition_success",
+        state::CONFIGURING,
+        state::INACTIVE,
+    ),
+    (
+        transition::ON_CONFIGURE_FAILURE,
+        "transition_failure",
+        state::CONFIGURING,
+        state::UNCONFIGURED,
+    ),
+    (
+        transition::ON_CONFIGURE_ERROR,
+        "transition_error",
+        state::CONFIGURING,
+        state::ERRORPROCESSING,
+    ),
+    (
+        transition::CLEANUP,
+        "cleanup",
+        state::INACTIVE,
+        state::CLEANINGUP,
+    ),
+    (
+        transition::ON_CLEANUP_SUCCESS,
+        "transition_success",
+        state::CLEANINGUP,
+        state::UNCONFIGURED,
+    ),
+    (
+        transition::ON_CLEANUP_FAILURE,
+        "transition_failure",
+        state::CLEANINGUP,
+        state::INACTIVE,
+    ),
+    (
+        transition::ON_CLEANUP_ERROR,
+        "transition_error",
+        state::CLEANINGUP,
+        state::ERRORPROCESSING,
+    ),
+    (
+        transition::ACTIVATE,
+        "activate",
+        state::INACTIVE,
+        state::ACTIVATING,
+    ),
+    (
+        transition::ON_ACTIVATE_SUCCESS,
+        "transition_success",
+        state::ACTIVATING,
+        state::ACTIVE,
+    ),
+    (
+        transition::ON_ACTIVATE_FAILURE,
+        "transition_failure",
+        state::ACTIVATING,
+        state::INACTIVE,
+    ),
+    (
+        transition::ON_ACTIVATE_ERROR,
+        "transition_error",
+        state::ACTIVATING,
+        state::ERRORPROCESSING,
+    ),
+    (
+        transition::DEACTIVATE,
+        "deactivate",
+        state::ACTIVE,
+        state::DEACTIVATING,
+    ),
+    (
+        transition::ON_DEACTIVATE_SUCCESS,
+        "transition_success",
+        state::DEACTIVATING,
+        state::INACTIVE,
+    ),
+    (
+        transition::ON_DEACTIVATE_FAILURE,
+        "transition_failure",
+        state::DEACTIVATING,
+        state::ACTIVE,
+    ),
+    (
+        transition::ON_DEACTIVATE_ERROR,
+        "transition_error",
+        state::DEACTIVATING,
+        state::ERRORPROCESSING,
+    ),
+    (
+        transition::UNCONFIGURED_SHUTDOWN,
+        "shutdown",
+        state::UNCONFIGURED,
+        state::SHUTTINGDOWN,
+    ),
+    (
+        transition::INACTIVE_SHUTDOWN,
+        "shutdown",
+        state::INACTIVE,
+        state::SHUTTINGDOWN,
+    ),
+    (
+        transition::ACTIVE_SHUTDOWN,
+        "shutdown",
+        state::ACTIVE,
+        state::SHUTTINGDOWN,
+    ),
+    (
+        transition::ON_SHUTDOWN_SUCCESS,
+        "transition_success",
+        state::SHUTTINGDOWN,
+        state::FINALIZED,
+    ),
+    (
+        transition::ON_SHUTDOWN_FAILURE,
+        "transition_failure",
+        state::SHUTTINGDOWN,
+        state::FINALIZED,
+    ),
+    (
+        transition::ON_SHUTDOWN_ERROR,
+        "transition_error",
+        state::SHUTTINGDOWN,
+        state::ERRORPROCESSING,
+    ),
+    (
+        transition::ON_ERROR_SUCCESS,
+        "transition_success",
+        state::ERRORPROCESSING,
+        state::UNCONFIGURED,
+    ),
+    (
+        transition::ON_ERROR_FAILURE,
+        "transition_failure",
+        state::ERRORPROCESSING,
+        state::FINALIZED,
+    ),
+    (
+        transition::ON_ERROR_ERROR,
+        "transition_error",
+        state::ERRORPROCESSING,
+        state::FINALIZED,
+    ),
 ];
 
 /// The label of state `id` (`"unknown"` for an id that is not a state).
@@ -132,7 +214,7 @@ pub fn state_label(id: u8) -> &'static str {
 /// `lifecycle_msgs/msg/State`.
 #[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq, Eq)]
 pub struct State {
-    /// State id ([`state`]).
+    /// State id ([`crate::bus::msgs::lifecycle_state`]).
     pub id: u8,
     /// Its label.
     pub label: String,
@@ -151,7 +233,7 @@ impl State {
 /// `lifecycle_msgs/msg/Transition`.
 #[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq, Eq)]
 pub struct Transition {
-    /// Transition id ([`transition`], [`GRAPH`]).
+    /// Transition id ([`crate::bus::msgs::lifecycle_transition`], [`GRAPH`]).
     pub id: u8,
     /// Its label (`configure`, `shutdown`, ...); a request with a label is resolved by it.
     pub label: String,
@@ -198,7 +280,7 @@ impl RosMessage for TransitionEvent {
     const PACKAGE: &'static str = "lifecycle_msgs";
     const NAME: &'static str = "TransitionEvent";
     const TYPE_HASH: &'static str =
-        crate::bus::record::defs::hash_of("lifecycle_msgs/msg/TransitionEvent");
+        crate::bus::typehash::hash_of("lifecycle_msgs/msg/TransitionEvent");
 }
 
 /// `lifecycle_msgs/srv/ChangeState` request.

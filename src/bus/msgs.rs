@@ -14,7 +14,7 @@ pub trait RosMessage: Serialize + for<'de> Deserialize<'de> + Send + Sync + 'sta
     /// Type name, e.g. `JointState`.
     const NAME: &'static str;
     /// REP 2011 type hash, `RIHS01_<hex>`, generated at build time from the type's `.msg` file
-    /// ([`crate::bus::record::defs`]); announced by every endpoint of this type.
+    /// ([`crate::bus::typehash`]); announced by every endpoint of this type.
     const TYPE_HASH: &'static str;
 }
 
@@ -37,7 +37,7 @@ macro_rules! ros_message {
             const PACKAGE: &'static str = $pkg;
             const NAME: &'static str = $name;
             const TYPE_HASH: &'static str =
-                crate::bus::record::defs::hash_of(concat!($pkg, "/msg/", $name));
+                crate::bus::typehash::hash_of(concat!($pkg, "/msg/", $name));
         }
     };
 }
@@ -248,6 +248,100 @@ pub mod diag_level {
     pub const WARN: u8 = 1;
     /// Failing.
     pub const ERROR: u8 = 2;
+}
+
+/// `lifecycle_msgs/msg/State` ids (primary states 0-4, transition states 10-15).
+pub mod lifecycle_state {
+    /// Not a state a node is in.
+    pub const UNKNOWN: u8 = 0;
+    /// Created, not configured.
+    pub const UNCONFIGURED: u8 = 1;
+    /// Configured, not running its law.
+    pub const INACTIVE: u8 = 2;
+    /// Running.
+    pub const ACTIVE: u8 = 3;
+    /// Shut down.
+    pub const FINALIZED: u8 = 4;
+    /// Transition state of `configure`.
+    pub const CONFIGURING: u8 = 10;
+    /// Transition state of `cleanup`.
+    pub const CLEANINGUP: u8 = 11;
+    /// Transition state of `shutdown`.
+    pub const SHUTTINGDOWN: u8 = 12;
+    /// Transition state of `activate`.
+    pub const ACTIVATING: u8 = 13;
+    /// Transition state of `deactivate`.
+    pub const DEACTIVATING: u8 = 14;
+    /// Transition state of an error.
+    pub const ERRORPROCESSING: u8 = 15;
+}
+
+/// `lifecycle_msgs/msg/Transition` ids: the requestable transitions (1-7) and the outcomes of a transition's
+/// own work (10-62).
+pub mod lifecycle_transition {
+    /// unconfigured → inactive.
+    pub const CONFIGURE: u8 = 1;
+    /// inactive → unconfigured.
+    pub const CLEANUP: u8 = 2;
+    /// inactive → active.
+    pub const ACTIVATE: u8 = 3;
+    /// active → inactive.
+    pub const DEACTIVATE: u8 = 4;
+    /// unconfigured → finalized.
+    pub const UNCONFIGURED_SHUTDOWN: u8 = 5;
+    /// inactive → finalized.
+    pub const INACTIVE_SHUTDOWN: u8 = 6;
+    /// active → finalized.
+    pub const ACTIVE_SHUTDOWN: u8 = 7;
+    /// configuring → inactive.
+    pub const ON_CONFIGURE_SUCCESS: u8 = 10;
+    /// configuring → unconfigured.
+    pub const ON_CONFIGURE_FAILURE: u8 = 11;
+    /// configuring → errorprocessing.
+    pub const ON_CONFIGURE_ERROR: u8 = 12;
+    /// cleaningup → unconfigured.
+    pub const ON_CLEANUP_SUCCESS: u8 = 20;
+    /// cleaningup → inactive.
+    pub const ON_CLEANUP_FAILURE: u8 = 21;
+    /// cleaningup → errorprocessing.
+    pub const ON_CLEANUP_ERROR: u8 = 22;
+    /// activating → active.
+    pub const ON_ACTIVATE_SUCCESS: u8 = 30;
+    /// activating → inactive.
+    pub const ON_ACTIVATE_FAILURE: u8 = 31;
+    /// activating → errorprocessing.
+    pub const ON_ACTIVATE_ERROR: u8 = 32;
+    /// deactivating → inactive.
+    pub const ON_DEACTIVATE_SUCCESS: u8 = 40;
+    /// deactivating → active.
+    pub const ON_DEACTIVATE_FAILURE: u8 = 41;
+    /// deactivating → errorprocessing.
+    pub const ON_DEACTIVATE_ERROR: u8 = 42;
+    /// shuttingdown → finalized.
+    pub const ON_SHUTDOWN_SUCCESS: u8 = 50;
+    /// shuttingdown → finalized.
+    pub const ON_SHUTDOWN_FAILURE: u8 = 51;
+    /// shuttingdown → errorprocessing.
+    pub const ON_SHUTDOWN_ERROR: u8 = 52;
+    /// errorprocessing → unconfigured.
+    pub const ON_ERROR_SUCCESS: u8 = 60;
+    /// errorprocessing → finalized.
+    pub const ON_ERROR_FAILURE: u8 = 61;
+    /// errorprocessing → finalized.
+    pub const ON_ERROR_ERROR: u8 = 62;
+}
+
+/// The mode codes of a fake-hardware plant (`/diagnostics` shows its `mode` by name): every plant node's mode
+/// enum uses these, so the runner can name a plant braked by its lifecycle state in that node's own modes.
+pub mod plant_mode {
+    /// Integrating and publishing its sensors.
+    pub const RUNNING: u8 = 0;
+    /// Integrating, publishing nothing (`simulate_disconnect`).
+    pub const DISCONNECTED: u8 = 1;
+    /// Held by its brake, publishing its sensors.
+    pub const BRAKED: u8 = 2;
+    /// The last step failed: the last good state is kept and published.
+    pub const STEP_FAILED: u8 = 3;
 }
 
 /// `diagnostic_msgs/msg/DiagnosticArray`.

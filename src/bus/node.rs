@@ -5,17 +5,21 @@
 
 use crate::bus::diagnostics::NodeCounters;
 use crate::bus::msgs::RosMessage;
-use crate::bus::params::{ParamSpec, ParamTable, ParamValue};
-use crate::bus::process::{Drain, Origin, Process, Sink};
-use crate::bus::ros_args::RosArgs;
-use crate::bus::topic::{DdsOut, Pub, RemoteCount, Republish, Wire};
+use crate::bus::params::ros_args::RosArgs;
+use crate::bus::params::SharedParams;
+use crate::bus::process::{Drain, Origin, Process, RemoteCount, Sink};
+use crate::bus::topic::{DdsOut, Pub, Republish, Wire};
+use crate::config::{ParamCheck, ParamSpec, ParamTable};
 use anyhow::anyhow;
-use ros2_client::{
-    Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile,
-};
+use ros2_client::{Context, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+
+// compatibility re-exports for the [robots] merge; removed when it lands: the DDS context moved to
+// `bus::context`, the throttled warning to `crate::rt`
+pub use crate::bus::context::{dds_context, distro_env, localhost_only};
+pub use crate::rt::Throttle;
 
 /// QoS of every topic of ours: reliable, volatile, keep-last 10. Publishers never block the loop thread
 /// when the send window is full (`WhenFull::Fail`): the sample is counted as a failed write instead.
@@ -38,59 +42,6 @@ pub fn writer_qos() -> QosProfile {
     qos().history(ros2_client::qos::History::KeepLast { depth: 100 })
 }
 
-/// Discovery range from the standard ROS 2 variables: `ROS_AUTOMATIC_DISCOVERY_RANGE` = `LOCALHOST` | `SUBNET`
-/// (`OFF` is treated as `LOCALHOST`), or the older `ROS_LOCALHOST_ONLY=1`. Unset, our nodes stay on
-/// **localhost** — unlike ROS 2's SUBNET default — so a control graph never appears on a LAN by accident; set
-/// `ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET` to reach other machines.
-pub fn localhost_only() -> bool {
-    match std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE")
-        .ok()
-        .as_deref()
-        .map(str::trim)
-    {
-        Some(r) if r.eq_ignore_ascii_case("SUBNET") => false,
-        Some(r) if !r.is_empty() => true,
-        _ => !matches!(
-            std::env::var("ROS_LOCALHOST_ONLY").ok().as_deref(),
-            Some("0")
-        ),
-    }
-}
-
-/// The DDS participant of a node on `domain_id`, on loopback only when [`localhost_only`]. Registers the
-/// generated type hashes with ros2-client first ([`ros2_client::set_type_hash_lookup`]), so that the endpoints
-/// it creates itself (parameter services, `/parameter_events`, `/rosout`, `ros_discovery_info`) announce theirs.
-pub fn dds_context(domain_id: u16) -> anyhow::Result<Context> {
-    ros2_client::set_type_hash_lookup(crate::bus::record::defs::type_hash);
-    let err = |e: &dyn std::fmt::Debug| {
-        anyhow!("cannot create the DDS participant on domain {domain_id}: {e:?}")
-    };
-    if localhost_only() {
-        let dp = rustdds::DomainParticipantBuilder::new(domain_id)
-            .with_only_networks([std::net::IpAddr::from([127, 0, 0, 1])])
-            .build()
-            .map_err(|e| err(&e))?;
-        Context::from_domain_participant(dp).map_err(|e| err(&e))
-    } else {
-        Context::with_options(ContextOptions::new().domain_id(domain_id)).map_err(|e| err(&e))
-    }
-}
-
-/// The ROS distribution our wire format targets: ros2-client warns when `ROS_DISTRO` is unset, and we know
-/// which one we were built for.
-pub fn distro_env() {
-    if std::env::var_os("ROS_DISTRO").is_none() {
-        std::env::set_var(
-            "ROS_DISTRO",
-            if cfg!(feature = "kilted") {
-                "kilted"
-            } else {
-                "jazzy"
-            },
-        );
-    }
-}
-
 /// QoS of our readers on the control path (states, commands, setpoints, `/clock`): **best effort, keep-last 1**.
 /// A control loop wants the newest sample, never a late repair of an old one (a reliable reader holds back every
 /// sample behind a lost one until it is repaired). Our writers stay reliable ([`writer_qos`]), so users' default
@@ -100,65 +51,6 @@ pub fn control_qos() -> QosProfile {
     qos()
         .reliability_best_effort()
         .history(ros2_client::qos::History::KeepLast { depth: 1 })
-}
-
-/// What runs after an accepted parameter set (on the thread of the parameter service).
-pub type SetHook = Box<dyn Fn(&ParamTable) + Send + Sync>;
-
-/// Parameters shared between the parameter services (tokio side) and the loop thread.
-///
-/// Sets are validated against the specs and the cross-field checks before anything changes; a successful set
-/// bumps [`SharedParams::generation`] and runs the set hook (the runner's: it reads the node's typed parameter
-/// struct there, on the tokio thread, and hands it to the loop thread).
-pub struct SharedParams {
-    table: Mutex<ParamTable>,
-    generation: AtomicU64,
-    on_set: std::sync::OnceLock<SetHook>,
-}
-
-impl SharedParams {
-    /// Parameters with these values.
-    pub fn new(table: ParamTable) -> Self {
-        SharedParams {
-            table: Mutex::new(table),
-            generation: AtomicU64::new(0),
-            on_set: std::sync::OnceLock::new(),
-        }
-    }
-    /// Generation counter, incremented by every accepted set.
-    pub fn generation(&self) -> u64 {
-        self.generation.load(Ordering::Acquire)
-    }
-    /// Blocking access (start-up, tokio tasks).
-    pub fn read<R>(&self, f: impl FnOnce(&ParamTable) -> R) -> R {
-        f(&self.table.lock().unwrap_or_else(|e| e.into_inner()))
-    }
-    /// Installs the hook run after every accepted set (once).
-    pub fn on_set(&self, hook: SetHook) {
-        let _ = self.on_set.set(hook);
-    }
-    /// Validate a set on a copy of the table (nothing changes). Setting the current value is always accepted
-    /// (ros2-client re-validates the declared values when the node is created, read-only ones included).
-    fn check(&self, name: &str, value: ParamValue) -> Result<(), String> {
-        if self.read(|t| t.get(name).map(|v| *v == value).unwrap_or(false)) {
-            return Ok(());
-        }
-        let mut copy = self.read(|t| t.clone());
-        copy.try_set(name, value).map_err(|e| e.to_string())
-    }
-    /// Validate and apply a set.
-    pub fn set(&self, name: &str, value: ParamValue) -> Result<(), String> {
-        let mut t = self.table.lock().unwrap_or_else(|e| e.into_inner());
-        if t.get(name).map(|v| *v == value).unwrap_or(false) {
-            return Ok(());
-        }
-        t.try_set(name, value).map_err(|e| e.to_string())?;
-        self.generation.fetch_add(1, Ordering::AcqRel);
-        if let Some(h) = self.on_set.get() {
-            h(&t);
-        }
-        Ok(())
-    }
 }
 
 /// One ROS node of ours inside a [`Process`]: its name, `--ros-args`, validated parameters (served through the
@@ -196,10 +88,10 @@ impl NodeCore {
         process: &Arc<Process>,
         default_name: &str,
         specs: Vec<ParamSpec>,
-        check: Option<crate::bus::params::ParamCheck>,
+        check: Option<ParamCheck>,
         argv: Vec<String>,
     ) -> anyhow::Result<NodeCore> {
-        let args = crate::bus::ros_args::parse(argv).map_err(|e| anyhow!("{e}"))?;
+        let args = crate::bus::params::ros_args::parse(argv).map_err(|e| anyhow!("{e}"))?;
         crate::bus::logging::init(args.log_level.as_deref());
         let name = args.node_name_or(default_name).to_string();
         let ns = args.namespace_or_root().to_string();
@@ -214,21 +106,7 @@ impl NodeCore {
             .apply_startup(&args.params_files, &args.params, &fqn)
             .map_err(|e| anyhow!("node {fqn}: {e}"))?;
         let shared = Arc::new(SharedParams::new(table));
-        let mut options = NodeOptions::new()
-            .enable_rosout(true)
-            .start_parameter_services(true);
-        for (pname, value) in shared.read(|t| {
-            t.iter()
-                .map(|(s, v)| (s.name.clone(), v.clone()))
-                .collect::<Vec<_>>()
-        }) {
-            options = options.declare_parameter(&pname, value.into());
-        }
-        let v = shared.clone();
-        let a = shared.clone();
-        options = options
-            .parameter_validator(Box::new(move |n, val| v.check(n, to_param(n, val)?)))
-            .parameter_set_action(Box::new(move |n, val| a.set(n, to_param(n, val)?)));
+        let options = shared.serve(NodeOptions::new().enable_rosout(true));
         let node_name =
             NodeName::new(&ns, &name).map_err(|e| anyhow!("node name {ns}/{name}: {e:?}"))?;
         let mut node = process
@@ -313,7 +191,7 @@ impl NodeCore {
 
     /// The DDS topic of ROS topic `topic` (resolved) with type `package/msg/name`. Its publishers and
     /// subscriptions announce the type's RIHS01 hash (USER_DATA `typehash=...;`, as rmw does) when the type is
-    /// one of the embedded definitions ([`crate::bus::record::defs`]).
+    /// one of the embedded definitions ([`crate::bus::typehash`]).
     pub fn topic_of_type(
         &mut self,
         topic: &str,
@@ -323,8 +201,8 @@ impl NodeCore {
         let full = self.topic_name(topic)?;
         let n = Name::parse(&full).map_err(|e| anyhow!("topic name {full}: {e:?}"))?;
         let mut ty = MessageTypeName::new(package, name);
-        if let Some(d) = crate::bus::record::defs::find(&format!("{package}/msg/{name}")) {
-            ty = ty.with_type_hash(d.type_hash);
+        if let Some(h) = crate::bus::typehash::type_hash(&format!("{package}/msg/{name}")) {
+            ty = ty.with_type_hash(h);
         }
         self.ros_mut()?
             .create_topic(&n, ty, &qos())
@@ -393,7 +271,7 @@ impl NodeCore {
         qos: QosProfile,
         handler: Sink<M>,
     ) -> anyhow::Result<()> {
-        let warn = Arc::new(Throttle::new(Duration::from_secs(2)));
+        let warn = Arc::new(crate::rt::Throttle::new(Duration::from_secs(2)));
         self.subscribe_seeded(topic, qos, std::marker::PhantomData::<M>, handler, warn)
     }
 
@@ -406,7 +284,7 @@ impl NodeCore {
         qos: QosProfile,
         seed: S,
         handler: Sink<M>,
-        warn: Arc<Throttle>,
+        warn: Arc<crate::rt::Throttle>,
     ) -> anyhow::Result<()>
     where
         M: RosMessage,
@@ -491,7 +369,7 @@ impl NodeCore {
             )
             .map_err(|e| anyhow!("service {full}: {e:?}"))?;
         let (stop, counters) = (self.stop.clone(), self.counters.clone());
-        let warn = Throttle::new(Duration::from_secs(2));
+        let warn = crate::rt::Throttle::new(Duration::from_secs(2));
         self.rt().spawn(async move {
             let requests = server.receive_request_stream();
             futures::pin_mut!(requests);
@@ -542,11 +420,6 @@ impl NodeCore {
             .or(self.shared.as_deref())
             .expect("node present until drop")
     }
-}
-
-fn to_param(name: &str, v: &ros2_client::ParameterValue) -> Result<ParamValue, String> {
-    ParamValue::try_from(v.clone())
-        .map_err(|_| format!("parameter `{name}` cannot be unset (NOT_SET)"))
 }
 
 impl Drop for NodeCore {
@@ -694,43 +567,6 @@ impl SentCounters {
                     path.to_string_lossy()
                 );
             }
-        }
-    }
-}
-
-/// A throttled warning: at most one line per `every`, with the number of suppressed repeats.
-pub struct Throttle {
-    every: Duration,
-    last: Mutex<Option<Instant>>,
-    suppressed: AtomicU64,
-}
-
-impl Throttle {
-    /// Warn at most once per `every`.
-    pub fn new(every: Duration) -> Throttle {
-        Throttle {
-            every,
-            last: Mutex::new(None),
-            suppressed: AtomicU64::new(0),
-        }
-    }
-    /// Log `msg()` unless throttled (the closure only runs when a line is printed).
-    pub fn warn(&self, msg: impl FnOnce() -> String) {
-        let now = Instant::now();
-        let Ok(mut last) = self.last.try_lock() else {
-            self.suppressed.fetch_add(1, Ordering::Relaxed);
-            return;
-        };
-        if last.is_some_and(|l| now.duration_since(l) < self.every) {
-            self.suppressed.fetch_add(1, Ordering::Relaxed);
-            return;
-        }
-        *last = Some(now);
-        let n = self.suppressed.swap(0, Ordering::Relaxed);
-        if n > 0 {
-            log::warn!("{} ({n} similar suppressed)", msg());
-        } else {
-            log::warn!("{}", msg());
         }
     }
 }

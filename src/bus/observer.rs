@@ -8,24 +8,12 @@ use anyhow::anyhow;
 use ros2_client::{Context, MessageTypeName, Name, Node, NodeName, NodeOptions};
 use std::time::Duration;
 
+use crate::bus::context::{dds_context, distro_env, domain_from_env};
 use crate::bus::msgs::RosMessage;
-use crate::bus::node::{dds_context, qos};
+use crate::bus::node::qos;
 
 /// A reader of an [`Observer`].
 pub type Reader<M> = ros2_client::Subscription<M>;
-
-/// `ROS_DOMAIN_ID` (default 0), checked: an integer in [0, 232].
-pub fn domain_from_env() -> anyhow::Result<u16> {
-    match std::env::var("ROS_DOMAIN_ID") {
-        Ok(s) if !s.trim().is_empty() => s
-            .trim()
-            .parse::<u16>()
-            .ok()
-            .filter(|d| *d <= 232)
-            .ok_or_else(|| anyhow!("ROS_DOMAIN_ID = {s:?} is not an integer in [0, 232]")),
-        _ => Ok(0),
-    }
-}
 
 /// The observer node with its spinner on a private current-thread tokio runtime.
 pub struct Observer {
@@ -39,17 +27,7 @@ impl Observer {
     /// Joins `ROS_DOMAIN_ID` (our discovery range) as node `name` in namespace `/` (no rosout).
     pub fn join(name: &str) -> anyhow::Result<Observer> {
         let domain = domain_from_env()?;
-        if std::env::var_os("ROS_DISTRO").is_none() {
-            // ros2-client warns without it; we know the distribution we were built for (as our nodes do).
-            std::env::set_var(
-                "ROS_DISTRO",
-                if cfg!(feature = "kilted") {
-                    "kilted"
-                } else {
-                    "jazzy"
-                },
-            );
-        }
+        distro_env();
         let rt = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build()?;

@@ -17,8 +17,7 @@
 //!   thread serializes and sends it, as ros2_control's `realtime_tools::RealtimePublisher` does: the loop thread
 //!   never enters RustDDS (its locks, allocations and syscalls).
 
-use crate::bus::node::{dds_context, distro_env};
-use crate::bus::topic::RemoteCount;
+use crate::bus::context::{dds_context, distro_env};
 use anyhow::{anyhow, Context as _};
 use ros2_client::{Context, Gid};
 use rustdds::RTPSEntity as _;
@@ -28,6 +27,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, RwLock};
 use std::thread::JoinHandle;
 use std::time::Duration;
+
+/// A writer whose count of subscribers outside the process is kept up to date ([`Process::watch_remote`]).
+pub trait RemoteCount: Send + Sync {
+    /// Sets the count.
+    fn set_remote(&self, n: usize);
+}
 
 /// A DDS writer whose outside subscribers are counted: (DDS topic name, the writer).
 type Watched = (String, Arc<dyn RemoteCount>);
@@ -52,18 +57,9 @@ impl std::fmt::Debug for Process {
     }
 }
 
-/// `ROS_DOMAIN_ID` (default 0), checked: an integer in [0, 232].
-pub fn domain_from_env() -> anyhow::Result<u16> {
-    match std::env::var("ROS_DOMAIN_ID") {
-        Ok(s) if !s.trim().is_empty() => s
-            .trim()
-            .parse::<u16>()
-            .ok()
-            .filter(|d| *d <= 232)
-            .ok_or_else(|| anyhow!("ROS_DOMAIN_ID = {s:?} is not an integer in [0, 232]")),
-        _ => Ok(0),
-    }
-}
+// compatibility re-exports for the [robots] merge; removed when it lands: the DDS context moved to
+// `bus::context`
+pub use crate::bus::context::domain_from_env;
 
 impl Process {
     /// Joins `ROS_DOMAIN_ID` with one participant (our discovery range, see [`dds_context`]), starts the tokio
@@ -74,11 +70,11 @@ impl Process {
     }
 
     /// [`start`](Self::start) for a process of control nodes: its I/O threads (the DDS participant's, the tokio
-    /// runtime's, the DDS writer thread) run `SCHED_FIFO` at [`crate::bus::rt::io_priority`] where permitted and
+    /// runtime's, the DDS writer thread) run `SCHED_FIFO` at [`crate::rt::io_priority`] where permitted and
     /// asked for (`CONTINUUM_IO_PRIORITY`, off by default), below the loop threads, so that the states and
-    /// commands between the loops are not held up by other processes (see [`crate::bus::rt::IO_FIFO_PRIORITY`]).
+    /// commands between the loops are not held up by other processes (see [`crate::rt::IO_FIFO_PRIORITY`]).
     pub fn start_control() -> anyhow::Result<Arc<Process>> {
-        Self::start_with(crate::bus::rt::io_priority())
+        Self::start_with(crate::rt::io_priority())
     }
 
     /// The `SCHED_FIFO` priority of this process's I/O threads, `None` when they are `SCHED_OTHER`.
@@ -89,8 +85,8 @@ impl Process {
     fn start_with(io_priority: Option<i32>) -> anyhow::Result<Arc<Process>> {
         bounded_heap();
         // every thread created from here to the end of this function inherits the policy
-        let fifo = crate::bus::rt::InheritedFifo::new(io_priority);
-        let domain = domain_from_env()?;
+        let fifo = crate::rt::InheritedFifo::new(io_priority);
+        let domain = crate::bus::context::domain_from_env()?;
         distro_env();
         let context = dds_context(domain)?;
         let runtime = tokio::runtime::Builder::new_multi_thread()

@@ -13,7 +13,7 @@
 
 use crate::bus::diagnostics::NodeCounters;
 use crate::bus::msgs::{Refill, RosMessage};
-use crate::bus::process::{Drain, LocalTopic, RtWriter};
+use crate::bus::process::{Drain, LocalTopic, RemoteCount, RtWriter};
 use ros2_client::Gid;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -109,14 +109,6 @@ impl<M: Wire> Drain for DdsOut<M> {
             }
         }
     }
-}
-
-/// A writer whose count of subscribers outside the process is kept up to date ([`Process::watch_remote`]).
-///
-/// [`Process::watch_remote`]: crate::bus::process::Process::watch_remote
-pub trait RemoteCount: Send + Sync {
-    /// Sets the count.
-    fn set_remote(&self, n: usize);
 }
 
 impl<M: Wire> RemoteCount for DdsOut<M> {

@@ -18,9 +18,10 @@
 use super::file::{NodePlan, Plan};
 use super::output::OutputTx;
 use crate::bus::lifecycle::{
-    state, state_label, ChangeStateRequest, ChangeStateResponse, EmptyRequest, GetStateResponse,
+    state_label, ChangeStateRequest, ChangeStateResponse, EmptyRequest, GetStateResponse,
     Transition,
 };
+use crate::bus::msgs::lifecycle_state as state;
 use crate::bus::observer::Observer;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;

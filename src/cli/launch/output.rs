@@ -14,8 +14,6 @@ use std::thread::JoinHandle;
 use tokio::io::{AsyncBufReadExt, AsyncRead, BufReader};
 use tokio::sync::mpsc;
 
-use super::status::Line;
-
 /// Prefix of the supervisor's own messages.
 pub const SUPERVISOR_PREFIX: &str = "[continuum] ";
 
@@ -41,7 +39,7 @@ enum Msg {
         node: Option<usize>,
         text: String,
     },
-    Status(Vec<Line>),
+    Status(Vec<StatusText>),
     Quit,
 }
 
@@ -65,6 +63,16 @@ impl StatusMode {
             StatusMode::Plain
         }
     }
+}
+
+/// One status line as the writer shows it: `pretty` in the block redrawn on a terminal, else `plain` after
+/// [`STATUS_PREFIX`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct StatusText {
+    /// The terminal form.
+    pub pretty: String,
+    /// The plain form.
+    pub plain: String,
 }
 
 /// Prefix of a plain status line.
@@ -93,7 +101,7 @@ impl OutputTx {
     }
 
     /// A status report (one line per system). Dropped if the writer is busy: the next one follows soon.
-    pub fn status(&self, lines: Vec<Line>) {
+    pub fn status(&self, lines: Vec<StatusText>) {
         let _ = self.tx.try_send(Msg::Status(lines));
     }
 
@@ -320,7 +328,7 @@ fn writer(
             Msg::Status(lines) => match block.as_mut() {
                 Some(b) => {
                     b.erase(&mut buf);
-                    b.lines = lines.iter().map(Line::pretty).collect();
+                    b.lines = lines.into_iter().map(|l| l.pretty).collect();
                     b.draw(&mut buf);
                     let mut so = std::io::stdout().lock();
                     let _ = so.write_all(&buf);
@@ -329,7 +337,7 @@ fn writer(
                 None => {
                     for l in &lines {
                         buf.extend_from_slice(STATUS_PREFIX.as_bytes());
-                        buf.extend_from_slice(l.plain().as_bytes());
+                        buf.extend_from_slice(l.plain.as_bytes());
                         buf.push(b'\n');
                     }
                     let mut so = std::io::stdout().lock();

@@ -30,7 +30,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use super::file::Plan;
-use super::output::OutputTx;
+use super::output::{OutputTx, StatusText};
 use crate::bus::msgs::DiagnosticArray;
 use crate::bus::observer::Observer;
 
@@ -319,7 +319,13 @@ fn run(
                 next = now + interval;
                 let lines = systems
                     .iter()
-                    .map(|(s, nodes)| line(s, nodes, &board, now))
+                    .map(|(s, nodes)| {
+                        let l = line(s, nodes, &board, now);
+                        StatusText {
+                            pretty: l.pretty(),
+                            plain: l.plain(),
+                        }
+                    })
                     .collect();
                 out.status(lines);
             }

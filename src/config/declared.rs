@@ -4,8 +4,9 @@
 //! into the struct plus its [`DeclaredParams`] impl: [`DeclaredParams::declare`] lists the [`ParamSpec`]s (the
 //! field name is the parameter name; a nested group adds `group.` in front), [`DeclaredParams::read`] builds the
 //! struct from a validated [`ParamTable`]. [`named_enum!`] declares an enum whose variants are the allowed values of
-//! a string parameter (and the names of a mode). The node runner ([`crate::bus::runner`]) declares a node's
-//! parameters from its struct, re-reads the struct after every accepted set and hands it to the loop thread.
+//! a string parameter (and the names of a mode). The node runner (`crate::bus::runner`) declares a node's
+//! parameters from its struct, re-reads the struct after every accepted set and hands it to the loop thread; a
+//! controller's or a plant's config struct can be declared the same way.
 //!
 //! ```ignore
 //! declare_params! {
@@ -20,7 +21,9 @@
 //! }
 //! ```
 
-use crate::bus::params::{ParamError, ParamSpec, ParamTable};
+use super::error::ParamError;
+use super::spec::ParamSpec;
+use super::table::ParamTable;
 
 /// A Rust type that can be a declared parameter: how it is declared (ROS type, range) and read back.
 pub trait ParamType: Sized + Clone {
@@ -157,7 +160,7 @@ pub trait DeclaredParams: Sized + Clone + Send + Sync + 'static {
     }
 }
 
-/// [`DeclaredParams::check`] as a table check ([`crate::bus::params::ParamCheck`]).
+/// [`DeclaredParams::check`] as a table check ([`crate::config::ParamCheck`]).
 pub fn table_check<P: DeclaredParams>(t: &ParamTable) -> Result<(), ParamError> {
     P::read("", t)?.check()
 }
@@ -200,41 +203,39 @@ macro_rules! named_enum {
         $(#[$m])*
         #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
         $vis enum $name { $($(#[$vm])* #[doc = concat!("`", $s, "`")] $v),+ }
-        impl $crate::bus::declared::NamedEnum for $name {
+        impl $crate::config::declared::NamedEnum for $name {
             const ALL: &'static [Self] = &[$($name::$v),+];
             fn name(self) -> &'static str {
                 match self { $($name::$v => $s),+ }
             }
         }
-        impl $crate::bus::declared::ParamType for $name {
+        impl $crate::config::declared::ParamType for $name {
             fn spec(
                 name: &str,
                 default: &Self,
                 _: Option<(f64, f64)>,
                 description: &str,
-            ) -> $crate::bus::params::ParamSpec {
-                $crate::bus::params::ParamSpec::string(
+            ) -> $crate::config::spec::ParamSpec {
+                $crate::config::spec::ParamSpec::string(
                     name,
-                    $crate::bus::declared::NamedEnum::name(*default),
+                    $crate::config::declared::NamedEnum::name(*default),
                     &[$($s),+],
                     description,
                 )
             }
             fn get(
-                t: &$crate::bus::params::ParamTable,
+                t: &$crate::config::table::ParamTable,
                 name: &str,
-            ) -> Result<Self, $crate::bus::params::ParamError> {
+            ) -> Result<Self, $crate::config::error::ParamError> {
                 let s = t.get_str(name)?;
-                <Self as $crate::bus::declared::NamedEnum>::from_name(s).ok_or_else(|| {
-                    $crate::bus::params::ParamError::Check {
-                        reason: format!("parameter `{name}` = {s:?} is not one of {:?}", [$($s),+]),
-                    }
+                <Self as $crate::config::declared::NamedEnum>::from_name(s).ok_or_else(|| {
+                    $crate::config::error::ConfigError::one_of(name, s, &[$($s),+]).into()
                 })
             }
         }
         impl std::fmt::Display for $name {
             fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-                f.write_str($crate::bus::declared::NamedEnum::name(*self))
+                f.write_str($crate::config::declared::NamedEnum::name(*self))
             }
         }
     };
@@ -264,11 +265,11 @@ macro_rules! declare_params {
             $($( #[doc = concat!("Parameters `", stringify!($gfield), ".*`.")] pub $gfield: $gty, )*)?
             $($( #[doc = "Parameters declared at this level by another struct."] pub $ffield: $fty, )*)?
         }
-        impl $crate::bus::declared::DeclaredParams for $name {
-            fn declare(prefix: &str, out: &mut Vec<$crate::bus::params::ParamSpec>) {
+        impl $crate::config::declared::DeclaredParams for $name {
+            fn declare(prefix: &str, out: &mut Vec<$crate::config::spec::ParamSpec>) {
                 $(
                     #[allow(unused_mut)]
-                    let mut s = <$ty as $crate::bus::declared::ParamType>::spec(
+                    let mut s = <$ty as $crate::config::declared::ParamType>::spec(
                         &format!("{prefix}{}", stringify!($field)),
                         &$default,
                         $crate::declare_params!(@range $($lo, $hi)?),
@@ -278,32 +279,32 @@ macro_rules! declare_params {
                     out.push(s);
                 )*
                 $($(
-                    <$gty as $crate::bus::declared::DeclaredParams>::declare(
+                    <$gty as $crate::config::declared::DeclaredParams>::declare(
                         &format!("{prefix}{}.", stringify!($gfield)),
                         out,
                     );
                 )*)?
-                $($( <$fty as $crate::bus::declared::DeclaredParams>::declare(prefix, out); )*)?
+                $($( <$fty as $crate::config::declared::DeclaredParams>::declare(prefix, out); )*)?
             }
             fn read(
                 prefix: &str,
-                t: &$crate::bus::params::ParamTable,
-            ) -> Result<Self, $crate::bus::params::ParamError> {
+                t: &$crate::config::table::ParamTable,
+            ) -> Result<Self, $crate::config::error::ParamError> {
                 Ok($name {
-                    $( $field: <$ty as $crate::bus::declared::ParamType>::get(
+                    $( $field: <$ty as $crate::config::declared::ParamType>::get(
                         t,
                         &format!("{prefix}{}", stringify!($field)),
                     )?, )*
-                    $($( $gfield: <$gty as $crate::bus::declared::DeclaredParams>::read(
+                    $($( $gfield: <$gty as $crate::config::declared::DeclaredParams>::read(
                         &format!("{prefix}{}.", stringify!($gfield)),
                         t,
                     )?, )*)?
-                    $($( $ffield: <$fty as $crate::bus::declared::DeclaredParams>::read(prefix, t)?, )*)?
+                    $($( $ffield: <$fty as $crate::config::declared::DeclaredParams>::read(prefix, t)?, )*)?
                 })
             }
-            fn check(&self) -> Result<(), $crate::bus::params::ParamError> {
-                $($( $crate::bus::declared::DeclaredParams::check(&self.$gfield)?; )*)?
-                $($( $crate::bus::declared::DeclaredParams::check(&self.$ffield)?; )*)?
+            fn check(&self) -> Result<(), $crate::config::error::ParamError> {
+                $($( $crate::config::declared::DeclaredParams::check(&self.$gfield)?; )*)?
+                $($( $crate::config::declared::DeclaredParams::check(&self.$ffield)?; )*)?
                 $( $check(self)?; )?
                 Ok(())
             }
@@ -317,7 +318,7 @@ macro_rules! declare_params {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bus::params::ParamValue;
+    use crate::config::ParamValue;
 
     named_enum! {
         /// Test enum.
@@ -389,5 +390,21 @@ mod tests {
         );
         assert_eq!(Law::from_name("pd"), Some(Law::Pd));
         assert_eq!(Law::names(), ["computed_torque", "pd"]);
+    }
+
+    /// A named choice read from a value that is none of its names (a table declared by hand, not by the enum)
+    /// is a config error naming the parameter, the value and the names.
+    #[test]
+    fn a_value_that_names_no_variant_is_a_config_error() {
+        let t = ParamTable::new(vec![ParamSpec::string("law", "pid", &[], "any text")]).unwrap();
+        let e = <Law as ParamType>::get(&t, "law").unwrap_err();
+        assert_eq!(
+            e,
+            ParamError::Config(crate::config::ConfigError {
+                field: "law".into(),
+                value: "\"pid\"".into(),
+                allowed: "one of [\"computed_torque\", \"pd\"]".into(),
+            })
+        );
     }
 }

@@ -12,7 +12,19 @@
 
 use std::path::PathBuf;
 
-use super::params::ParamValue;
+use crate::config::ParamValue;
+
+impl ParamValue {
+    /// Parses a command-line value the way ROS does (`-p name:=value`): the text is read as YAML, so `1` is an
+    /// integer, `1.0` a double, `true` a bool, `[1.0, 2.0]` a double array, `[1, 2]` an integer array, and anything
+    /// else (including text YAML would read as a map or null) is a string.
+    pub fn parse_ros(text: &str) -> ParamValue {
+        match yaml_serde::from_str::<yaml_serde::Value>(text) {
+            Ok(v) => ParamValue::from_yaml(&v).unwrap_or_else(|| ParamValue::Str(text.to_string())),
+            Err(_) => ParamValue::Str(text.to_string()),
+        }
+    }
+}
 
 /// A parsed command line: the ROS arguments and the user arguments around them.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -521,5 +533,46 @@ mod tests {
         assert_eq!(b.node_fqn("n"), "/n");
         assert!(b.resolve_topic("~/x").is_err());
         assert!(b.resolve_topic("bad name").is_err());
+    }
+
+    #[test]
+    fn parse_ros_values_like_ros() {
+        assert_eq!(ParamValue::parse_ros("1"), ParamValue::Int(1));
+        assert_eq!(ParamValue::parse_ros("1.0"), ParamValue::Double(1.0));
+        assert_eq!(
+            ParamValue::parse_ros("-2.5e-3"),
+            ParamValue::Double(-2.5e-3)
+        );
+        assert_eq!(ParamValue::parse_ros("true"), ParamValue::Bool(true));
+        assert_eq!(
+            ParamValue::parse_ros("[1.0, 2.0]"),
+            ParamValue::DoubleArray(vec![1.0, 2.0])
+        );
+        assert_eq!(
+            ParamValue::parse_ros("[1, 2]"),
+            ParamValue::IntArray(vec![1, 2])
+        );
+        assert_eq!(
+            ParamValue::parse_ros("[true, false]"),
+            ParamValue::BoolArray(vec![true, false])
+        );
+        assert_eq!(
+            ParamValue::parse_ros("[a, b]"),
+            ParamValue::StrArray(vec!["a".into(), "b".into()])
+        );
+        assert_eq!(
+            ParamValue::parse_ros("hello world"),
+            ParamValue::Str("hello world".into())
+        );
+        assert_eq!(ParamValue::parse_ros("'1'"), ParamValue::Str("1".into()));
+        assert_eq!(ParamValue::parse_ros(""), ParamValue::Str("".into()));
+        assert_eq!(
+            ParamValue::parse_ros("{a: 1}"),
+            ParamValue::Str("{a: 1}".into())
+        );
+        assert_eq!(
+            ParamValue::parse_ros("[1, a]"),
+            ParamValue::Str("[1, a]".into())
+        );
     }
 }
