@@ -413,13 +413,6 @@ impl NodeCore {
         }
     }
 
-    /// The ros2-client node (set-up: before [`go`](Self::go)).
-    pub fn ros(&self) -> &Node {
-        self.ros
-            .as_ref()
-            .or(self.shared.as_deref())
-            .expect("node present until drop")
-    }
 }
 
 impl Drop for NodeCore {

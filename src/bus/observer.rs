@@ -116,11 +116,3 @@ impl Observer {
     }
 }
 
-/// The newest sample waiting in `reader` (older ones are taken and dropped).
-pub fn newest<M: RosMessage>(reader: &Reader<M>) -> Option<M> {
-    let mut last = None;
-    while let Ok(Some((m, _))) = reader.take() {
-        last = Some(m);
-    }
-    last
-}

@@ -326,10 +326,6 @@ impl<M> LocalTopic<M> {
             .unwrap_or_else(|e| e.into_inner())
             .contains(g)
     }
-    /// In-process subscriptions.
-    pub fn subscriptions(&self) -> usize {
-        self.sinks.read().unwrap_or_else(|e| e.into_inner()).len()
-    }
 }
 
 /// Topic name → its [`LocalTopic`] (one Rust type per topic).

@@ -207,16 +207,6 @@ impl<M: Wire> Pub<M> {
         self.inner.gid
     }
 
-    /// Subscribers outside this process, as last counted.
-    pub fn remote_subscribers(&self) -> usize {
-        self.inner.dds.remote()
-    }
-
-    /// In-process subscriptions of the topic.
-    pub fn local_subscribers(&self) -> usize {
-        self.inner.local.subscriptions()
-    }
-
     pub(crate) fn republisher(&self) -> Arc<dyn Republish> {
         self.inner.clone()
     }

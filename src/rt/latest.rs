@@ -4,7 +4,7 @@
 use std::cell::UnsafeCell;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering};
 use std::sync::Mutex;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 /// A value with its arrival time and sequence number.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -15,13 +15,6 @@ pub struct Stamped<T> {
     pub stamp: Instant,
     /// 1 for the first store, +1 per store: a changed `seq` means a new value.
     pub seq: u64,
-}
-
-impl<T> Stamped<T> {
-    /// Time since arrival.
-    pub fn age(&self, now: Instant) -> Duration {
-        now.saturating_duration_since(self.stamp)
-    }
 }
 
 const FRESH: u8 = 0b100;

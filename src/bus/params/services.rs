@@ -5,7 +5,6 @@
 
 use crate::config::{ParamTable, ParamValue};
 use ros2_client::NodeOptions;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 /// What runs after an accepted parameter set (on the thread of the parameter service).
@@ -14,11 +13,10 @@ pub type SetHook = Box<dyn Fn(&ParamTable) + Send + Sync>;
 /// Parameters shared between the parameter services (tokio side) and the loop thread.
 ///
 /// Sets are validated against the specs and the cross-field checks before anything changes; a successful set
-/// bumps [`SharedParams::generation`] and runs the set hook (the runner's: it reads the node's typed parameter
+/// runs the set hook (the runner's: it reads the node's typed parameter
 /// struct there, on the tokio thread, and hands it to the loop thread).
 pub struct SharedParams {
     table: Mutex<ParamTable>,
-    generation: AtomicU64,
     on_set: std::sync::OnceLock<SetHook>,
 }
 
@@ -27,13 +25,8 @@ impl SharedParams {
     pub fn new(table: ParamTable) -> Self {
         SharedParams {
             table: Mutex::new(table),
-            generation: AtomicU64::new(0),
             on_set: std::sync::OnceLock::new(),
         }
-    }
-    /// Generation counter, incremented by every accepted set.
-    pub fn generation(&self) -> u64 {
-        self.generation.load(Ordering::Acquire)
     }
     /// Blocking access (start-up, tokio tasks).
     pub fn read<R>(&self, f: impl FnOnce(&ParamTable) -> R) -> R {
@@ -59,7 +52,6 @@ impl SharedParams {
             return Ok(());
         }
         t.try_set(name, value).map_err(|e| e.to_string())?;
-        self.generation.fetch_add(1, Ordering::AcqRel);
         if let Some(h) = self.on_set.get() {
             h(&t);
         }

@@ -175,11 +175,6 @@ impl BagWriter {
         Ok(())
     }
 
-    /// Messages written so far per topic index.
-    pub fn counts(&self) -> &[u64] {
-        &self.counts
-    }
-
     /// Close the MCAP file (summary, footer) and write `metadata.yaml`.
     pub fn finish(mut self) -> anyhow::Result<BagSummary> {
         let start_ns = self.first_ns.unwrap_or(0);

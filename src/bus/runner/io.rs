@@ -131,11 +131,6 @@ impl<'a> Io<'a> {
     pub fn sim_time(&self) -> bool {
         self.sim.is_some()
     }
-    /// The node's fully qualified name.
-    pub fn node_name(&self) -> &str {
-        self.core.name()
-    }
-
     /// A publisher of `topic` (relative names go under the namespace).
     pub fn publisher<M: Wire>(&mut self, topic: &str) -> anyhow::Result<Pub<M>> {
         let keep = std::mem::replace(&mut self.core.keep_for_repeat, false);
