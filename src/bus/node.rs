@@ -412,7 +412,6 @@ impl NodeCore {
             self.shared = Some(Arc::new(node));
         }
     }
-
 }
 
 impl Drop for NodeCore {

@@ -115,4 +115,3 @@ impl Observer {
         self.rt.shutdown_timeout(Duration::from_millis(200));
     }
 }
-

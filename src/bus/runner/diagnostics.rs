@@ -202,3 +202,167 @@ pub(super) fn spawn_diagnostics<M: Mode>(
     });
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::testing::TestMode;
+    use super::*;
+    use crate::bus::lifecycle::Transition;
+    use crate::bus::msgs::diag_level;
+
+    fn value<'a>(st: &'a DiagnosticStatus, key: &str) -> Option<&'a str> {
+        st.values
+            .iter()
+            .find(|kv| kv.key == key)
+            .map(|kv| kv.value.as_str())
+    }
+
+    struct Node {
+        f: Figures,
+        counters: NodeCounters,
+        sent: SentCounters,
+        goals: Arc<AtomicU64>,
+        source: Arc<Mutex<String>>,
+        error: Arc<ErrorGauge>,
+    }
+
+    fn node(lockstep: bool) -> Node {
+        let goals = Arc::new(AtomicU64::new(0));
+        let source = Arc::new(Mutex::new(String::new()));
+        let error = Arc::new(ErrorGauge::new("rad"));
+        let f = Figures {
+            stats: Arc::new(LoopStats::new("fake", Duration::from_millis(1))),
+            latency: Arc::new(LoopStats::new("latency", Duration::from_millis(1))),
+            extra: vec![
+                ("goals".into(), DiagValue::U64(goals.clone())),
+                ("source".into(), DiagValue::Text(source.clone())),
+                ("tracking_error".into(), DiagValue::Error(error.clone())),
+            ],
+            safe_cycles: Arc::new(AtomicU64::new(0)),
+            lockstep: lockstep.then(|| (Arc::new(AtomicU64::new(0)), Arc::new(AtomicU64::new(0)))),
+            trigger: "on_state",
+            machine: Arc::new(Machine::new(false)),
+        };
+        Node {
+            f,
+            counters: NodeCounters::default(),
+            sent: SentCounters::default(),
+            goals,
+            source,
+            error,
+        }
+    }
+
+    /// The status reports what the loop and the node counted — cycles, overruns, fault cycles, the mode of the
+    /// latest cycle with its level and message, the lifecycle state, the node's own counters and texts, the
+    /// messages sent per topic — under the keys the launcher and the tests read.
+    #[test]
+    fn the_status_reports_what_the_loop_counted() {
+        let n = node(false);
+        for _ in 0..5 {
+            n.f.stats
+                .record(Some(Duration::from_millis(1)), Duration::from_micros(20));
+        }
+        n.f.stats.record_overrun(0);
+        n.f.stats.record_overrun(2);
+        n.f.safe_cycles.store(4, Ordering::Relaxed);
+        n.counters
+            .mode
+            .store(TestMode::Fault.code(), Ordering::Relaxed);
+        n.goals.store(3, Ordering::Relaxed);
+        *n.source.lock().unwrap() = "goal".into();
+        n.sent.register("/x").fetch_add(9, Ordering::Relaxed);
+        let st =
+            n.f.status::<TestMode>("/fake", Role::Controller, &n.counters, &n.sent);
+        assert_eq!(st.name, "/fake");
+        assert_eq!(value(&st, "cycles"), Some("5"));
+        assert_eq!(value(&st, "overruns"), Some("2"));
+        assert_eq!(value(&st, "safe_cycles"), Some("4"));
+        assert_eq!(value(&st, "mode"), Some("fault"));
+        assert_eq!(
+            (st.level, st.message.as_str()),
+            (diag_level::WARN, "a fault")
+        );
+        assert_eq!(value(&st, "trigger"), Some("on_state"));
+        assert_eq!(value(&st, "lifecycle"), Some("unconfigured"));
+        assert_eq!(value(&st, "goals"), Some("3"));
+        assert_eq!(value(&st, "source"), Some("goal"));
+        assert_eq!(value(&st, "sent:/x"), Some("9"));
+        // a controller has no plant figures, a node off lock-step no lock-step figures
+        for key in ["plant", "latency_p99_us", "lockstep", "lockstep_steps"] {
+            assert_eq!(value(&st, key), None, "{key}");
+        }
+        // the lifecycle state is read when the status is made
+        assert!(n.f.machine.change(
+            &Transition {
+                id: 0,
+                label: "configure".into()
+            },
+            |_| {}
+        ));
+        let st =
+            n.f.status::<TestMode>("/fake", Role::Controller, &n.counters, &n.sent);
+        assert_eq!(value(&st, "lifecycle"), Some("inactive"));
+    }
+
+    /// Before its first cycle a node is `starting`.
+    #[test]
+    fn a_node_that_has_not_cycled_is_starting() {
+        let n = node(false);
+        n.counters.mode.store(200, Ordering::Relaxed); // no mode has this code
+        let st =
+            n.f.status::<TestMode>("/fake", Role::Controller, &n.counters, &n.sent);
+        assert_eq!(value(&st, "mode"), Some("starting"));
+        assert_eq!(st.message, "starting");
+    }
+
+    /// The tracking error: the latest value and the largest since the previous status (each status starts a
+    /// new window); a non-finite error counts as infinite.
+    #[test]
+    fn the_tracking_error_reports_the_latest_and_the_windows_largest() {
+        let n = node(false);
+        for e in [0.1, -0.5, 0.2] {
+            n.error.record(e);
+        }
+        let st =
+            n.f.status::<TestMode>("/fake", Role::Controller, &n.counters, &n.sent);
+        let num = |st: &DiagnosticStatus, k| value(st, k).unwrap().parse::<f64>().unwrap();
+        assert_eq!(num(&st, "tracking_error"), 0.2);
+        assert_eq!(num(&st, "tracking_error_max"), 0.5);
+        assert_eq!(value(&st, "error_unit"), Some("rad"));
+        n.error.record(0.05);
+        let st =
+            n.f.status::<TestMode>("/fake", Role::Controller, &n.counters, &n.sent);
+        assert_eq!(num(&st, "tracking_error_max"), 0.05, "a new window");
+        n.error.record(f64::NAN);
+        let st =
+            n.f.status::<TestMode>("/fake", Role::Controller, &n.counters, &n.sent);
+        assert_eq!(num(&st, "tracking_error"), f64::INFINITY);
+    }
+
+    /// A plant reports its name and, when commands answered its states in the window, the sensor → actuator
+    /// latency of those; a lock-step plant its steps and timeouts.
+    #[test]
+    fn a_plant_reports_its_latency_and_lock_step_figures() {
+        let n = node(true);
+        for us in [200, 250, 300] {
+            n.f.latency.record(None, Duration::from_micros(us));
+        }
+        let (steps, timeouts) = n.f.lockstep.clone().unwrap();
+        steps.store(42, Ordering::Relaxed);
+        timeouts.store(1, Ordering::Relaxed);
+        let role = Role::Plant("snake");
+        let st = n.f.status::<TestMode>("/hw", role, &n.counters, &n.sent);
+        assert_eq!(value(&st, "plant"), Some("snake"));
+        assert_eq!(value(&st, "latency_samples"), Some("3"));
+        assert_eq!(value(&st, "latency_p50_us"), Some("250.0"));
+        assert_eq!(value(&st, "latency_max_us"), Some("300.0"));
+        assert_eq!(value(&st, "lockstep"), Some("true"));
+        assert_eq!(value(&st, "lockstep_steps"), Some("42"));
+        assert_eq!(value(&st, "lockstep_timeouts"), Some("1"));
+        // no command answered a state since: no latency figures in this window
+        let st = n.f.status::<TestMode>("/hw", role, &n.counters, &n.sent);
+        assert_eq!(value(&st, "latency_samples"), None);
+        assert_eq!(value(&st, "plant"), Some("snake"));
+    }
+}

@@ -432,3 +432,130 @@ impl DynInput {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::cycle::Lifecycle;
+    use super::super::testing::{sim_tick, tick};
+    use super::*;
+    use crate::control::guard::Guard;
+    use crate::rt::Tick;
+
+    /// The stamp of a controller's command for tick `t` that answers `state` (store sequence number, header
+    /// stamp), the cycle stamped `cycle_ns`.
+    fn answer(a: &mut AnswerStamp, t: Tick, cycle_ns: u64, state: Option<(u64, Time)>) -> u64 {
+        let mut guard = Guard::new(Duration::from_millis(20));
+        let c = Cycle {
+            tick: t,
+            lifecycle: Lifecycle::Active,
+            guard: &mut guard,
+            enabled: true,
+            command_timeout: Duration::ZERO,
+            disconnect: false,
+            integrate: true,
+            stamp: Time::from_nanos(cycle_ns),
+            period_dt: 1e-3,
+        };
+        a.of(&c, state).as_nanos().unwrap()
+    }
+
+    /// The first command computed from a new state carries that state's stamp (so the hardware can pair them);
+    /// a second command on the same state, or one without a state, carries the cycle's; and the stamps never
+    /// repeat or go back, whatever the states' stamps do (a stamp that would is moved 1 ns past the last).
+    #[test]
+    fn answer_stamps_pair_with_their_state_and_strictly_increase() {
+        let mut a = AnswerStamp::default();
+        let ms = 1_000_000;
+        let t = |k| tick(k, Some(k * ms));
+        let st = |ns| Time::from_nanos(ns);
+        let got = [
+            answer(&mut a, t(0), 100 * ms, None), // no state yet: the cycle's stamp
+            answer(&mut a, t(1), 101 * ms, Some((1, st(90 * ms)))), // a state older than the last stamp
+            answer(&mut a, t(2), 102 * ms, Some((2, st(101 * ms + 5)))), // a new state: its stamp
+            answer(&mut a, t(3), 103 * ms, Some((2, st(101 * ms + 5)))), // the same state again: the cycle's
+            answer(&mut a, t(4), 103 * ms, None), // a cycle stamp equal to the last
+            answer(&mut a, t(5), 104 * ms, Some((3, st(104 * ms)))), // a new state stamped like the cycle
+        ];
+        assert_eq!(got[0], 100 * ms);
+        assert_eq!(got[1], 100 * ms + 1, "moved 1 ns past the last");
+        assert_eq!(got[2], 101 * ms + 5, "the new state's own stamp");
+        assert_eq!(got[3], 103 * ms);
+        assert_eq!(got[4], 103 * ms + 1);
+        assert_eq!(got[5], 104 * ms);
+        assert!(got.windows(2).all(|w| w[1] > w[0]), "{got:?}");
+    }
+
+    /// Under sim time a command carries the step's stamp, whatever state it answers.
+    #[test]
+    fn under_sim_time_the_answer_is_the_step() {
+        let mut a = AnswerStamp::default();
+        let ns = 7_000_000;
+        let got = answer(
+            &mut a,
+            sim_tick(ns, false),
+            ns,
+            Some((1, Time::from_nanos(6_000_000))),
+        );
+        assert_eq!(got, ns);
+    }
+
+    /// At the plant: a command whose stamp is one of our recent states' answers that state, and its latency is
+    /// its arrival minus that stamp; a stamp of no state of ours (or of one 64 states ago) is no answer, and an
+    /// age outside [0, 1) s (a clock that jumped) is not a latency.
+    #[test]
+    fn the_latency_pairing_finds_the_state_a_command_answers() {
+        let p = Published::default();
+        let t0 = 1_000_000_000_000u64;
+        for k in 0..10 {
+            p.note(Time::from_nanos(t0 + k * 1_000_000));
+        }
+        let now = Time::from_nanos(t0 + 9_000_000 + 250_000);
+        let answered = Time::from_nanos(t0 + 7_000_000);
+        assert_eq!(
+            p.answer_latency(&answered, now),
+            Some(Duration::from_nanos(2_250_000))
+        );
+        assert_eq!(
+            p.answer_latency(&Time::from_nanos(t0 + 7_000_001), now),
+            None
+        );
+        assert_eq!(
+            p.answer_latency(&answered, Time::from_nanos(t0)),
+            None,
+            "before it"
+        );
+        assert_eq!(
+            p.answer_latency(&answered, Time::from_nanos(t0 + 2_000_000_000)),
+            None,
+            "2 s later"
+        );
+        // 64 newer states: the old one is no longer ours to answer
+        for k in 10..74 {
+            p.note(Time::from_nanos(t0 + k * 1_000_000));
+        }
+        assert_eq!(p.answer_latency(&answered, now), None);
+        let recent = Time::from_nanos(t0 + 73_000_000);
+        assert!(p
+            .answer_latency(&recent, Time::from_nanos(t0 + 73_500_000))
+            .is_some());
+    }
+
+    /// A run-time sized joint input hands its latest joints over only when they are newer than the reader's.
+    #[test]
+    fn a_dyn_input_copies_only_what_is_new() {
+        let input = DynInput {
+            latest: Mutex::new(DynJoints::zeros(3)),
+            scratch: Mutex::new((DynJoints::zeros(3), Vec::new())),
+        };
+        let mut out = DynJoints::zeros(3);
+        assert!(!input.read_into(&mut out, true), "nothing stored yet");
+        {
+            let mut b = input.latest.lock().unwrap();
+            b.position.copy_from_slice(&[1.0, 2.0, 3.0]);
+            b.seq = 1;
+        }
+        assert!(input.read_into(&mut out, false));
+        assert_eq!(out.position, [1.0, 2.0, 3.0]);
+        assert!(!input.read_into(&mut out, true), "the same joints again");
+    }
+}

@@ -28,6 +28,8 @@ pub mod logic;
 pub mod looper;
 pub mod mode;
 pub mod std_params;
+#[cfg(test)]
+mod testing;
 pub mod threads;
 pub mod wake;
 

@@ -132,3 +132,53 @@ impl Std {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::ParamValue;
+
+    /// Each role's standard parameters are declared once and read back; a fake-hardware node names its plant in
+    /// a read-only `plant` parameter that allows that plant only.
+    #[test]
+    fn each_role_declares_its_standard_parameters() {
+        for role in [Role::Controller, Role::Plant("snake"), Role::Source] {
+            let t = ParamTable::new(Std::specs(role)).unwrap();
+            let std = Std::read(role, &t).unwrap();
+            assert_eq!(std.rate_hz(), 1000.0, "{role:?}");
+            assert!(std.autostart() && !std.sim(), "{role:?}");
+        }
+        let mut t = ParamTable::new(Std::specs(Role::Plant("snake"))).unwrap();
+        assert_eq!(t.get_str("plant").unwrap(), "snake");
+        assert!(t.spec("plant").unwrap().read_only);
+        assert!(t
+            .apply_values(
+                "/hw",
+                [Ok(crate::config::StartupValue {
+                    name: "plant".into(),
+                    value: ParamValue::Str("rod".into()),
+                    file: None,
+                    shared: false,
+                })]
+            )
+            .is_err());
+    }
+
+    /// A controller's watchdog trips at its `state_timeout`; lock-step or sim time makes the node's clock sim
+    /// time.
+    #[test]
+    fn the_watchdog_and_the_clock_come_from_the_parameters() {
+        let mut t = ParamTable::new(Std::specs(Role::Controller)).unwrap();
+        t.try_set("state_timeout", ParamValue::Double(0.05))
+            .unwrap();
+        let std = Std::read(Role::Controller, &t).unwrap();
+        assert_eq!(std.state_timeout(), Duration::from_millis(50));
+        let mut p = PlantStd::defaults();
+        p.lockstep = true;
+        assert!(Std::Plant(p).sim());
+        assert_eq!(
+            Std::Source(SourceStd::defaults()).state_timeout(),
+            Duration::from_millis(20)
+        );
+    }
+}

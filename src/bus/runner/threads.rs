@@ -133,6 +133,8 @@ pub(super) fn plant_clock(prev: Option<u64>, stamp: Option<u64>, period_ns: u64)
     }
 }
 
+/// A node's own loop thread: `lp`'s cycles as `clocking` gives them, until the node stops (`stop_node`) or its
+/// last, inactive cycle ran.
 pub(super) fn thread_main<L: NodeLogic>(
     mut lp: Looper<L>,
     clocking: Clocking,
@@ -290,7 +292,7 @@ pub(super) fn thread_main<L: NodeLogic>(
     }
 }
 
-/// A node's loop as one member of a container's shared loop thread ([`container`]).
+/// A node's loop as one member of a container's shared loop thread ([`crate::bus::runner::container`]).
 pub(super) trait Member: Send {
     /// Runs the node's cycle of this tick if one is due — a timer node: every tick; an `on_state` node: a fresh
     /// state is waiting, or its latest state is stale (or none came yet), as its own loop thread would; true once
@@ -427,24 +429,39 @@ fn shared_loop_main(mut members: Vec<Box<dyn Member>>, period: Duration, process
     }
     let stats = LoopStats::new(SHARED_LOOP_THREAD, period);
     let never = AtomicBool::new(false);
-    let (mut overruns, mut skipped) = (0u64, 0u64);
+    let mut forwarded = Forwarded::default();
     timer_loop(period, opts.spin, &never, &stats, |t| {
-        let (o, s) = (stats.overruns(), stats.skipped());
-        if o > overruns {
-            for m in &members {
-                m.add_overruns(o - overruns, s - skipped);
-            }
-            (overruns, skipped) = (o, s);
-        }
+        forwarded.forward(&stats, &members);
         shared_pass(&mut members, t)
     });
+}
+
+/// The overruns and skipped deadlines of a shared loop already forwarded to its members.
+#[derive(Debug, Default)]
+struct Forwarded {
+    overruns: u64,
+    skipped: u64,
+}
+
+impl Forwarded {
+    /// The shared loop overran since the last call (`stats`): every member's cycle was late, so each member
+    /// counts those overruns and skipped deadlines as its own.
+    fn forward(&mut self, stats: &LoopStats, members: &[Box<dyn Member>]) {
+        let (o, s) = (stats.overruns(), stats.skipped());
+        if o > self.overruns {
+            for m in members {
+                m.add_overruns(o - self.overruns, s - self.skipped);
+            }
+            (self.overruns, self.skipped) = (o, s);
+        }
+    }
 }
 
 /// Name of a container's shared loop thread.
 pub const SHARED_LOOP_THREAD: &str = "shared_loop";
 
 /// Environment variable: `per_node` gives every node of a container its own loop thread (default: one shared
-/// loop thread for the container's wall-clock nodes, [`container`]).
+/// loop thread for the container's wall-clock nodes, [`crate::bus::runner::container`]).
 pub const CONTAINER_LOOP_ENV: &str = "CONTINUUM_CONTAINER_LOOP";
 
 pub(super) fn wall_tick(
@@ -478,5 +495,176 @@ pub(super) fn sim_tick(clock: &SimClock, ns: u64, period_ns: u64, repeat: bool) 
         sim_ns: Some(ns),
         clock_ns: Some(ns),
         repeat,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::testing::{looper, tick, Ctl, Fake, Plt, TestMode};
+    use super::*;
+    use crate::rt::Latest;
+    use std::sync::Mutex;
+
+    const PERIOD: Duration = Duration::from_millis(1);
+
+    /// A plant that hands the tick index over in process (a `Latest` slot and the controller's wake-up, as an
+    /// in-process publish does), and an `on_state` controller that logs what it read in each of its cycles.
+    struct Pair {
+        plant: Box<dyn Member>,
+        ctl: Box<dyn Member>,
+        /// What the controller read, per cycle.
+        seen: Arc<Mutex<Vec<Option<u64>>>>,
+        /// Both nodes' stop flag.
+        stop: Arc<AtomicBool>,
+        /// The plant's and the controller's loop statistics.
+        stats: [Arc<LoopStats>; 2],
+    }
+
+    fn pair() -> Pair {
+        let slot = Arc::new(Latest::<u64>::new());
+        let wake = Arc::new(Wake::default());
+        let (s, w) = (slot.clone(), wake.clone());
+        let plant = looper(
+            Fake::<Plt>::new(move |c| {
+                s.store(c.tick.index);
+                w.notify(Some((c.tick.index + 1) * 1_000_000));
+                TestMode::Running
+            }),
+            true,
+        );
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let sn = seen.clone();
+        let ctl = looper(
+            Fake::<Ctl>::new(move |_| {
+                sn.lock().unwrap().push(slot.load().map(|v| v.value));
+                TestMode::Running
+            }),
+            true,
+        );
+        let stop = Arc::new(AtomicBool::new(false));
+        let stats = [plant.stats.clone(), ctl.stats.clone()];
+        Pair {
+            plant: Box::new(Shared::new(plant, Clocking::Timer, PERIOD, &stop)),
+            ctl: Box::new(Shared::new(ctl, Clocking::OnState(wake), PERIOD, &stop)),
+            seen,
+            stop,
+            stats,
+        }
+    }
+
+    /// In a container's shared loop a plant's state reaches its `on_state` controller in the same pass, one
+    /// controller cycle per state, whether the plant was started before the controller or after it.
+    #[test]
+    fn a_plants_state_reaches_its_controller_in_the_same_pass() {
+        for plant_first in [true, false] {
+            let p = pair();
+            let mut members = if plant_first {
+                vec![p.plant, p.ctl]
+            } else {
+                vec![p.ctl, p.plant]
+            };
+            let mut per_pass = Vec::new();
+            for k in 1..=20 {
+                let before = p.seen.lock().unwrap().len();
+                assert!(!shared_pass(&mut members, &tick(k, Some(k * 1_000_000))));
+                per_pass.push(p.seen.lock().unwrap()[before..].to_vec());
+            }
+            // the plant's cycle of pass k handed over k; the controller read it in the same pass, once
+            for (j, cycles) in per_pass.iter().enumerate().skip(1) {
+                let k = j as u64 + 1;
+                assert_eq!(
+                    cycles.as_slice(),
+                    [Some(k)],
+                    "pass {k} (plant first: {plant_first}): {per_pass:?}"
+                );
+            }
+            // the very first pass: a controller before its plant also runs once before any state (its
+            // watchdog's cycle), then on the state
+            let first: &[Option<u64>] = if plant_first {
+                &[Some(1)]
+            } else {
+                &[None, Some(1)]
+            };
+            assert_eq!(per_pass[0].as_slice(), first, "plant first: {plant_first}");
+        }
+    }
+
+    /// A pass reports the shared loop done once every member has stopped.
+    #[test]
+    fn the_shared_loop_ends_when_every_member_stopped() {
+        let p = pair();
+        let mut members = vec![p.plant, p.ctl];
+        assert!(!shared_pass(&mut members, &tick(1, Some(1_000_000))));
+        p.stop.store(true, Ordering::Release);
+        assert!(shared_pass(&mut members, &tick(2, Some(2_000_000))));
+    }
+
+    /// When the shared loop overruns, every member counts the overruns and skipped deadlines as its own, once.
+    #[test]
+    fn shared_loop_overruns_are_every_members() {
+        let p = pair();
+        let members = vec![p.plant, p.ctl];
+        let shared = LoopStats::new(SHARED_LOOP_THREAD, PERIOD);
+        let mut f = Forwarded::default();
+        f.forward(&shared, &members);
+        shared.record_overrun(0);
+        shared.record_overrun(3);
+        f.forward(&shared, &members);
+        f.forward(&shared, &members);
+        for s in &p.stats {
+            assert_eq!((s.overruns(), s.skipped()), (2, 3));
+        }
+    }
+
+    /// The plant's clock of an `on_state` node is the stamp of the state that ran the cycle; a state whose stamp
+    /// did not move forward (none, repeated, stepped back) moves it one nominal period.
+    #[test]
+    fn the_plant_clock_follows_the_states_stamps() {
+        let p = 1_000_000;
+        assert_eq!(plant_clock(None, Some(5 * p), p), Some(5 * p));
+        assert_eq!(plant_clock(Some(5 * p), Some(7 * p), p), Some(7 * p));
+        assert_eq!(plant_clock(Some(7 * p), Some(7 * p), p), Some(8 * p));
+        assert_eq!(plant_clock(Some(8 * p), Some(6 * p), p), Some(9 * p));
+        assert_eq!(plant_clock(Some(9 * p), None, p), Some(10 * p));
+        assert_eq!(plant_clock(None, None, p), None);
+    }
+
+    /// A node's own timer loop counts an overrun, and skips the deadlines a long cycle missed instead of running
+    /// them in a burst; its last, inactive cycle on shutdown ends the thread.
+    #[test]
+    fn a_nodes_timer_loop_counts_overruns_and_skipped_deadlines() {
+        let indices = Arc::new(Mutex::new(Vec::new()));
+        let ix = indices.clone();
+        let shutdown = Arc::new(AtomicBool::new(false));
+        let sd = shutdown.clone();
+        let mut lp = looper(
+            Fake::<Ctl>::new(move |c| {
+                ix.lock().unwrap().push(c.tick.index);
+                if c.tick.index == 5 {
+                    std::thread::sleep(Duration::from_millis(35)); // 3.5 periods of 10 ms
+                }
+                if c.tick.index >= 12 {
+                    sd.store(true, Ordering::Release);
+                }
+                TestMode::Running
+            }),
+            true,
+        );
+        lp.shutdown = shutdown;
+        let stats = Arc::new(LoopStats::new("fake", Duration::from_millis(10)));
+        lp.stats = stats.clone();
+        let stop_node = Arc::new(AtomicBool::new(false));
+        let t = std::thread::spawn(move || {
+            thread_main(lp, Clocking::Timer, Duration::from_millis(10), stop_node)
+        });
+        t.join().unwrap();
+        let s = stats.snapshot();
+        assert!(s.overruns >= 1 && s.skipped >= 3, "{s:?}");
+        let indices = indices.lock().unwrap();
+        let after5 = indices[indices.iter().position(|&i| i == 5).unwrap() + 1];
+        assert!(
+            after5 >= 9,
+            "ran {after5} after the long cycle: {indices:?}"
+        );
     }
 }

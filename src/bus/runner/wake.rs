@@ -84,3 +84,41 @@ impl Wake {
         self.pending.load(Ordering::Acquire)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A notification that comes before the wait is not lost (a binary semaphore: several count once), and
+    /// the wait takes it.
+    #[test]
+    fn a_notification_before_the_wait_is_kept_once() {
+        let w = Wake::default();
+        assert!(!w.wait(Instant::now()), "nothing yet: the deadline passed");
+        assert_eq!(w.last_arrival(), None);
+        w.notify(Some(5_000));
+        w.notify(Some(6_000));
+        assert!(w.is_pending());
+        assert!(w.wait(Instant::now()));
+        assert!(!w.wait(Instant::now()), "taken");
+        assert_eq!(w.last_stamp(), Some(6_000));
+        w.notify(None);
+        assert_eq!(w.last_stamp(), None, "an input without a header stamp");
+        assert!(w.take_pending());
+        assert!(!w.take_pending());
+    }
+
+    /// The latest input turns stale just past the watchdog's timeout after it arrived.
+    #[test]
+    fn stale_just_past_the_timeout() {
+        let w = Wake::default();
+        let timeout = Duration::from_millis(20);
+        assert_eq!(w.stale_at(timeout), None);
+        let before = Instant::now();
+        w.notify(None);
+        let after = Instant::now();
+        let s = w.stale_at(timeout).unwrap();
+        assert!(s > before + timeout, "{s:?}");
+        assert!(s <= after + timeout + Duration::from_millis(1));
+    }
+}
