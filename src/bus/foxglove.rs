@@ -199,7 +199,7 @@ struct Bridged {
     task: Option<tokio::task::JoinHandle<()>>,
 }
 
-/// Run the bridge node (`argv` without argv[0]) until SIGINT/SIGTERM; see the module doc.
+/// Run the bridge node (`argv` without `argv[0]`) until SIGINT/SIGTERM; see the module doc.
 pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     let process = Process::start()?;
     let mut node = NodeCore::start(&process, "foxglove_bridge", vec![], None, argv)?;

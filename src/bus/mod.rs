@@ -20,21 +20,21 @@ pub mod typehash;
 pub mod validate;
 
 // compatibility re-exports for the [robots] merge; removed when it lands: `bus::rt` moved to `crate::rt`
-/// Moved to [`crate::rt`] (a compatibility path until the [robots] merge lands).
+/// Moved to [`crate::rt`] (a compatibility path until the robots merge lands).
 pub mod rt {
     pub use crate::rt::*;
 }
 
 // compatibility re-exports for the [robots] merge; removed when it lands: `bus::declared` moved to
 // `crate::config`
-/// Moved to [`crate::config`] (a compatibility path until the [robots] merge lands).
+/// Moved to [`crate::config`] (a compatibility path until the robots merge lands).
 pub mod declared {
     pub use crate::config::{table_check, DeclaredParams, NamedEnum, NoParams, ParamType};
 }
 
 // compatibility re-exports for the [robots] merge; removed when it lands: `bus::ros_args` moved to
 // `bus::params::ros_args`
-/// Moved to [`crate::bus::params::ros_args`] (a compatibility path until the [robots] merge lands).
+/// Moved to [`crate::bus::params::ros_args`] (a compatibility path until the robots merge lands).
 pub mod ros_args {
     pub use crate::bus::params::ros_args::*;
 }

@@ -81,7 +81,7 @@ pub struct NodeCore {
 }
 
 impl NodeCore {
-    /// Parses `argv` (without argv[0]), loads and validates the parameters `specs` (+ `check`; a bad one is an
+    /// Parses `argv` (without `argv[0]`), loads and validates the parameters `specs` (+ `check`; a bad one is an
     /// error naming it, its value and the allowed range), creates the node with its parameter services on the
     /// process's participant and starts its spinner.
     pub fn start(

@@ -32,7 +32,7 @@ pub const CLOCK_TOPIC: &str = "/clock";
 /// Inputs a [`SimClock`] tracks (indices `0..MAX_INPUTS`).
 pub const MAX_INPUTS: usize = 4;
 
-/// The input a controller's `/clock` goes to ([`Cycles::watch_clock`]).
+/// The input a controller's `/clock` goes to (the runner's sim-time clocking).
 pub const WATCH_INPUT: usize = MAX_INPUTS - 1;
 
 /// Sim time may run this many periods ahead of the last step before a watched runner ticks on `/clock` alone.

@@ -4,7 +4,7 @@
 //! [`Pub`] is what a loop thread writes through: `publish(&msg)` takes the message by reference (the node keeps
 //! one preallocated message per topic and fills it in place), hands it to the in-process subscriptions, queues a
 //! copy for the DDS writer thread while an outside subscriber is matched, counts it, and under sim time keeps it
-//! for a re-send ([`Pub::republish`]). None of this allocates once the ring slots are warm.
+//! for a re-send ([`Republish`]). None of this allocates once the ring slots are warm.
 //!
 //! A subscription ([`crate::bus::node::NodeCore::subscribe`]) is one handler that both paths call: in-process
 //! publishers on their own thread, DDS samples on the tokio runtime (samples of this process's own writers that

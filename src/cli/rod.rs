@@ -1,6 +1,8 @@
 //! `continuum rod ...`: offline closed-loop simulation of the planar continuum backbone (paper 003): the
 //! large-deflection rod of [`crate::sim::rod`] under the tension-coupled boundary damper of
 //! [`crate::control::damper`] sampled at 1 kHz, run in-process as fast as it can. SI units, radians.
+// The units in brackets (`[rad]`, `[m]`) are clap's help text, not links.
+#![allow(rustdoc::broken_intra_doc_links)]
 
 use crate::control::damper::{DamperConfig, DamperController, DamperGains};
 use crate::sim::rod::{

@@ -1,6 +1,8 @@
 //! `continuum shoulder ...`: offline kinematics and statics of the hydraulic shoulder (paper 004),
 //! default geometry (papers README). Angles in rad (R = Rx·Ry·Rz), lengths in m, torques in N·m,
 //! forces in N (positive in compression).
+// The units in brackets (`[rad]`, `[m]`) are clap's help text, not links.
+#![allow(rustdoc::broken_intra_doc_links)]
 
 use crate::math::{Vec3, Vec4};
 use crate::model::shoulder::{

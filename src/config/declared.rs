@@ -1,9 +1,9 @@
 //! Declared parameters: a typed struct per node, each parameter's name written once.
 //!
-//! [`declare_params!`] turns a struct definition with a default, an optional range and a description per field
+//! [`declare_params!`](crate::declare_params) turns a struct definition with a default, an optional range and a description per field
 //! into the struct plus its [`DeclaredParams`] impl: [`DeclaredParams::declare`] lists the [`ParamSpec`]s (the
 //! field name is the parameter name; a nested group adds `group.` in front), [`DeclaredParams::read`] builds the
-//! struct from a validated [`ParamTable`]. [`named_enum!`] declares an enum whose variants are the allowed values of
+//! struct from a validated [`ParamTable`]. [`named_enum!`](crate::named_enum) declares an enum whose variants are the allowed values of
 //! a string parameter (and the names of a mode). The node runner (`crate::bus::runner`) declares a node's
 //! parameters from its struct, re-reads the struct after every accepted set and hands it to the loop thread; a
 //! controller's or a plant's config struct can be declared the same way.

@@ -87,11 +87,11 @@ pub struct ParamSpec {
     pub name: String,
     /// Type and constraints.
     pub kind: ParamKind,
-    /// Default value; must satisfy `kind` (checked by [`ParamTable::new`]).
+    /// Default value; must satisfy `kind` (checked by [`crate::config::ParamTable::new`]).
     pub default: ParamValue,
     /// Human description with units, shown by `ros2 param describe`.
     pub description: String,
-    /// If true, the value can be set at start-up only, never by [`ParamTable::try_set`].
+    /// If true, the value can be set at start-up only, never by [`crate::config::ParamTable::try_set`].
     pub read_only: bool,
 }
 

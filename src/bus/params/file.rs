@@ -60,7 +60,7 @@ impl ParamTable {
 impl ParamValue {
     /// Converts a YAML scalar or sequence to a value; `None` for maps, nulls, nested or mixed-type sequences.
     /// A sequence mixing integers and floats is a double array; an empty sequence is an empty string array (it is
-    /// accepted for any array-typed parameter by [`ParamSpec::validate`]).
+    /// accepted for any array-typed parameter by [`crate::config::ParamSpec::validate`]).
     pub fn from_yaml(v: &yaml_serde::Value) -> Option<ParamValue> {
         use yaml_serde::Value as Y;
         match v {

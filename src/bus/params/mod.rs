@@ -4,7 +4,7 @@
 //! - [`services`]: the standard parameter services and `/parameter_events` (ros2-client's) in front of a node's
 //!   table ([`SharedParams`]): `ros2 param get/set/list` validated like a start-up value;
 //! - [`ros_args`]: the `--ros-args` subset every node accepts (`-r`, `-p`, `--params-file`, `--log-level`);
-//! - [`file`]: ROS parameter YAML files (`--params-file`, the layout `ros2 param dump` writes) and the start-up
+//! - [`mod@file`]: ROS parameter YAML files (`--params-file`, the layout `ros2 param dump` writes) and the start-up
 //!   values they give a node ([`ParamTable::apply_startup`]);
 //! - [`wire`]: [`ParamValue`] ⇄ `rcl_interfaces/msg/ParameterValue`.
 //!

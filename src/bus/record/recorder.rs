@@ -319,7 +319,7 @@ fn disk_thread(mut bag: BagWriter, rx: Receiver<Item>) -> anyhow::Result<BagSumm
     bag.finish()
 }
 
-/// Run the recorder node (`argv` without argv[0]) until SIGINT/SIGTERM; see the module doc.
+/// Run the recorder node (`argv` without `argv[0]`) until SIGINT/SIGTERM; see the module doc.
 pub fn run(argv: Vec<String>) -> anyhow::Result<()> {
     let process = Process::start()?;
     let mut node = NodeCore::start(&process, "recorder", vec![], None, argv)?;

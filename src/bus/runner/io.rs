@@ -33,7 +33,7 @@ pub enum Need {
     Optional,
 }
 
-/// What [`NodeLogic::build`] creates its topics and figures with.
+/// What [`crate::bus::runner::NodeLogic::build`] creates its topics and figures with.
 pub struct Io<'a> {
     pub(super) core: &'a mut NodeCore,
     pub(super) std: Std,

@@ -1,4 +1,4 @@
-//! The loop-thread state of a running node ([`Looper`]): one cycle at a tick — live parameters taken between
+//! The loop-thread state of a running node (`Looper`): one cycle at a tick — live parameters taken between
 //! cycles, a lifecycle `configure` / `activate` starting the node over ([`NodeLogic::reset`]), the lifecycle
 //! state of the cycle, the length of its period (measured on the cycle's clock), the node's cycle, its mode into
 //! the counters — and a lock-step re-send (the same outputs again).

@@ -20,6 +20,12 @@
 //!   inactive cycle, so the last command it writes is the safe one, then leaves the domain.
 //!
 //! A process runs one node ([`run_main`]) or several ([`container`]), each on its own loop thread.
+//!
+//! The pieces: [`std_params`] (the standard parameters by role), [`mode`] (a node's modes), [`logic`] (the
+//! [`NodeLogic`] trait), [`io`] (topics, inputs, figures), [`cycle`] (what a cycle gets), [`looper`] (one cycle on
+//! the loop thread), [`threads`] (the loop threads and a container's shared loop), [`wake`] (`on_state`
+//! wake-ups), [`diagnostics`] (the `/diagnostics` status); here: building ([`build`]) and starting ([`start`]) a
+//! node, a process of one node or of several.
 
 pub mod cycle;
 pub mod diagnostics;

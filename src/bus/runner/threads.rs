@@ -1,6 +1,6 @@
-//! How a node's loop gets its cycles: its own loop thread ([`thread_main`]: the timer, a fresh state
+//! How a node's loop gets its cycles: its own loop thread (`thread_main`: the timer, a fresh state
 //! (`on_state`, the timer kept as the watchdog), the steps of sim time, or a lock-step plant's own steps), or a
-//! place in a container's **shared loop** ([`Member`], [`shared_pass`]): one wake-up per period for all its
+//! place in a container's **shared loop** (`Member`, `shared_pass`): one wake-up per period for all its
 //! wall-clock nodes, each node's cycle run in start order, a plant's `on_state` controller in the same pass as
 //! the plant's state.
 
