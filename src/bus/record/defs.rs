@@ -10,7 +10,9 @@
 //! `tests/rclpy/test_recorder.py` and `tests/rclpy/test_type_hash.py` check texts and hashes against the
 //! installed packages, `tests/recorder_bag.rs` checks ours against `msg/`.
 
-use crate::bus::typehash::hash_of;
+// compatibility re-exports for the [robots] merge; removed when it lands: the type-hash registry moved to
+// `bus::typehash`
+pub use crate::bus::typehash::{hash_of, type_hash, TYPE_HASHES};
 
 /// One message type: its name, its `.msg` text, its type description hash.
 #[derive(Debug, Clone, Copy)]
@@ -28,7 +30,7 @@ macro_rules! std_def {
         MsgDef {
             name: concat!($pkg, "/msg/", $ty),
             text: include_str!(concat!("defs/", $pkg, "/", $ty, ".msg")),
-            type_hash: hash_of(concat!($pkg, "/msg/", $ty)),
+            type_hash: crate::bus::typehash::hash_of(concat!($pkg, "/msg/", $ty)),
         }
     };
 }
@@ -38,7 +40,7 @@ macro_rules! our_def {
         MsgDef {
             name: concat!("continuum_msgs/msg/", $ty),
             text: include_str!(concat!("../../../msg/msg/", $ty, ".msg")),
-            type_hash: hash_of(concat!("continuum_msgs/msg/", $ty)),
+            type_hash: crate::bus::typehash::hash_of(concat!("continuum_msgs/msg/", $ty)),
         }
     };
 }
