@@ -4,7 +4,7 @@
 //! [`Pub`] is what a loop thread writes through: `publish(&msg)` takes the message by reference (the node keeps
 //! one preallocated message per topic and fills it in place), hands it to the in-process subscriptions, queues a
 //! copy for the DDS writer thread while an outside subscriber is matched, counts it, and under sim time keeps it
-//! for a re-send ([`Pub::republish`]). None of this allocates once the ring slots are warm.
+//! for a re-send ([`Republish`]). None of this allocates once the ring slots are warm.
 //!
 //! A subscription ([`crate::bus::node::NodeCore::subscribe`]) is one handler that both paths call: in-process
 //! publishers on their own thread, DDS samples on the tokio runtime (samples of this process's own writers that
@@ -13,7 +13,7 @@
 
 use crate::bus::diagnostics::NodeCounters;
 use crate::bus::msgs::{Refill, RosMessage};
-use crate::bus::process::{Drain, LocalTopic, RtWriter};
+use crate::bus::process::{Drain, LocalTopic, RemoteCount, RtWriter};
 use ros2_client::Gid;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -111,14 +111,6 @@ impl<M: Wire> Drain for DdsOut<M> {
     }
 }
 
-/// A writer whose count of subscribers outside the process is kept up to date ([`Process::watch_remote`]).
-///
-/// [`Process::watch_remote`]: crate::bus::process::Process::watch_remote
-pub trait RemoteCount: Send + Sync {
-    /// Sets the count.
-    fn set_remote(&self, n: usize);
-}
-
 impl<M: Wire> RemoteCount for DdsOut<M> {
     fn set_remote(&self, n: usize) {
         self.remote.store(n, Ordering::Relaxed);
@@ -213,16 +205,6 @@ impl<M: Wire> Pub<M> {
     /// The writer's GID (what subscribers see as the publisher).
     pub fn gid(&self) -> Gid {
         self.inner.gid
-    }
-
-    /// Subscribers outside this process, as last counted.
-    pub fn remote_subscribers(&self) -> usize {
-        self.inner.dds.remote()
-    }
-
-    /// In-process subscriptions of the topic.
-    pub fn local_subscribers(&self) -> usize {
-        self.inner.local.subscriptions()
     }
 
     pub(crate) fn republisher(&self) -> Arc<dyn Republish> {
